@@ -80,3 +80,55 @@ def test_object_points_deterministic_and_dense():
     assert np.array_equal(a, b) and a.shape == (3000, 3)
     V, _ = make_object("toy_drill")
     assert np.all(a >= V.min(0) - 1e-12) and np.all(a <= V.max(0) + 1e-12)
+
+
+def test_center_of_mass_and_stable_facets_closed_forms():
+    from jfto_drake.data.rest import center_of_mass, rest_pose, stable_facets
+
+    V, F = box((0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
+    np.testing.assert_allclose(center_of_mass(V, F), [1.0, 2.0, 3.0], atol=1e-12)
+    # an L of two boxes: the centre of mass is the volume-weighted mean of the parts
+    from jfto_drake.data.mesh import merge
+
+    a, b = box((0.2, 0.04, 0.04), (0.1, 0.0, 0.02)), box((0.04, 0.04, 0.2), (0.02, 0.0, 0.14))
+    Va, Fa = merge([a, b])
+    va, vb = 0.2 * 0.04 * 0.04, 0.04 * 0.04 * 0.2
+    np.testing.assert_allclose(center_of_mass(Va, Fa), (va * np.array([0.1, 0, 0.02]) + vb * np.array([0.02, 0, 0.14])) / (va + vb), atol=1e-12)
+    # a box has 6 stable faces; margin = distance of the centre to the nearest edge of the face
+    fs = stable_facets(V, F)
+    assert len(fs) == 6 and all(f.margin_m > 0 for f in fs)
+    assert min(f.margin_m for f in fs) == pytest.approx(0.05, abs=1e-9)
+    X = rest_pose(V, F, (0, 0, -1.0), np.deg2rad(30), (0.3, -0.1), support_z=0.02)
+    P = V @ X[:3, :3].T + X[:3, 3]
+    assert P[:, 2].min() == pytest.approx(0.02, abs=1e-12)
+    np.testing.assert_allclose((X[:3, :3] @ center_of_mass(V, F) + X[:3, 3])[:2], [0.3, -0.1], atol=1e-12)
+
+
+def test_check_rest_planted_faults():
+    from jfto_drake.data.rest import check_rest, rest_pose
+
+    V, F = box((0.1, 0.2, 0.3))
+    X = rest_pose(V, F, (0, 0, -1.0), 0.0, (0.3, 0.0))
+    assert check_rest(V, F, X, 0.0).ok
+    # tilted 10 deg about x: one edge touches (collinear contacts)
+    T = X.copy()
+    c, s = np.cos(np.deg2rad(10)), np.sin(np.deg2rad(10))
+    T[:3, :3] = np.array([[1, 0, 0], [0, c, -s], [0, s, c]]) @ X[:3, :3]
+    T[2, 3] -= (V @ T[:3, :3].T + T[:3, 3])[:, 2].min()
+    r = check_rest(V, F, T, 0.0)
+    assert not r.ok and "collinear" in r.why
+    # floating 5 mm above the support: no contact within 2 mm
+    U = X.copy()
+    U[2, 3] += 0.005
+    assert not check_rest(V, F, U, 0.0).ok
+    # sunk 5 mm into it
+    U[2, 3] -= 0.010
+    assert "penetrates" in check_rest(V, F, U, 0.0).why
+    # on a block that holds only the box's end: the centre of mass overhangs the block
+    P_O = sample_surface(V, F, 3000, np.random.default_rng(0))  # dense points: contacts inside the footprint
+    fp = np.array([[0.2, -0.2], [0.27, -0.2], [0.27, 0.2], [0.2, 0.2]])  # box spans x in [0.25, 0.35]
+    r = check_rest(V, F, X, 0.0, fp, points_O=P_O)
+    assert not r.ok and "outside the support polygon" in r.why
+    assert r.com_margin_m == pytest.approx(-0.03, abs=0.005)
+    fp[1:3, 0] = 0.40  # the block under all of it
+    assert check_rest(V, F, X, 0.0, fp, points_O=P_O).ok

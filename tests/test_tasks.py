@@ -86,8 +86,97 @@ def test_multimodal_half_in_front_half_behind(shipped):
 
 def test_conflict_notes_present(shipped):
     for name, ds in shipped.items():
-        assert len(ds.metadata.extra["grasp_conflicts"]) > 40, name
+        gc = ds.metadata.extra["grasp_conflicts"]
+        assert len(gc["design"]) > 40, name
+        assert [m["demo"] for m in gc["measured"]] == [d.name for d in ds]
     assert (repo_root() / "data" / "README_tasks.md").is_file()
+
+
+@pytest.fixture(scope="module")
+def piper():
+    from jfto_drake.robot.piper import Piper
+
+    return Piper()
+
+
+def test_human_grasps_reachable_at_frame_0(shipped, piper):
+    """Every human grasp, mapped to G by the project's pinch mapping (from the keypoints), is reached
+    by IK at frame 0 within joint limits (margin 0.05 rad), the gripper (fingers at the human's
+    opening) clear of the scene cloud."""
+    from jfto_drake.data.tasks.reach import SceneClearance, follow_demo, human_opening
+    from jfto_drake.grasp.human import human_grasps_O
+
+    for name, ds in shipped.items():
+        X_OG_h = human_grasps_O(ds)
+        assert X_OG_h.shape == (len(ds), 4, 4)
+        np.testing.assert_allclose(X_OG_h, ds.human_grasps_O(), atol=1e-6)  # keypoints and X_WH agree
+        clr = SceneClearance(piper, ds.scene_points_W)
+        for d, X in zip(ds, X_OG_h):
+            r = follow_demo(piper, d.X_WO[:1], X, margin_rad=0.05, clearance=clr, opening=human_opening(d))
+            assert r.ok, f"{name} {d.name}: human grasp not reachable at frame 0: {r.reason}"
+            c, _ = clr(r.q[0], human_opening(d))
+            assert c >= 0.0
+
+
+def test_human_grasps_conflict_later_in_the_motion(shipped, piper):
+    """On every task (each one's design says so) a human grasp that is reachable at frame 0 fails
+    later, at the phase the metadata records (within one IK stride)."""
+    from jfto_drake.data.tasks.reach import SceneClearance, follow_demo, human_opening
+
+    for name, ds in shipped.items():
+        meas = ds.metadata.extra["grasp_conflicts"]["measured"]
+        i = next(k for k, m in enumerate(meas) if not m["follows"])
+        d = ds[i]
+        r = follow_demo(piper, d.X_WO, ds.human_grasps_O()[i], stride=2, clearance=SceneClearance(piper, ds.scene_points_W),
+                        opening=human_opening(d))
+        assert not r.ok and r.first_fail > 0, (name, d.name, r.reason)
+        assert abs(float(d.phase[r.first_fail]) - meas[i]["first_fail_phase"]) <= 2.5 / (d.n_frames - 1), (name, d.name)
+        assert 0 < meas[i]["first_fail_phase"] <= 1
+
+
+def test_every_object_rests_stably_at_t0(shipped):
+    """The object's lowest points touch its support (table or rest block) within 2 mm, at least three
+    non-collinear contacts, centre of mass above their polygon; nothing below the support."""
+    from jfto_drake.data.rest import check_rest
+
+    for name, ds in shipped.items():
+        V, F = ds.object_mesh
+        sup = ds.metadata.extra["scene_anchors"].get("support")
+        if sup is None:
+            z, fp = 0.0, None
+        else:
+            c, d = np.asarray(sup["center_W"]), np.asarray(sup["dir_W"])
+            w = np.cross([0, 0, 1.0], d)
+            L, W = sup["size"]
+            z = float(c[2])
+            fp = np.array([c[:2] + a * 0.5 * L * d[:2] + b * 0.5 * W * w[:2] for a in (-1, 1) for b in (-1, 1)])
+            assert "rest_block" in ds.metadata.extra["fixtures"], name
+            top = ds.scene_points_W[np.abs(ds.scene_points_W[:, 2] - z) < 0.004]  # the block's top is in the cloud
+            assert len(top) > 5, name
+        for dm in ds:
+            r = check_rest(V, F, dm.X_WO[0], z, fp, points_O=np.concatenate([V, ds.object_points_O]))
+            assert r.ok, f"{name} {dm.name}: {r.why}"
+            P = V @ dm.X_WO[0, :3, :3].T + dm.X_WO[0, :3, 3]
+            assert P[:, 2].min() > -0.002, name  # and nothing below the table
+
+
+def test_phase_metadata_contract(shipped):
+    from jfto_drake.data.phases import contact_phases, liftoff_phase
+
+    for name, ds in shipped.items():
+        e = ds.metadata.extra
+        assert 0.0 < e["liftoff_phase"] < 0.5, name
+        assert e["liftoff_phase"] == pytest.approx(liftoff_phase(ds), abs=1e-6), name
+        cp = contact_phases(ds)
+        assert cp == e["contact_phases"]
+        for c in cp:
+            assert set(c) == {"fixture", "start", "end"} and c["fixture"] in e["fixtures"]
+            assert e["liftoff_phase"] < c["start"] <= c["end"] <= 1.0
+    want = {"hammer": "nail", "drill": "foam_block", "saw": "wood_block", "solder": "iron_holder"}
+    for name, fx in want.items():
+        assert fx in {c["fixture"] for c in shipped[name].metadata.extra["contact_phases"]}, name
+    for name in ("figure8", "metertape", "metertape_multimodal"):
+        assert shipped[name].metadata.extra["contact_phases"] == [], name
 
 
 @pytest.mark.slow

@@ -123,12 +123,13 @@ def _table() -> Fixture:
 
 
 def _support(a: dict) -> list[Fixture]:
-    """A rest block whose top touches the object's anchor point ``support_W`` from below."""
-    if "support_W" not in a:
+    """The rest block the object lies on at t = 0 (``a["support"]``: centre (x, y, top z), size
+    (along, across) and direction in W, from ``tasks.specs.stand_rest``), standing on the table."""
+    if "support" not in a:
         return []
-    c = np.asarray(a["support_W"], float)
-    h = max(c[2] - 0.012, 0.005)
-    return [Fixture("rest_block", box((0.06, 0.06, h), (c[0], c[1], 0.5 * h)))]
+    s = a["support"]
+    c = np.asarray(s["center_W"], float)
+    return [Fixture("rest_block", _yaw_box((s["size"][0], s["size"][1], c[2]), (c[0], c[1], 0.5 * c[2]), s["dir_W"]))]
 
 
 def _yaw_box(size, center, direction) -> Mesh:
@@ -195,7 +196,7 @@ def _tape_obstacle(a: dict) -> list[Fixture]:
 
 _FIXTURES = {
     "hammer": _hammer_fixtures, "cup": _cup_fixtures, "saw": _saw_fixtures, "figure8": lambda a: [],
-    "drill": _drill_fixtures, "solder": _solder_fixtures, "metertape": lambda a: [],
+    "drill": lambda a: _drill_fixtures(a) + _support(a), "solder": _solder_fixtures, "metertape": lambda a: [],
     "metertape_multimodal": _tape_obstacle,
 }
 

@@ -4,7 +4,10 @@
 at every frame, warm-started from the previous frame's solution (so the joint path is
 continuous), and reports the first frame that fails (IK within tolerance, joint
 limits, a joint jump), and the smallest distance to a joint limit along the way.
-Collisions are not checked here (the planner's verification does that).
+With ``scene_points_W`` given, a frame also fails when a gripper sphere (palm link6,
+fingers link7/link8, the Piper's bloated collision spheres, fingers at the human's
+opening) comes closer than ``min_clearance_m`` to the scene cloud (the arm's other links
+and the carried object are the planner's verification's job).
 
 ``candidate_grasps_O(object)`` lists robot grasps X_OG on each object's graspable part
 (gripper convention: z approach, y closing), used to show that every task has at least
@@ -85,6 +88,31 @@ def candidate_grasps_O(obj: str) -> np.ndarray:
     return np.asarray(g)
 
 
+GRIPPER_LINKS = ("link6", "link7", "link8")
+
+
+class SceneClearance:
+    """Clearance (m) of the Piper's gripper spheres from a scene cloud P_W (M, 3):
+    min over spheres of (distance from the centre to the nearest point - radius)."""
+
+    def __init__(self, piper, scene_points_W: np.ndarray, links=GRIPPER_LINKS):
+        from scipy.spatial import cKDTree
+
+        self.piper = piper
+        self.tree = cKDTree(np.asarray(scene_points_W, float))
+        ss = piper.sphere_set
+        self.mask = np.array([n in links for n in ss.link_names])
+        self.links = np.array(ss.link_names)[self.mask]
+        self.radii = ss.radii[self.mask]
+
+    def __call__(self, q: np.ndarray, opening: float = 0.0) -> tuple[float, str]:
+        """(clearance m, link of the closest sphere) at arm angles q (6,), gripper ``opening`` m."""
+        c = self.piper.sphere_set.centers_W(self.piper.link_poses(q, opening))[self.mask]
+        d = self.tree.query(c)[0] - self.radii
+        k = int(np.argmin(d))
+        return float(d[k]), str(self.links[k])
+
+
 @dataclass
 class FollowResult:
     ok: bool
@@ -96,12 +124,15 @@ class FollowResult:
 
 
 def follow_demo(piper, X_WO: np.ndarray, X_OG: np.ndarray, margin_rad: float = 0.05, pos_tol: float = 2e-3,
-                rot_tol: float = 0.02, max_step_rad: float = 0.6, stride: int = 1, q_init=None) -> FollowResult:
+                rot_tol: float = 0.02, max_step_rad: float = 0.6, stride: int = 1, q_init=None,
+                clearance: SceneClearance | None = None, opening: float = 0.0,
+                min_clearance_m: float = 0.0, first_restarts: int = 8) -> FollowResult:
     """IK along X_WO (T, 4, 4) with the gripper at X_WO[t] @ X_OG; frames every ``stride``.
 
     A frame fails when IK misses the tolerance, when the solution is closer than
-    ``margin_rad`` to a joint limit, or when a joint moves more than ``max_step_rad``
-    from the previous followed frame (a discontinuity a real arm cannot execute).
+    ``margin_rad`` to a joint limit, when a joint moves more than ``max_step_rad``
+    from the previous followed frame (a discontinuity a real arm cannot execute), or,
+    with ``clearance`` given, when the gripper is closer than ``min_clearance_m`` to the scene.
     """
     idx = list(range(0, len(X_WO), stride))
     if idx[-1] != len(X_WO) - 1:
@@ -110,7 +141,7 @@ def follow_demo(piper, X_WO: np.ndarray, X_OG: np.ndarray, margin_rad: float = 0
     min_margin = np.inf
     for n, k in enumerate(idx):
         X_WG = X_WO[k] @ X_OG
-        q, ok = piper.ik(X_WG, q_init=q_prev, pos_tol=pos_tol, rot_tol=rot_tol, restarts=8 if n == 0 else 2)
+        q, ok = piper.ik(X_WG, q_init=q_prev, pos_tol=pos_tol, rot_tol=rot_tol, restarts=first_restarts if n == 0 else 2)
         why = ""
         if not ok:
             why = "no IK solution within tolerance and joint limits"
@@ -120,6 +151,10 @@ def follow_demo(piper, X_WO: np.ndarray, X_OG: np.ndarray, margin_rad: float = 0
                 why = f"joint-limit margin {m:.3f} rad < {margin_rad}"
             elif q_prev is not None and n > 0 and np.max(np.abs(q - q_prev)) > max_step_rad:
                 why = f"joint jump {np.max(np.abs(q - q_prev)):.2f} rad between frames"
+            elif clearance is not None:
+                c, link = clearance(q, opening)
+                if c < min_clearance_m:
+                    why = f"gripper collision: {link} {1e3 * c:.1f} mm from the scene"
         if why:
             return FollowResult(False, k, k, why, min_margin if qs else np.nan, np.asarray(qs).reshape(-1, 6))
         min_margin = min(min_margin, m)
@@ -128,12 +163,22 @@ def follow_demo(piper, X_WO: np.ndarray, X_OG: np.ndarray, margin_rad: float = 0
     return FollowResult(True, len(X_WO), None, "", float(min_margin), np.asarray(qs))
 
 
-def task_reachability(demos, piper, stride: int = 2, demo_indices=None) -> dict:
+def human_opening(demo, max_opening: float = 0.076) -> float:
+    """The human's pinch opening (m) from the thumb and index tips (keypoints 4, 8), clipped to
+    the gripper's range; 0 without keypoints."""
+    K = demo.hand_keypoints_W
+    return 0.0 if K is None else float(np.clip(np.linalg.norm(K[8] - K[4]), 0.0, max_opening))
+
+
+def task_reachability(demos, piper, stride: int = 2, demo_indices=None, collision: bool = True) -> dict:
     """Reachability report of a benchmark DemoSet: per demonstration, whether the Piper follows it
     with the task's reference grasp (``metadata.extra['reference_grasps_O']``) and with the human
-    grasp; for failures, the first failing frame, its phase and the reason."""
+    grasp (X_OH = the pinch mapped to G; with ``collision``, the gripper, fingers at the human's
+    opening, must also stay clear of the scene cloud); for failures, the first failing frame,
+    its phase and the reason."""
     refs = demos.metadata.extra.get("reference_grasps_O")
     X_OH = demos.human_grasps_O()
+    clr = SceneClearance(piper, demos.scene_points_W) if collision else None
     rows = []
     for i in (range(len(demos)) if demo_indices is None else demo_indices):
         d = demos[i]
@@ -141,7 +186,8 @@ def task_reachability(demos, piper, stride: int = 2, demo_indices=None) -> dict:
         for key, X_OG in (("reference", None if refs is None else np.asarray(refs[i])), ("human", X_OH[i])):
             if X_OG is None:
                 continue
-            r = follow_demo(piper, d.X_WO, X_OG, stride=stride)
+            kw = dict(clearance=clr, opening=human_opening(d, piper.max_opening)) if key == "human" else {}
+            r = follow_demo(piper, d.X_WO, X_OG, stride=stride, **kw)
             row[key] = {"ok": r.ok, "first_fail_frame": r.first_fail,
                         "first_fail_phase": None if r.first_fail is None else round(float(d.phase[r.first_fail]), 3),
                         "reason": r.reason, "min_limit_margin_rad": round(float(r.min_limit_margin_rad), 3)}
@@ -159,18 +205,21 @@ def main(argv=None) -> int:
 
     names = (argv if argv is not None else sys.argv[1:]) or list(TASK_NAMES)
     piper = Piper()
-    print("| task | reference grasp: demos followed | min joint-limit margin (rad) | human grasps followed | "
-          "human grasps: first failure (demo: phase, reason) |")
-    print("|---|---|---|---|---|")
+    print("| task | reference grasp: demos followed | min joint-limit margin (rad) | human grasps reachable at "
+          "frame 0 | human grasps followed to the end | human grasps failing later: phase range | reasons |")
+    print("|---|---|---|---|---|---|---|")
     for n in names:
         rep = task_reachability(DemoSet.load(resolve_task(n)), piper)
         ref = [r["reference"] for r in rep["demos"]]
         hum = [r["human"] for r in rep["demos"]]
-        fails = "; ".join(f"{r['demo'][-3:]}: {h['first_fail_phase']}, {h['reason'].split(' within')[0]}"
-                          for r, h in zip(rep["demos"], hum) if not h["ok"])
+        at0 = sum(1 for h in hum if h["first_fail_frame"] != 0)
+        later = [h["first_fail_phase"] for h in hum if not h["ok"] and h["first_fail_frame"] != 0]
+        why = sorted({h["reason"].split(" within")[0].split(":")[0].split(" 0.")[0].split(" rad")[0].rstrip()
+                      for h in hum if not h["ok"]})
         margin = min((x["min_limit_margin_rad"] for x in ref if x["ok"]), default=float("nan"))
-        print(f"| {n} | {sum(x['ok'] for x in ref)}/{len(ref)} | {margin:.3f} | {sum(x['ok'] for x in hum)}/{len(hum)} | {fails} |",
-              flush=True)
+        rng = f"{len(later)}: {min(later):.2f}-{max(later):.2f}" if later else "0"
+        print(f"| {n} | {sum(x['ok'] for x in ref)}/{len(ref)} | {margin:.3f} | {at0}/{len(hum)} | "
+              f"{sum(h['ok'] for h in hum)}/{len(hum)} | {rng} | {'; '.join(why)} |", flush=True)
     return 0
 
 
