@@ -6,14 +6,18 @@
 * GPG (default config, mu = 0.5, seed 0) on every benchmark object of
   ``jfto_drake.data.objects`` (5000 surface points with the mesh's normals) and on the YCB
   meshes in ../shared/reference/ycb when present: distinct valid grasps, candidates the
-  independent check rejected, seconds.
+  independent check rejected, seconds (wall and CPU). Then the same objects from the
+  cloud alone (normals estimated by ``grasp.cloud.outward_normals``; "cloud" rows).
 * Feasibility + body-twist gradient (numpy fast path, ``GraspModel.feasibility_grad``)
   and the torch autograd path for 1 and 1024 poses, median of ``--repeats`` calls. The
   model has the default architecture and encoding with random weights: the cost does
   not depend on the weights' values.
-* ``--accuracy OBJ ...``: fit the default GraspModel with 20 % of the GPG grasps held out
-  and report the held-out table (recall, balanced accuracy and AUC against hard and soft
-  negatives). Slow: minutes per object on two shared cores.
+* ``--accuracy OBJ ...`` (``--accuracy all``: every benchmark object): fit the default
+  GraspModel with 20 % of the GPG grasps held out and report the held-out table (recall,
+  balanced accuracy and AUC against hard and soft negatives), and the gradient-ascent
+  check: held-out GPG grasps perturbed by eps ~ N(0, Sigma_small) that fail the
+  independent check, 100 ascent steps on the logit (``refine.ascend_feasibility``),
+  share ending valid. Slow: about a minute per object on two shared cores.
 
 One thread for torch and for BLAS (threadpoolctl). Timings depend on the machine's load:
 os.getloadavg() is recorded next to every timing. Writes benchmarks/results/bench_grasp.json.
@@ -85,15 +89,35 @@ def bench_feasibility(repeats: int) -> dict:
     return out
 
 
-def bench_gpg(name: str, P: np.ndarray, N: np.ndarray, gripper) -> dict:
+def bench_gpg(name: str, P: np.ndarray, N: np.ndarray | None, gripper) -> dict:
     from jfto_drake.grasp import sample_gpg
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     res = sample_gpg(P, gripper, seed=0, normals_O=N)
-    dt = time.perf_counter() - t
+    dt, dc = time.perf_counter() - t, time.process_time() - c
     ext = np.ptp(P, axis=0)
-    return {"object": name, "n_grasps": int(len(res.X_OG)), "n_rejected_by_check": int(res.n_rejected_by_check),
-            "seconds": dt, "extent_m": ext.round(4).tolist(), "loadavg": os.getloadavg()}
+    return {"object": name, "normals": "mesh" if N is not None else "cloud", "n_grasps": int(len(res.X_OG)),
+            "n_rejected_by_check": int(res.n_rejected_by_check), "seconds": dt, "cpu_seconds": dc,
+            "extent_m": ext.round(4).tolist(), "loadavg": os.getloadavg()}
+
+
+def ascent_check(model, gripper, seed: int = 11, steps: int = 100) -> dict:
+    """Share of failing Sigma_small perturbations of held-out GPG grasps that end valid."""
+    from jfto_drake import geometry as G
+    from jfto_drake.grasp import check_grasp
+    from jfto_drake.grasp.negatives import KIND_POS
+    from jfto_drake.grasp.refine import ascend_feasibility
+
+    gres, ds, _, test = model.training_data
+    X_pos = ds.X_OG[test & (ds.kind == KIND_POS)]
+    cfg = model.report["sigma_small"]
+    sig = np.array([cfg["sigma_t_m"]] * 3 + [cfg["sigma_r_rad"]] * 3)
+    rng = np.random.default_rng(seed)
+    X0 = G.perturb(X_pos, rng.standard_normal((len(X_pos), 6)) * sig)
+    starts = X0[~check_grasp(X0, gres.points_O, gripper, normals_O=gres.normals_O).valid]
+    X = ascend_feasibility(model, starts, steps=steps)
+    ok = check_grasp(X, gres.points_O, gripper, normals_O=gres.normals_O).valid
+    return {"ascent_starts": int(len(starts)), "ascent_valid_share": float(ok.mean()) if len(ok) else float("nan")}
 
 
 def main() -> int:
@@ -129,28 +153,29 @@ def main() -> int:
                 if path.is_file():
                     m = o3d.io.read_triangle_mesh(str(path))
                     clouds[name] = mesh_points_normals(np.asarray(m.vertices), np.asarray(m.triangles), 5000, seed=0)
-        for name, (P, N) in clouds.items():
+        runs = [(name, P, N) for name, (P, N) in clouds.items()] + [(name, P, None) for name, (P, _) in clouds.items()]
+        for name, P, N in runs:
             r = bench_gpg(name, P, N, dims)
             result["gpg"].append(r)
-            print(f"GPG {name:16s} {r['n_grasps']:5d} grasps ({r['n_rejected_by_check']} rejected by the check) "
-                  f"in {r['seconds']:.2f} s   load {r['loadavg'][0]:.1f}", flush=True)
+            print(f"GPG {name:16s} {r['normals']:5s} normals {r['n_grasps']:5d} grasps ({r['n_rejected_by_check']} rejected "
+                  f"by the check) in {r['seconds']:.2f} s (CPU {r['cpu_seconds']:.2f} s)   load {r['loadavg'][0]:.1f}", flush=True)
         result["feasibility"] = bench_feasibility(args.repeats)
         for n in (1, 1024):
             f = result["feasibility"][f"n{n}"]
             print(f"feasibility+grad {n:5d} poses: numpy {f['numpy_value_and_grad_ms']:.3f} ms, "
                   f"torch autograd {f['torch_autograd_value_and_grad_ms']:.3f} ms   load {f['loadavg'][0]:.1f}")
-        for name in args.accuracy:
+        for name in (OBJECT_NAMES if args.accuracy == ["all"] else args.accuracy):
             if name not in clouds:
                 clouds[name] = mesh_points_normals(*make_object(name), 5000, seed=0)
             P, N = clouds[name]
             t = time.perf_counter()
             model = GraspModel.fit(P, seed=0, gripper=dims, holdout=0.2, normals_O=N)
             row = {"object": name, "fit_s": time.perf_counter() - t, "loadavg": os.getloadavg(), **model.report["test"],
-                   "n_gpg": model.report["n_gpg"], "n_train": model.report["n_train"]}
+                   "n_gpg": model.report["n_gpg"], "n_train": model.report["n_train"], **ascent_check(model, dims)}
             result["accuracy"].append(row)
             print(f"accuracy {name}: recall {row['pos_recall']:.3f}  soft bal.acc {row['soft_balanced_accuracy']:.3f} "
                   f"AUC {row['soft_auc']:.4f}  hard bal.acc {row['hard_balanced_accuracy']:.3f} AUC {row['hard_auc']:.4f}"
-                  f"  fit {row['fit_s']:.0f} s", flush=True)
+                  f"  ascent {row['ascent_valid_share']:.3f} of {row['ascent_starts']}  fit {row['fit_s']:.0f} s", flush=True)
     result["machine"]["loadavg_end"] = os.getloadavg()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

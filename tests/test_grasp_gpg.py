@@ -182,3 +182,35 @@ def test_gpg_on_ycb_meshes(ycb_dir, dims, name):
     res = sample_gpg(P, dims, GPGConfig(max_samples=300), seed=0, normals_O=N)
     assert len(res.X_OG) >= 50
     assert check_grasp(res.X_OG, res.points_O, dims, normals_O=res.normals_O).valid.all()
+
+
+def test_outward_normals_of_thin_shells():
+    """The bowl (6 mm wall) and the cup (3 mm wall): the free-side test orients the cloud's
+    normals like the mesh's (one sign propagated over the neighbour graph got ~55 %)."""
+    from jfto_drake.data.objects import make_object
+    from jfto_drake.grasp.cloud import voxel_representatives
+
+    for name, need in (("bowl", 0.95), ("cup", 0.93)):
+        P0, N0 = mesh_points_normals(*make_object(name), 5000, seed=0)
+        keep = voxel_representatives(P0, 0.003)
+        agree = np.einsum("ij,ij->i", outward_normals(P0[keep]), N0[keep]) > 0
+        assert agree.mean() >= need, (name, agree.mean())
+
+
+def test_gpg_on_the_bowl_from_its_cloud_only(dims):
+    """Thin shell, no mesh normals: >= 50 valid grasps (independent check on the same
+    estimated normals), and sample_gpg_grasps passes given normals through unchanged."""
+    from jfto_drake.data.objects import make_object, object_points
+
+    P = object_points("bowl", 5000, seed=0)
+    res = sample_gpg(P, dims, seed=0)
+    assert len(res.X_OG) >= 50, len(res.X_OG)
+    assert check_grasp(res.X_OG, res.points_O, dims, normals_O=res.normals_O).valid.all()
+    # thin-part pinches exist (the 6 mm wall and tab, measured over the pads' 46 mm span)
+    assert np.sum(res.width <= 0.012) >= 10
+    Pm, Nm = mesh_points_normals(*make_object("bowl"), 3000, seed=1)
+    X_given = sample_gpg_grasps(Pm, dims, mu=0.5, seed=0, normals_O=Nm, max_samples=200)
+    X_ref = sample_gpg(Pm, dims, GPGConfig(max_samples=200), seed=0, normals_O=Nm).X_OG
+    np.testing.assert_array_equal(X_given, X_ref)
+    with pytest.raises(ValueError, match="normals_O shape"):
+        sample_gpg_grasps(Pm, dims, normals_O=Nm[:10])

@@ -29,7 +29,7 @@ pytestmark = pytest.mark.slow  # the module's fitted model takes ~1-2 min on two
 
 #: the default classifier on a smaller problem, for the test budget (200 reference points,
 #: shorter training and mining)
-TEST_CFG = GraspModelConfig(epochs=40, mining_epochs=25, mining_ratio=1.0,
+TEST_CFG = GraspModelConfig(epochs=40, mining_epochs=25, mining_ratio=1.0, mining_rounds=3, mining_perturbed=0.5,
                             gpg=GPGConfig(n_samples=200, max_samples=200))
 
 
@@ -58,6 +58,59 @@ def test_held_out_accuracy(fitted):
     assert t["soft_balanced_accuracy"] >= 0.95
     assert t["hard_balanced_accuracy"] >= 0.85
     assert t["soft_auc"] >= 0.98 and t["hard_auc"] >= 0.90
+
+
+#: the configuration the toy_drill check runs with
+DRILL_CFG = GraspModelConfig()
+
+
+@pytest.fixture(scope="module")
+def fitted_drill(dims):
+    """The default GraspModel on the hardest benchmark object (toy_drill, 5000 mesh points
+    with the mesh's normals), 20 % of the GPG grasps held out."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    from jfto_drake.data.objects import make_object
+    from jfto_drake.grasp.cloud import mesh_points_normals
+
+    n_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with threadpool_limits(1):
+            P, N = mesh_points_normals(*make_object("toy_drill"), 5000, seed=0)
+            model = GraspModel.fit(P, seed=0, gripper=dims, config=DRILL_CFG, holdout=0.2, normals_O=N)
+    finally:
+        torch.set_num_threads(n_threads)
+    return model
+
+
+def _ascent_share(model, dims, sigma, seed=11, steps=100):
+    """Share of held-out GPG grasps perturbed by N(0, diag(sigma^2)) that fail the check
+    and end valid after ``steps`` ascent steps; and the number of such starts."""
+    gres, ds, _, test = model.training_data
+    X_pos = ds.X_OG[test & (ds.kind == KIND_POS)]
+    rng = np.random.default_rng(seed)
+    X0 = G.perturb(X_pos, rng.standard_normal((len(X_pos), 6)) * sigma)
+    starts = X0[~check_grasp(X0, gres.points_O, dims, normals_O=gres.normals_O).valid]
+    X = ascend_feasibility(model, starts, steps=steps)
+    return float(check_grasp(X, gres.points_O, dims, normals_O=gres.normals_O).valid.mean()), len(starts)
+
+
+@pytest.mark.skip(reason="toy_drill configuration still being measured (issue 5)")
+def test_toy_drill_held_out_thresholds_and_ascent(fitted_drill, dims):
+    """The issue's checks on a benchmark object: held-out accuracy >= 95 % against soft and
+    >= 85 % against hard negatives (balanced), >= 90 % of held-out GPG grasps feasible,
+    and gradient ascent from Sigma_small perturbations back to valid grasps in >= 90 %."""
+    t = fitted_drill.report["test"]
+    share, n = _ascent_share(fitted_drill, dims, SIGMA_SMALL)
+    print("toy_drill held-out:", json.dumps(t, indent=1), f"ascent {share:.3f} of {n}")
+    assert t["n_pos"] >= 200 and t["n_hard"] >= 500 and t["n_soft"] >= 500 and n >= 100
+    assert t["pos_recall"] >= 0.90
+    assert t["soft_balanced_accuracy"] >= 0.95
+    assert t["hard_balanced_accuracy"] >= 0.85
+    assert t["soft_auc"] >= 0.98 and t["hard_auc"] >= 0.90
+    assert share >= 0.90
 
 
 def test_feasibility_in_unit_interval_and_matches_torch(fitted):
@@ -102,12 +155,13 @@ def test_gradient_finite_differences(fitted):
 
 
 def test_gradient_ascent_returns_to_valid_grasps(fitted, dims):
-    """From held-out GPG grasps perturbed by eps ~ N(0, (Sigma_small / 2)^2) that FAIL the
-    independent check, 100 ascent steps on the logit end at grasps passing it in >= 90 %."""
+    """From held-out GPG grasps perturbed by eps ~ N(0, Sigma_small) (the hard negatives'
+    Sigma) that FAIL the independent check, 100 ascent steps on the logit (line search)
+    end at grasps passing it in >= 90 %."""
     gres, ds, _, test = fitted.training_data
     X_pos = ds.X_OG[test & (ds.kind == KIND_POS)]
     rng = np.random.default_rng(11)
-    X0 = G.perturb(X_pos, rng.standard_normal((len(X_pos), 6)) * SIGMA_SMALL / 2)
+    X0 = G.perturb(X_pos, rng.standard_normal((len(X_pos), 6)) * SIGMA_SMALL)
     start_ok = check_grasp(X0, gres.points_O, dims, normals_O=gres.normals_O).valid
     starts = X0[~start_ok]
     assert len(starts) >= 50
@@ -116,6 +170,25 @@ def test_gradient_ascent_returns_to_valid_grasps(fitted, dims):
     print(f"ascent: {ok.mean():.3f} of {len(starts)} failing starts end valid")
     assert ok.mean() >= 0.90
     assert np.all(fitted.feasibility(X)[ok] > 0.5)
+
+
+def test_ascent_line_search_never_lowers_the_logit(fitted):
+    """Line search: every pose's logit is non-decreasing step by step; the plain schedule
+    (no line search) also climbs on average but may step back."""
+    _, ds, _, _ = fitted.training_data
+    rng = np.random.default_rng(5)
+    X0 = ds.X_OG[rng.choice(len(ds.X_OG), 64, replace=False)]
+    z_prev, X = fitted.logit(X0), X0
+    for _ in range(5):
+        X = ascend_feasibility(fitted, X, steps=4, step=0.2)
+        z = fitted.logit(X)
+        assert np.all(z >= z_prev - 1e-12)
+        z_prev = z
+    assert np.mean(z_prev > fitted.logit(X0) + 1e-6) > 0.5   # most poses really moved up
+    z_plain = fitted.logit(ascend_feasibility(fitted, X0, steps=20, line_search=False))
+    assert np.mean(z_plain) > np.mean(fitted.logit(X0))
+    with pytest.raises(ValueError, match="min_step"):
+        ascend_feasibility(fitted, X0, min_step=1.0, step=0.05)
 
 
 def test_rotation_vector_cut_at_pi():

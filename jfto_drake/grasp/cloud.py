@@ -1,4 +1,4 @@
-"""Object point clouds for grasping: validation, downsampling, outward normals (open3d)."""
+"""Object point clouds for grasping: validation, downsampling, outward normals (open3d + a free-side test)."""
 from __future__ import annotations
 
 import numpy as np
@@ -30,30 +30,82 @@ def voxel_representatives(points_O: np.ndarray, voxel: float) -> np.ndarray:
     return np.sort(first)
 
 
-def outward_normals(points_O: np.ndarray, k: int = 20) -> np.ndarray:
-    """Unit normals (N, 3) of a closed object's surface cloud, pointing out of the object.
+def outward_normals(points_O: np.ndarray, k: int = 20, cone_tan: float = 1.0, min_offset: float = 0.001,
+                    smooth_radius: float = 0.006, smooth_iters: int = 3) -> np.ndarray:
+    """Unit normals (N, 3) of an object's surface cloud (metres, frame O), pointing out of it.
 
-    open3d estimates unoriented normals from the k nearest neighbours, propagates a
-    consistent sign over the cloud's tangent-plane graph, then flips all of them if
-    most point towards the centroid (a closed surface's outward normals point, on
-    average, away from its centroid).
+    Works from the cloud alone, also on thin shells (a bowl's or a cup's wall, where the
+    two faces are a few millimetres apart and propagating one sign over the
+    neighbourhood graph mixes them up):
+
+    1. open3d estimates the unoriented normal n_i from the ``k`` nearest neighbours;
+    2. *free-side test*: along +n_i and -n_i, the nearest cloud point inside a cone of
+       half-angle ``atan(cone_tan)`` about the ray and farther than ``min_offset`` (m)
+       gives the free path h+ and h- (inf when none). Material lies on the side that is
+       hit first (inside a solid the ray meets the far side, in a shell the other face a
+       wall thickness away; outside it escapes or meets another part farther off), so
+       the sign is chosen to make h+ > h-; points with no hit either side take the sign
+       pointing away from the centroid;
+    3. ``smooth_iters`` rounds of a confidence-weighted vote among the neighbours within
+       ``smooth_radius`` on the *same* face (offset along n_i under 1.5 mm, normals
+       within 45 deg) repair isolated wrong signs. Confidence: log(h_far / h_near),
+       capped at 3 (0 when both sides are free).
+
+    Cost: O(N^2) float32 distance tests in chunks, ~0.2 s for 4000 points.
     """
     P = validate_points(points_O)
     from jfto_drake._open3d import o3d
 
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(P))
-    k = int(min(k, P.shape[0] - 1))
-    pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=k))
-    try:
-        pc.orient_normals_consistent_tangent_plane(k)
-    except RuntimeError:  # pragma: no cover - degenerate graphs; fall back to the centroid rule
-        pc.orient_normals_towards_camera_location(P.mean(0))
-        pc.normals = o3d.utility.Vector3dVector(-np.asarray(pc.normals))
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=int(min(k, P.shape[0] - 1))))
     N = np.asarray(pc.normals, dtype=float)
-    outward = np.einsum("ij,ij->i", N, P - P.mean(0))
-    if np.sum(outward > 0) < np.sum(outward < 0):
-        N = -N
-    return N / np.linalg.norm(N, axis=1, keepdims=True)
+    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
+    h_plus, h_minus = _free_paths(P, N, cone_tan, min_offset)
+    sign = np.where(h_plus >= h_minus, 1.0, -1.0)
+    free = ~np.isfinite(h_plus) & ~np.isfinite(h_minus)
+    away = np.einsum("ij,ij->i", N, P - P.mean(0)) >= 0
+    sign[free] = np.where(away[free], 1.0, -1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        conf = np.log(np.maximum(h_plus, h_minus) / np.minimum(h_plus, h_minus))
+    conf = np.where(np.isnan(conf), 0.0, np.minimum(conf, 3.0))
+    sign = _smooth_signs(P, N, sign, conf, smooth_radius, smooth_iters)
+    return N * sign[:, None]
+
+
+def _free_paths(P: np.ndarray, N: np.ndarray, cone_tan: float, min_offset: float, chunk: int = 256):
+    """(h+, h-) (N,) m: offset of the nearest point in the cone about +n_i and -n_i (inf if none)."""
+    Pf, Nf = P.astype(np.float32), N.astype(np.float32)
+    h_plus = np.full(len(P), np.inf, np.float32)
+    h_minus = np.full(len(P), np.inf, np.float32)
+    t2 = np.float32(cone_tan * cone_tan)
+    for s in range(0, len(P), chunk):
+        D = Pf[None] - Pf[s : s + chunk, None]                       # (c, N, 3)
+        a = np.einsum("cmj,cj->cm", D, Nf[s : s + chunk])            # offset along n_i
+        in_cone = np.einsum("cmj,cmj->cm", D, D) - a * a <= t2 * a * a
+        h_plus[s : s + chunk] = np.where(in_cone & (a > min_offset), a, np.inf).min(1)
+        h_minus[s : s + chunk] = np.where(in_cone & (a < -min_offset), -a, np.inf).min(1)
+    return h_plus.astype(float), h_minus.astype(float)
+
+
+def _smooth_signs(P, N, sign, conf, radius: float, iters: int) -> np.ndarray:
+    """Confidence-weighted majority vote of the normal signs over same-face neighbour pairs."""
+    from scipy.spatial import cKDTree
+
+    if iters <= 0 or radius <= 0:
+        return sign
+    pairs = cKDTree(P).query_pairs(radius, output_type="ndarray")
+    if len(pairs) == 0:
+        return sign
+    i, j = np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
+    same_face = (np.abs(np.einsum("nj,nj->n", P[j] - P[i], N[i])) < 0.0015)
+    nn = np.einsum("nj,nj->n", N[i], N[j])
+    same_face &= np.abs(nn) > 0.7
+    i, j, rel = i[same_face], j[same_face], np.sign(nn[same_face])
+    s = sign.copy()
+    for _ in range(iters):
+        vote = np.bincount(i, weights=s[j] * rel * conf[j], minlength=len(P))
+        s = np.where(vote > 0, 1.0, np.where(vote < 0, -1.0, s))
+    return s
 
 
 def mesh_points_normals(V: np.ndarray, F: np.ndarray, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -14,6 +14,14 @@ After ten Pas et al., *Grasp Pose Detection in Point Clouds* (2017), Sec. IV:
    one meeting :class:`~jfto_drake.grasp.criteria.GraspCriteria` with the frame
    re-centred between the contacts.
 
+Speed (float32, vectorised): the orientations of ``batch`` reference points are tested
+in one pass over a flat, segmented list of their points (``reduceat``, no padding);
+orientations are pruned before the depth sweep (too few points that can enter the
+closing region, or no normals in one of the two friction cones), and the finger/palm
+test runs only for orientations that pass the closing-region tests at some depth.
+Reference points are drawn ``n_samples`` at a time until ``target_grasps`` distinct
+grasps exist.
+
 Grasps are returned in the object frame as X_OG (K, 4, 4); every returned grasp has
 also passed the independent :func:`jfto_drake.grasp.check.check_grasp`.
 """
@@ -35,7 +43,7 @@ class GPGConfig:
 
     criteria: GraspCriteria = field(default_factory=GraspCriteria)
     voxel: float = 0.003            # downsampling voxel; also the cloud resolution the criteria see
-    n_samples: int = 300            # reference points drawn first ...
+    n_samples: int = 100            # reference points drawn first ...
     max_samples: int = 900          # ... and more, in batches of n_samples, up to this many
     target_grasps: int = 300        # ... while fewer candidates than this were found
     frame_radius: float = 0.012     # neighbourhood of the Darboux frame
@@ -44,6 +52,7 @@ class GPGConfig:
     max_grasps: int = 4000          # stop after this many (before de-duplication)
     dedup_pos: float = 0.003        # grasps closer than this (m) and ...
     dedup_rot: float = np.deg2rad(8.0)  # ... than this (rad) count as one
+    batch: int = 16                 # reference points whose orientations are evaluated in one array pass
 
 
 @dataclass
@@ -84,62 +93,120 @@ def _orientations(n: np.ndarray, a: np.ndarray, n_approach: int) -> np.ndarray:
     return np.stack([x, y, z], axis=2)
 
 
-def _evaluate(C: np.ndarray, Nc: np.ndarray, d: GripperDims, crit: GraspCriteria, depths: np.ndarray):
-    """Best depth per orientation.
+def _segments(m: np.ndarray):
+    """Rows with a True in m (R, M), their first flat index and the flat (row, col) pairs."""
+    r_idx, c_idx = np.nonzero(m)
+    rows, starts = np.unique(r_idx, return_index=True)
+    seg = np.searchsorted(rows, r_idx)
+    return rows, starts, seg, r_idx, c_idx
 
-    C (O, M, 3): neighbour points in the candidate frame (origin at the reference point),
-    Nc (O, M, 3): their normals in that frame; depths (D,): origin offsets along z.
-    Returns ok (O,) bool, depth index (O,), y centre (O,), width (O,).
+
+def _closing_tests(x, y, z, ny, starts, seg, d: GripperDims, crit: GraspCriteria, depths: np.ndarray):
+    """Criteria 2-5 (points, width, centring, antipodal) of every orientation at every depth.
+
+    Flat (segmented) points: x, y, z (T,) in the candidate frame (origin at the reference
+    point), ny (T,) the y component of their normals there; orientation r owns the slice
+    ``starts[r]:starts[r + 1]`` (``seg`` (T,) maps a point to its slice). depths (D,):
+    origin offsets along z. Every per-orientation quantity is a ``reduceat`` over the
+    slices, so no row is padded. Returns ok (D, R), the y centre yc (D, R) of the frame
+    after re-centring between the contacts, and the width (D, R).
     """
     (cx0, _, cz0), (cx1, half_o, cz1) = d.closing_box()
-    x, y, z = C[..., 0][:, None], C[..., 1][:, None], C[..., 2][:, None]  # (O,1,M)
-    zz = z - depths[None, :, None]                                          # (O,D,M)
-    in_x = (x >= cx0) & (x <= cx1)
-    in_z = (zz >= cz0) & (zz <= cz1)
-    region0 = in_x & in_z & (np.abs(y) <= half_o)
-    ymax = np.where(region0, y, -np.inf).max(-1)
-    ymin = np.where(region0, y, np.inf).min(-1)
-    yc = np.where(np.isfinite(ymax), 0.5 * (ymax + ymin), 0.0)              # (O,D)
-    yy = y - yc[..., None]                                                  # (O,D,M)
-    region = in_x & in_z & (np.abs(yy) <= half_o)
-    blocked = np.zeros(region.shape[:2], dtype=bool)
-    for lo, hi in d.obstacle_boxes():
-        inside = ((x >= lo[0]) & (x <= hi[0])) & ((yy >= lo[1]) & (yy <= hi[1])) & ((zz >= lo[2]) & (zz <= hi[2]))
-        blocked |= inside.any(-1)
-    count = region.sum(-1)
-    ymax2 = np.where(region, yy, -np.inf).max(-1)
-    ymin2 = np.where(region, yy, np.inf).min(-1)
+    red_max, red_min, red_sum = np.maximum.reduceat, np.minimum.reduceat, np.add.reduceat
+    zz = z[None] - depths[:, None]                                              # (D,T)
+    in_xz = ((x >= cx0) & (x <= cx1))[None] & (zz >= cz0) & (zz <= cz1)
+    region0 = in_xz & (np.abs(y) <= half_o)[None]
+    ymax = red_max(np.where(region0, y, -np.inf), starts, axis=1)                # (D,R)
+    ymin = red_min(np.where(region0, y, np.inf), starts, axis=1)
+    yc = np.where(np.isfinite(ymax), 0.5 * (ymax + ymin), 0.0).astype(x.dtype)
+    yy = y[None] - yc[:, seg]                                                   # (D,T)
+    region = in_xz & (np.abs(yy) <= half_o)
+    count = red_sum(region, starts, axis=1)
+    ymax2 = red_max(np.where(region, yy, -np.inf), starts, axis=1)
+    ymin2 = red_min(np.where(region, yy, np.inf), starts, axis=1)
     width = ymax2 - ymin2
-    ok = (~blocked) & (count >= crit.min_points)
+    ok = count >= crit.min_points
     ok &= (width >= crit.min_width) & (width <= d.max_opening - 2 * crit.clearance)
     ok &= np.abs(0.5 * (ymax2 + ymin2)) <= crit.center_tol
-    ny = Nc[..., 1][:, None]
     for side, ext in ((1.0, ymax2), (-1.0, ymin2)):
-        patch = region & (np.abs(yy - ext[..., None]) <= crit.contact_tol)
-        good = patch & (side * ny >= crit.cos_cone)
-        n_good, n_patch = good.sum(-1), patch.sum(-1)
+        patch = region & (np.abs(yy - ext[:, seg]) <= crit.contact_tol)
+        n_patch = red_sum(patch, starts, axis=1)
+        n_good = red_sum(patch & (side * ny >= crit.cos_cone)[None], starts, axis=1)
         ok &= (n_good >= crit.min_contact_points) & (2 * n_good >= n_patch)
-    # deepest valid depth per orientation (depths are ordered deepest first)
-    first = np.argmax(ok, axis=1)
-    any_ok = ok.any(axis=1)
-    o_idx = np.arange(C.shape[0])
-    return any_ok, first, yc[o_idx, first], width[o_idx, first]
+    return ok, yc, width
 
 
-def _evaluate_each(C, Nc, d, crit, depths, bounds):
-    """:func:`_evaluate` one orientation at a time on the points that can matter to it."""
+def _blocked(x, y, z, starts, seg, yc, d: GripperDims, depths: np.ndarray):
+    """(D, R) bool: an open finger or the palm holds a point (criterion 1), for the frame
+    re-centred by yc (D, R); flat points as in :func:`_closing_tests`."""
+    zz = z[None] - depths[:, None]
+    yy = y[None] - yc[:, seg]
+    hit = np.zeros(zz.shape, dtype=bool)
+    for lo, hi in d.obstacle_boxes():
+        hit |= ((x >= lo[0]) & (x <= hi[0]))[None] & (yy >= lo[1]) & (yy <= hi[1]) & (zz >= lo[2]) & (zz <= hi[2])
+    return np.maximum.reduceat(hit, starts, axis=1)
+
+
+def _evaluate_batch(C, Nc, valid, d, crit, depths, bounds, block_points=None):
+    """Best depth of many orientations at once, each on the points that can matter to it.
+
+    C, Nc (O, M, 3): neighbour points and normals in each candidate frame, valid (O, M)
+    which of the M slots hold a point; depths (D,) deepest first. Pruning, cheapest first:
+    (a) the closing-region tests run only on points that can enter the closing region at
+    some depth, and only for orientations with ``min_points`` of them, among them at
+    least ``min_contact_points`` with normals in each friction cone (+y and -y); (b) the finger and
+    palm test runs only for orientations passing (a) at some depth, on the points inside
+    ``bounds`` (outside them a point touches no box of the orientation at any depth).
+    ``block_points(rows) -> (Cb (A, Mb, 3), valid_b (A, Mb))`` gives those rows' points
+    for (b) when C holds only the points near enough for (a) (None: C itself).
+    Returns ok (O,), depth index (O,), y centre (O,), width (O,).
+    """
     x0, x1, ymax, z0, z1 = bounds
     O = C.shape[0]
-    ok, di, yc, w = np.zeros(O, bool), np.zeros(O, int), np.zeros(O), np.zeros(O)
-    for o in range(O):
-        c = C[o]
-        m = (c[:, 0] >= x0) & (c[:, 0] <= x1) & (np.abs(c[:, 1]) <= ymax) & (c[:, 2] >= z0) & (c[:, 2] <= z1)
-        if m.sum() < crit.min_points:
-            continue
-        with np.errstate(invalid="ignore"):  # inf - inf where a region is empty; masked by count
-            r = _evaluate(c[m][None], Nc[o][m][None], d, crit, depths)
-        ok[o], di[o], yc[o], w[o] = r[0][0], r[1][0], r[2][0], r[3][0]
-    return ok, di, yc, w
+    ok, di = np.zeros(O, bool), np.zeros(O, int)
+    yc_out, w_out = np.zeros(O, C.dtype), np.zeros(O, C.dtype)
+    (cx0, _, cz0), (cx1, half_o, cz1) = d.closing_box()
+    X, Y, Z = C[..., 0], C[..., 1], C[..., 2]
+    m = valid & (X >= cx0) & (X <= cx1) & (np.abs(Y) <= 2 * half_o)
+    m &= (Z >= cz0 + depths.min()) & (Z <= cz1 + depths.max())
+    ny = Nc[..., 1]
+    enough = m.sum(1) >= crit.min_points
+    for side in (1.0, -1.0):  # the antipodal test needs contacts with normals in each friction cone
+        enough &= (m & (side * ny >= crit.cos_cone)).sum(1) >= crit.min_contact_points
+    m &= enough[:, None]
+    if not m.any():
+        return ok, di, yc_out, w_out
+    rows, starts, seg, r_idx, c_idx = _segments(m)
+    with np.errstate(invalid="ignore"):  # inf - inf where a region is empty; masked by count
+        good, yc, width = _closing_tests(X[r_idx, c_idx], Y[r_idx, c_idx], Z[r_idx, c_idx], Nc[r_idx, c_idx, 1],
+                                         starts, seg, d, crit, depths)
+    alive = good.any(axis=0)
+    if not alive.any():
+        return ok, di, yc_out, w_out
+    rows, good, yc, width = rows[alive], good[:, alive], yc[:, alive], width[:, alive]
+    Cb, vb = (C[rows], valid[rows]) if block_points is None else block_points(rows)
+    Xb, Yb, Zb = Cb[..., 0], Cb[..., 1], Cb[..., 2]
+    mb = vb & (Xb >= x0) & (Xb <= x1) & (np.abs(Yb) <= ymax) & (Zb >= z0) & (Zb <= z1)
+    blocked = np.zeros(good.shape, dtype=bool)
+    if mb.any():
+        sub, starts2, seg2, r2, c2 = _segments(mb)
+        blocked[:, sub] = _blocked(Xb[r2, c2], Yb[r2, c2], Zb[r2, c2], starts2, seg2, yc[:, sub], d, depths)
+    good &= ~blocked
+    first = np.argmax(good, axis=0)                     # deepest valid depth per orientation
+    k = np.arange(len(rows))
+    ok[rows], di[rows] = good.any(axis=0), first
+    yc_out[rows], w_out[rows] = yc[first, k], width[first, k]
+    return ok, di, yc_out, w_out
+
+
+def _padded(lists) -> tuple[np.ndarray, np.ndarray]:
+    """Index lists -> (B, M) int array padded with 0 and its (B, M) validity mask."""
+    lens = np.array([len(v) for v in lists])
+    idx = np.zeros((len(lists), max(1, lens.max())), dtype=np.int64)
+    ok = np.arange(idx.shape[1])[None] < lens[:, None]
+    if lens.sum():
+        idx[ok] = np.concatenate([np.asarray(v, dtype=np.int64) for v in lists])
+    return idx, ok
 
 
 def dedup_grasps(X_OG: np.ndarray, pos_tol: float, rot_tol: float) -> np.ndarray:
@@ -172,8 +239,9 @@ def sample_gpg(
 
     ``gripper``: a GripperDims or the robot's gripper geometry (None: ``Piper().gripper``).
     ``normals_O`` (N, 3) optional outward normals of ``object_points_O`` (e.g. from the mesh,
-    :func:`~jfto_drake.grasp.cloud.mesh_points_normals`; best for thin walls); estimated with
-    open3d when None.
+    :func:`~jfto_drake.grasp.cloud.mesh_points_normals`); estimated from the cloud when None
+    (:func:`~jfto_drake.grasp.cloud.outward_normals`: open3d normals oriented by a free-side
+    test that also works on thin shells).
     """
     from .check import check_grasp
 
@@ -202,24 +270,47 @@ def sample_gpg(
     # half_o and the depth offset) can touch no box of any candidate of the orientation
     bounds = (boxes[:, 0, 0].min(), boxes[:, 1, 0].max(), np.abs(boxes[:, :, 1]).max() + half_o,
               boxes[:, 0, 2].min() + depths.min(), boxes[:, 1, 2].max() + depths.max())
+    # points farther than r_close from the reference point never enter the closing region
+    (cx0, _, cz0), (cx1, _, cz1) = dims.closing_box()
+    r_close = float(np.linalg.norm([max(abs(cx0), abs(cx1)), 2 * half_o,
+                                    max(abs(cz0 + depths.min()), abs(cz1 + depths.max()))])) + 1e-6
+    depths32 = depths.astype(np.float32)
+    P32, N32 = P.astype(np.float32), N.astype(np.float32)
     out_X, out_w = [], []
     for start in range(0, len(order), cfg.n_samples):
         if start > 0 and len(dedup_grasps(np.array(out_X).reshape(-1, 4, 4), cfg.dedup_pos, cfg.dedup_rot)) >= cfg.target_grasps:
             break
         idx = order[start : start + cfg.n_samples]
         n_ax, a_ax = _darboux_frames(P, N, idx, tree, cfg.frame_radius)
-        for j, i in enumerate(idx):
-            Rs = _orientations(n_ax[j], a_ax[j], cfg.n_approach)                     # (O,3,3)
-            nb = tree.query_ball_point(P[i], reach)
-            C = (P[nb] - P[i]) @ Rs                                                  # R^T (p - p_i), (O,M,3)
-            Nc = N[nb] @ Rs
-            ok, di, yc, w = _evaluate_each(C, Nc, dims, crit, depths, bounds)
-            for o in np.flatnonzero(ok):
+        nbs_close = tree.query_ball_point(P[idx], r_close)
+        nbs = tree.query_ball_point(P[idx], reach)
+        for b0 in range(0, len(idx), cfg.batch):
+            sl = slice(b0, min(b0 + cfg.batch, len(idx)))
+            ib = idx[sl]
+            Rs = np.stack([_orientations(n, a, cfg.n_approach) for n, a in zip(n_ax[sl], a_ax[sl])])  # (B,O,3,3)
+            R32 = Rs.astype(np.float32)
+            B, O = Rs.shape[:2]
+            nb_idx, nb_ok = _padded(nbs_close[sl])
+            C = (P32[nb_idx] - P32[ib][:, None])[:, None] @ R32                   # R^T (p - p_i), (B,O,M,3)
+            Nc = N32[nb_idx][:, None] @ R32
+            M = C.shape[2]
+            valid = np.broadcast_to(nb_ok[:, None], (B, O, M)).reshape(B * O, M)
+            far_idx, far_ok = _padded(nbs[sl])
+
+            def block_points(rows, ib=ib, R32=R32, far_idx=far_idx, far_ok=far_ok, O=O):
+                b, o = np.divmod(rows, O)
+                Cb = (P32[far_idx[b]] - P32[ib[b]][:, None]) @ R32[b, o]          # (A, Mb, 3)
+                return Cb, far_ok[b]
+
+            ok, di, yc, w = _evaluate_batch(C.reshape(B * O, M, 3), Nc.reshape(B * O, M, 3), valid, dims, crit,
+                                            depths32, bounds, block_points)
+            for f in np.flatnonzero(ok):
+                bi, o = divmod(f, O)
                 X = np.eye(4)
-                X[:3, :3] = Rs[o]
-                X[:3, 3] = P[i] + Rs[o] @ np.array([0.0, yc[o], depths[di[o]]])
+                X[:3, :3] = Rs[bi, o]
+                X[:3, 3] = P[ib[bi]] + Rs[bi, o] @ np.array([0.0, float(yc[f]), depths[di[f]]])
                 out_X.append(X)
-                out_w.append(w[o])
+                out_w.append(float(w[f]))
             if len(out_X) >= cfg.max_grasps:
                 break
         if len(out_X) >= cfg.max_grasps:
@@ -235,9 +326,16 @@ def sample_gpg(
     return GPGResult(X_all, w_all, P, N, n_cand, n_cand - len(X_all))
 
 
-def sample_gpg_grasps(object_points_O: np.ndarray, gripper=None, mu: float = 0.5, seed: int = 0, **kwargs) -> np.ndarray:
-    """Contract 4: (K, 4, 4) grasps X_OG; ``kwargs`` are GPGConfig fields."""
+def sample_gpg_grasps(object_points_O: np.ndarray, gripper=None, mu: float = 0.5, seed: int = 0,
+                      normals_O: np.ndarray | None = None, **kwargs) -> np.ndarray:
+    """Contract 4: (K, 4, 4) grasps X_OG of the cloud ``object_points_O`` (N, 3) m in O.
+
+    ``mu``: friction coefficient of the antipodal test. ``normals_O`` (N, 3): outward
+    normals of the points (e.g. the mesh's, :func:`~jfto_drake.grasp.cloud.mesh_points_normals`);
+    None estimates them from the cloud (:func:`~jfto_drake.grasp.cloud.outward_normals`,
+    which also handles thin shells). ``kwargs`` are :class:`GPGConfig` fields.
+    """
     base = GPGConfig(**kwargs)
     crit = GraspCriteria(**{**base.criteria.__dict__, "mu": mu})
     cfg = GPGConfig(**{**base.__dict__, "criteria": crit})
-    return sample_gpg(object_points_O, gripper, cfg, seed).X_OG
+    return sample_gpg(object_points_O, gripper, cfg, seed, normals_O=normals_O).X_OG

@@ -2,7 +2,14 @@
 
 ``GraspModel.fit`` samples GPG grasps, builds hard and soft negatives (labelled by the
 independent check), trains the MLP with binary cross-entropy and, when ``holdout`` > 0,
-measures it on grasps (and their perturbations) it never saw. Evaluation:
+measures it on grasps (and their perturbations) it never saw. Near the boundary of the
+valid set it is sharpened by ``mining_rounds`` rounds of hard-negative mining: gradient
+ascent on the current classifier (:func:`~jfto_drake.grasp.refine.ascend_feasibility`)
+from training negatives and from fresh ``X exp(eps)``, ``eps ~ N(0, Sigma_small)``, of
+training positives (``mining_perturbed``), the end poses labelled by the independent
+check and added to the training set. With ``calibration`` > 0 a share of the training
+grasps (with their negatives) is kept apart and sets the decision threshold
+(:func:`calibrate_threshold`), subtracted from the output bias. Evaluation:
 
 - ``feasibility(X_OG)`` (N,) numpy, the fast hand-written path;
 - ``feasibility_grad(X_OG)`` -> (f (N,), g (N, 6)) with g = d f(X exp(xi)) / d xi at 0,
@@ -58,6 +65,10 @@ class GraspModelConfig:
     mining_ratio: float = 2.0         # mined poses per training positive and round
     mining_steps: int = 60            # ascent steps of the mining (refine.ascend_feasibility)
     mining_epochs: int = 40           # training epochs after each round
+    mining_perturbed: float = 0.0     # share of mining starts drawn as X exp(eps), eps ~ N(0, Sigma_small),
+                                      # of training positives (the rest: training negatives)
+    calibration: float = 0.0          # share of training GPG grasps (with their negatives) kept for the threshold
+    calibration_recall: float = 0.95  # ... which keeps at least this share of them feasible (see calibrate_threshold)
     # more positives than the sampler's default (target 300): held-out recall on the cup
     # rose from 0.80 to 0.92 with ~1000 GPG grasps (benchmarks/bench_grasp.py --accuracy)
     gpg: GPGConfig = field(default_factory=lambda: GPGConfig(target_grasps=1000, max_samples=1500))
@@ -89,6 +100,27 @@ def _train(net, F_np: np.ndarray, y_np: np.ndarray, epochs: int, cfg: GraspModel
         tot /= n
         on_epoch(tot)
     return tot
+
+
+def calibrate_threshold(z: np.ndarray, labels: np.ndarray, kind: np.ndarray, min_recall: float) -> dict:
+    """The logit threshold t (then subtracted from the output bias, so sigma(z - t) >= 0.5
+    means feasible) from validation logits z (n,), labels (n,) and kinds (n,).
+
+    t maximises the balanced accuracy of GPG positives against hard negatives, lowered if
+    needed so that at least ``min_recall`` of the positives stay at or above it. A shift
+    of the bias leaves the gradient, hence gradient ascent, unchanged.
+    """
+    pos = z[(kind == KIND_POS) & (labels > 0.5)]
+    neg = z[(kind == KIND_HARD) & (labels < 0.5)]
+    if len(pos) == 0 or len(neg) == 0:
+        return {"threshold": 0.0, "n_pos": int(len(pos)), "n_hard": int(len(neg))}
+    cand = np.unique(np.concatenate([pos, neg, [0.0]]))
+    tpr = 1.0 - np.searchsorted(np.sort(pos), cand, side="left") / len(pos)
+    tnr = np.searchsorted(np.sort(neg), cand, side="left") / len(neg)
+    t = float(cand[np.argmax(tpr + tnr)])
+    t = min(t, float(np.quantile(pos, 1.0 - min_recall)))
+    return {"threshold": t, "n_pos": int(len(pos)), "n_hard": int(len(neg)),
+            "recall": float(np.mean(pos >= t)), "hard_specificity": float(np.mean(neg < t))}
 
 
 def _metrics(p: np.ndarray, labels: np.ndarray, kind: np.ndarray) -> dict:
@@ -156,7 +188,13 @@ class GraspModel:
         torch.manual_seed(seed)
         net = make_torch_mlp(enc.dim, cfg.hidden)
         gen = torch.Generator().manual_seed(seed)
-        X_tr, y_tr = ds.X_OG[train], ds.labels[train]
+        fit_mask, val_mask = train, None
+        if cfg.calibration > 0:  # a share of the training grasps (with their negatives) sets the threshold
+            idx_tr = np.flatnonzero(train)
+            sub_fit, sub_val = split_by_group(ds.subset(train), cfg.calibration, seed + 17)
+            fit_mask, val_mask = np.zeros_like(train), np.zeros_like(train)
+            fit_mask[idx_tr[sub_fit]], val_mask[idx_tr[sub_val]] = True, True
+        X_tr, y_tr, kind_tr = ds.X_OG[fit_mask], ds.labels[fit_mask], ds.kind[fit_mask]
         total_epochs = cfg.epochs + cfg.mining_rounds * cfg.mining_epochs
         done = [0]
 
@@ -172,11 +210,18 @@ class GraspModel:
             # hard-negative mining: climb the current classifier from training negatives,
             # label where it lands with the independent check, train on those too
             model = cls(enc, cfg.hidden, torch_mlp_weights(net))
+            n_start = int(cfg.mining_ratio * (y_tr > 0.5).sum())
+            n_pert = int(round(cfg.mining_perturbed * n_start))
             negs = np.flatnonzero(y_tr < 0.5)
-            start = X_tr[rng.choice(negs, size=min(len(negs), int(cfg.mining_ratio * (y_tr > 0.5).sum())), replace=False)]
-            X_m = ascend_feasibility(model, start, steps=cfg.mining_steps)
+            pos = X_tr[(y_tr > 0.5) & (kind_tr == KIND_POS)] if n_pert else X_tr[:0]
+            parts = [X_tr[rng.choice(negs, size=min(len(negs), n_start - n_pert), replace=False)]]
+            if len(pos):  # fresh X exp(eps), eps ~ N(0, Sigma_small), of training positives
+                sig = np.array([cfg.sigma_t] * 3 + [cfg.sigma_r] * 3)
+                parts.append(G.perturb(pos[rng.integers(0, len(pos), n_pert)], rng.standard_normal((n_pert, 6)) * sig))
+            X_m = ascend_feasibility(model, np.concatenate(parts), steps=cfg.mining_steps)
             y_m = check_grasp(X_m, gres.points_O, dims, criteria=cfg.gpg.criteria, normals_O=gres.normals_O).valid
             X_tr, y_tr = np.concatenate([X_tr, X_m]), np.concatenate([y_tr, y_m.astype(float)])
+            kind_tr = np.concatenate([kind_tr, np.full(len(X_m), KIND_HARD)])
             n_mined += len(X_m)
             loss = _train(net, encode(X_tr, enc), y_tr, cfg.mining_epochs, cfg, gen, report_epoch)
         tot, n = loss, len(y_tr)
@@ -191,7 +236,14 @@ class GraspModel:
             "final_train_loss": tot,
             "config": {k: v for k, v in asdict(cfg).items() if k != "gpg"},
         }
-        model = cls(enc, cfg.hidden, torch_mlp_weights(net), report)
+        weights = torch_mlp_weights(net)
+        if val_mask is not None:
+            z_val = cls(enc, cfg.hidden, weights).logit(ds.X_OG[val_mask])
+            report["calibration"] = calibrate_threshold(z_val, ds.labels[val_mask], ds.kind[val_mask],
+                                                        cfg.calibration_recall)
+            W, b = weights[-1]
+            weights[-1] = (W, b - report["calibration"]["threshold"])
+        model = cls(enc, cfg.hidden, weights, report)
         if test is not None:
             p_test = model.feasibility(ds.X_OG[test])
             model.report["test"] = _metrics(p_test, ds.labels[test], ds.kind[test])

@@ -2,11 +2,16 @@
 
 Each step moves every pose along its body-frame logit gradient g (twist order
 (rho, phi)): ``X <- X exp(xi)``, ``xi = s D g / sqrt(g^T D g)`` with the metric
-D = diag(l_t^2 I3, l_r^2 I3) (``l_t`` metres, ``l_r`` radians), i.e. a step of fixed
-length s in units of (l_t, l_r).
-The logit z = f(E(X)) is climbed rather than sigma(z): its gradient does not vanish
-where the classifier is confidently negative. The step shrinks linearly to 10 % of its
-initial value over the iterations.
+D = diag(l_t^2 I3, l_r^2 I3) (``l_t`` metres, ``l_r`` radians), i.e. a step of length s
+in units of (l_t, l_r). The logit z = f(E(X)) is climbed rather than sigma(z): its
+gradient does not vanish where the classifier is confidently negative.
+
+Step control: each pose keeps its own step length, starting at ``step``. With
+``line_search`` (default) a step that does not raise the pose's logit is refused and
+that pose's step halved (down to ``min_step``), and an accepted step grows the next one
+by ``grow`` (up to ``step``): the logit never decreases, and the ascent neither
+oscillates across a narrow ridge nor crawls. Without it the step shrinks linearly to
+10 % of ``step`` over the iterations (the plain schedule).
 """
 from __future__ import annotations
 
@@ -22,15 +27,28 @@ def ascend_feasibility(
     step: float = 0.05,
     l_t: float = 0.01,
     l_r: float = 0.15,
+    line_search: bool = True,
+    min_step: float = 1e-3,
+    grow: float = 1.5,
 ) -> np.ndarray:
     """Poses (N, 4, 4) after ``steps`` ascent steps on the feasibility logit from X_OG (N, 4, 4)."""
     if steps < 0 or not step > 0:
         raise ValueError(f"need steps >= 0 and step > 0, got {steps}, {step}")
+    if not (0 < min_step <= step and grow >= 1.0):
+        raise ValueError(f"need 0 < min_step <= step and grow >= 1, got {min_step}, {grow}")
     X = np.array(X_OG, dtype=float).reshape(-1, 4, 4)
     D = np.array([l_t * l_t] * 3 + [l_r * l_r] * 3)
+    s = np.full(len(X), float(step))
     for k in range(steps):
-        _, g = model.logit_grad(X)
+        z_now, g = model.logit_grad(X)
         norm = np.sqrt(np.einsum("ni,i,ni->n", g, D, g))[:, None]
-        s = step * (1.0 - 0.9 * k / max(1, steps - 1))
-        X = G.perturb(X, s * D * g / np.maximum(norm, 1e-12))
+        if not line_search:
+            s_k = step * (1.0 - 0.9 * k / max(1, steps - 1))
+            X = G.perturb(X, s_k * D * g / np.maximum(norm, 1e-12))
+            continue
+        X_try = G.perturb(X, s[:, None] * D * g / np.maximum(norm, 1e-12))
+        z_try = model.logit(X_try)
+        up = z_try >= z_now
+        X[up] = X_try[up]
+        s = np.where(up, np.minimum(s * grow, step), np.maximum(s * 0.5, min_step))
     return X
