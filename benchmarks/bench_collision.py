@@ -9,8 +9,9 @@ For every benchmark task (its shipped demonstration set):
   field: |error| max / p99 / mean over the workspace (uniform in the cloud's box grown by
   0.3 m, above the floor) and near surfaces (|d| < 5 cm; surface points + N(0, 2 cm));
 * build/train times;
-* S_C + gradient for 64 waypoints (every sphere but base_link's + 128 object points):
-  field and hinge only (points given), and the full chain from q (torch FK included);
+* S_C + gradient for 64 waypoints (every sphere but base_link's + 128 object points), with
+  the task's lift-off window and contact phases (``task_windows``): field and hinge only
+  (points and offsets given), and the full chain from q (torch FK and offsets included);
 * verification of a 64-waypoint plan at 10x interpolation (631 configurations, with the
   carried object), first call (builds the Drake diagram) and cached calls, on a path in
   free space and on one that starts with the object on the table (pairs within range);
@@ -98,7 +99,7 @@ def main() -> int:
 
     torch.set_num_threads(args.threads)
     from jfto_drake.collision import (CollisionConfig, ExactDistanceField, GridDistanceField, RobotSceneCollision,
-                                      collision_score_torch, scene_verifier, verify_trajectory)
+                                      collision_score_torch, scene_verifier, task_windows, verify_trajectory)
     from jfto_drake.collision.learned import LearnedDistanceField, LearnedFieldConfig
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import TASK_NAMES, resolve_task
@@ -136,7 +137,11 @@ def main() -> int:
         q64 = np.linspace(q_start, q_end, 64)
         X_OG = np.eye(4)
         X_OG[:3, 3] = [0.0, 0.0, -0.02]
-        rc = RobotSceneCollision(piper, grid, demos.object_points_O, config=CollisionConfig(n_object_points=128), fk=fk)
+        windows = task_windows(demos)
+        rec["windows"] = windows.to_dict()
+        rc = RobotSceneCollision(piper, grid, demos.object_points_O, config=CollisionConfig(n_object_points=128), fk=fk,
+                                 windows=windows)
+        rec["contact_depths_grid_m"] = rc.contact_depths_m
         qt = torch.tensor(q64[None], requires_grad=True)
         X_OGt = torch.tensor(X_OG)
 
@@ -144,12 +149,12 @@ def main() -> int:
             qt.grad = None
             rc.score_torch(qt, X_OGt).sum().backward()
 
-        pts, radii, active = rc.points_W(qt.detach(), X_OGt)
+        pts, radii, active, off = rc.points_and_offsets_W(qt.detach(), X_OGt)
         pts = pts.clone().requires_grad_(True)
 
         def field_only() -> None:
             pts.grad = None
-            collision_score_torch(grid, pts, radii, 0.01, active).sum().backward()
+            collision_score_torch(grid, pts, radii, 0.01, active, offsets=off).sum().backward()
 
         rec["S_C_points"] = int(pts.shape[2])
         rec["S_C_field_and_grad_ms"] = median_ms(field_only)
@@ -161,9 +166,10 @@ def main() -> int:
         ver = scene_verifier(piper, scene, demos.object_points_O)
         rec["verify_build_s"] = time.perf_counter() - t
         t = time.perf_counter()
-        res = verify_trajectory(piper, q64, scene, X_OG, demos.object_points_O, interp=10)
-        rec["verify_first_call_s"] = time.perf_counter() - t
-        runs = [timed_s(lambda: verify_trajectory(piper, q64, scene, X_OG, demos.object_points_O, interp=10))
+        res = verify_trajectory(piper, q64, scene, X_OG, demos.object_points_O, interp=10, windows=windows)
+        rec["verify_first_call_s"] = time.perf_counter() - t  # incl. the demonstrated contact depths
+        runs = [timed_s(lambda: verify_trajectory(piper, q64, scene, X_OG, demos.object_points_O, interp=10,
+                                                  windows=windows))
                 for _ in range(3)]
         res = runs[-1][0]
         rec["verify_cached_s"] = {"wall": float(np.median([r[1] for r in runs])),
@@ -175,7 +181,8 @@ def main() -> int:
         X_WO = np.eye(4)
         X_WO[:3, 3] = [X_WG[0, 3], X_WG[1, 3], 0.0]
         X_OG_c = np.linalg.inv(X_WO) @ X_WG
-        runs = [timed_s(lambda: verify_trajectory(piper, q_c, scene, X_OG_c, demos.object_points_O, interp=10))
+        runs = [timed_s(lambda: verify_trajectory(piper, q_c, scene, X_OG_c, demos.object_points_O, interp=10,
+                                                  windows=windows))
                 for _ in range(3)]
         res_c = runs[-1][0]
         rec["verify_contact_path_s"] = {"wall": float(np.median([r[1] for r in runs])),
@@ -185,6 +192,7 @@ def main() -> int:
         rec["verify_configurations"] = res.n_configurations
         rec["verify_min_clearance_m"] = res.min_clearance_m
         rec["scene_geometry"] = ver.scene_geometry
+        rec["contact_depths_verifier_m"] = [c["demo_depth_m"] for c in res.contacts]
         out["tasks"][task] = rec
         print(json.dumps({task: rec}, default=float), flush=True)
     out["machine"]["loadavg_end"] = os.getloadavg()

@@ -18,9 +18,11 @@ Targets (issue 6): workspace max error < 1 cm, near-surface max error < 3 mm.
 
 Also measured, per scene: the jumps of the exact field itself (``label_jumps``): pairs of
 near-surface points 0.5 mm apart whose exact distances differ by more than the 0.5 mm a
-1-Lipschitz field allows (the height-map sign flips next to a cloud point). A continuous
-field with |grad| <= 1 misses one side of a jump J by at least (J - 0.5 mm) / 2, so
-``max_jump`` bounds from below the near-surface max error any such field can reach.
+1-Lipschitz field allows. (The field used to be a nearest-sample distance signed by the
+height map, which jumped by up to 6.9 mm; it is now the exact signed distance to the
+height-map solid, so ``max_jump`` is 0.5 mm, the step itself.) And where the largest
+errors lie (``worst_points``: inside the solid or not, near a kink of the exact field,
+near the workspace box's faces).
 Writes ``benchmarks/results/bench_learned_field.json`` with machine info; training
 times depend on the machine's load (os.getloadavg() is recorded beside each).
 """
@@ -78,12 +80,45 @@ def large_errors_at_jumps(field, exact, rng: np.random.Generator, n: int = 20000
             "of_which_at_label_jump_gt_1mm": int(np.sum(jump > 0.001))}
 
 
+def worst_points(field, exact, rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, n: int = 20000,  # noqa: ANN001
+                 k: int = 10) -> dict:
+    """Where the largest errors are: the ``k`` worst of the workspace and near-surface samples
+    (the same draws as ``field_accuracy``) with their exact distance, whether they lie inside
+    the solid, their distance to the workspace box's faces, and whether the exact field has a
+    kink (its gradient turns by more than 30 deg) within 5 mm (a medial axis or a concave edge,
+    which a smooth model rounds off)."""
+    ws = rng.uniform(lo, hi, size=(n, 3))
+    near = exact.surface_W[rng.integers(0, len(exact.surface_W), n)] + rng.normal(scale=0.02, size=(n, 3))
+    near = near[near[:, 2] > lo[2]]
+    near = near[np.abs(exact.distance(near)) < 0.05]
+    dirs = np.array([[a, b, c] for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) != (0, 0, 0)], float)
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    out = {}
+    for name, P in (("workspace", ws), ("near_surface", near)):
+        de = exact.distance(P)
+        err = np.abs(field.distance(P) - de)
+        idx = np.argsort(-err)[:k]
+        g0 = exact.gradient(P[idx])
+        kink = np.zeros(len(idx), bool)
+        for u in dirs:
+            kink |= np.einsum("ij,ij->i", exact.gradient(P[idx] + 0.005 * u), g0) < np.cos(np.deg2rad(30))
+        out[name] = [{"p_W": P[i].round(4).tolist(), "d_exact_m": float(de[i]), "error_m": float(err[i]),
+                      "inside_solid": bool(exact.solid.inside(P[i:i + 1])[0]),
+                      "to_box_face_m": float(min((P[i] - lo).min(), (hi - P[i]).min())),
+                      "kink_within_5mm": bool(kb)} for i, kb in zip(idx, kink)]
+        out[name + "_summary"] = {"of_worst": len(idx), "inside_solid": int(sum(r["inside_solid"] for r in out[name])),
+                                  "kink_within_5mm": int(kink.sum()),
+                                  "within_2cm_of_box_face": int(sum(r["to_box_face_m"] < 0.02 for r in out[name]))}
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tasks", nargs="*", default=None, help="benchmark tasks (default: all)")
     ap.add_argument("--steps", type=int, default=None, help="training steps (default: the config's)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads")
     ap.add_argument("--seed", type=int, default=0, help="training seed")
+    ap.add_argument("--config", default=None, help="JSON of LearnedFieldConfig overrides, e.g. '{\"steps\": 2000}'")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "bench_learned_field.json"))
     args = ap.parse_args()
 
@@ -95,7 +130,10 @@ def main() -> int:
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import TASK_NAMES, resolve_task
 
-    cfg = LearnedFieldConfig() if args.steps is None else LearnedFieldConfig(steps=args.steps)
+    over = json.loads(args.config) if args.config else {}
+    if args.steps is not None:
+        over["steps"] = args.steps
+    cfg = LearnedFieldConfig(**over)
     out = {"machine": machine_info(), "config": asdict(cfg), "seed": args.seed, "tasks": {}}
     for task in args.tasks or list(TASK_NAMES):
         scene = DemoSet.load(resolve_task(task)).scene_points_W
@@ -126,8 +164,22 @@ def main() -> int:
                            "p99_m": float(np.quantile(err[de > 0], 0.99))},
             "inside_solid": {"n": int(np.sum(de <= 0)), "max_m": float(err[de <= 0].max()),
                              "p99_m": float(np.quantile(err[de <= 0], 0.99))}}
+        # near surfaces, split at the table top z = 0 (W): above it is where the robot works;
+        # below it are only the solid's unseen side walls (table edges, camera-shadow borders)
+        rng_n = np.random.default_rng(12345)
+        rng_n.uniform(lo, hi, size=(20000, 3))  # field_accuracy's workspace draw comes first
+        near = exact.surface_W[rng_n.integers(0, len(exact.surface_W), 20000)] + rng_n.normal(scale=0.02, size=(20000, 3))
+        near = near[near[:, 2] > lo[2]]
+        dn = exact.distance(near)
+        near, dn = near[np.abs(dn) < 0.05], dn[np.abs(dn) < 0.05]
+        en = np.abs(field.distance(near) - dn)
+        up = near[:, 2] >= 0.0
+        rec["near_surface_split"] = {
+            name: {"n": int(m.sum()), "max_m": float(en[m].max()), "p99_m": float(np.quantile(en[m], 0.99)),
+                   "mean_m": float(en[m].mean())} for name, m in (("above_table_top", up), ("below_table_top", ~up))}
         rec["label_jumps"] = label_jumps(exact, np.random.default_rng(777))
         rec["near_errors_gt_3mm"] = large_errors_at_jumps(field, exact, np.random.default_rng(12345))
+        rec["worst_points"] = worst_points(field, exact, np.random.default_rng(12345), lo, hi)
         acc = rec["accuracy"]
         rec["meets_targets"] = {"workspace_max_lt_1cm": acc["workspace"]["max_m"] < 0.01,
                                 "near_surface_max_lt_3mm": acc["near_surface"]["max_m"] < 0.003}
@@ -137,7 +189,10 @@ def main() -> int:
               f"load {rec['train_loadavg'][0]:.2f}); errors in mm: {json.dumps(row)}; exact-field max jump "
               f"{1e3 * rec['label_jumps']['max_jump_m']:.2f} mm; near errors > 3 mm: "
               f"{json.dumps(rec['near_errors_gt_3mm'])}; workspace split {json.dumps(rec['workspace_split'])}; "
-              f"query {json.dumps(rec['distance_torch_and_grad_10000_points_ms'])}", flush=True)
+              f"query {json.dumps(rec['distance_torch_and_grad_10000_points_ms'])}; worst 10: "
+              f"{json.dumps(rec['worst_points']['workspace_summary'])} / {json.dumps(rec['worst_points']['near_surface_summary'])}; "
+              f"near split {json.dumps(rec['near_surface_split'])}",
+              flush=True)
     out["machine"]["loadavg_end"] = os.getloadavg()
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -45,22 +45,73 @@ def test_unsigned_exact_field_matches_brute_force():
     np.testing.assert_allclose(g, g_ref, atol=1e-9)
 
 
-def test_signed_field_is_brute_force_distance_to_cloud_and_walls_with_solid_sign(exact):
+def _column_reference(solid: HeightmapSolid, q: np.ndarray) -> np.ndarray:
+    """Signed distance to the height-map solid by brute force over its unmerged cells.
+
+    Outside: nearest filled column (cell square x (-inf, top]); inside: nearest free point,
+    i.e. above a column's top, any empty cell, or outside the map rectangle."""
+    nx, ny = solid.top_z.shape
+    I, J = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    lo = solid.origin_xy + np.stack([I.ravel(), J.ravel()], axis=1) * solid.cell
+    hi, top = lo + solid.cell, solid.top_z.ravel()
+    filled = top > solid.floor_z
+    x0, x1 = solid.origin_xy, solid.origin_xy + np.array([nx, ny]) * solid.cell
+    out = np.empty(len(q))
+    for k, p in enumerate(q):
+        dxy2 = (np.maximum(np.maximum(lo - p[:2], 0.0), p[:2] - hi) ** 2).sum(axis=1)
+        if solid.inside(p[None])[0]:
+            dz = np.where(filled, np.maximum(top - p[2], 0.0), 0.0)
+            d_map = min((p[:2] - x0).min(), (x1 - p[:2]).min())
+            out[k] = -min(np.sqrt((dxy2 + dz ** 2).min()), d_map)
+        else:
+            dz = np.maximum(p[2] - top[filled], 0.0)
+            out[k] = np.sqrt((dxy2[filled] + dz ** 2).min())
+    return out
+
+
+def test_signed_field_is_the_brute_force_distance_to_the_column_solid(exact, scene):
     rng = np.random.default_rng(2)
-    q = rng.uniform([-0.35, -0.65, -0.25], [0.85, 0.65, 0.35], size=(200, 3))
-    d_ref, _ = _brute(exact.surface_W, q)
+    q = rng.uniform([-0.35, -0.65, -0.25], [0.85, 0.65, 0.35], size=(300, 3))
+    # and points within 2 cm of the surfaces (tops, walls, the box's edges)
+    q = np.concatenate([q, exact.surface_W[rng.integers(0, len(exact.surface_W), 300)]
+                        + rng.normal(scale=0.01, size=(300, 3))])
     inside = exact.solid.inside(q)
-    assert inside.any() and (~inside).any()
-    np.testing.assert_allclose(exact.distance(q), np.where(inside, -d_ref, d_ref), atol=1e-12)
+    assert inside.sum() > 50 and (~inside).sum() > 50
+    np.testing.assert_allclose(exact.distance(q), _column_reference(exact.solid, q), atol=1e-12)
+    # the solid is the height map with tops rounded up to 4 mm (the verifier's boxes)
+    raw = HeightmapSolid.from_points(scene, cell=0.01)
+    filled = raw.top_z > raw.floor_z
+    dz = exact.solid.top_z[filled] - raw.top_z[filled]
+    assert dz.min() >= -1e-12 and dz.max() < 0.004 + 1e-9
+    assert len(exact.outside_points_W) == 0  # every cloud point lies in the closed solid
+
+
+def test_box_union_pruning_is_exact():
+    from jfto_drake.collision.boxsdf import BoxSet, brute_force_nearest
+
+    rng = np.random.default_rng(7)
+    lo = rng.uniform(-0.5, 0.5, (60, 3))
+    hi = lo + rng.uniform(0.0, 0.2, (60, 3))
+    hi[:5, 2] = 1e6  # some unbounded, as the free-space boxes
+    q = rng.uniform(-1.0, 1.0, (5000, 3))
+    d, c = BoxSet(lo, hi, tile=0.05).nearest(q)
+    d_ref, c_ref = brute_force_nearest(q, lo, hi)
+    np.testing.assert_allclose(d, d_ref, atol=1e-12)
+    ok = d_ref > 0  # inside a box the nearest point is p itself either way
+    np.testing.assert_allclose(c[ok], c_ref[ok], atol=1e-12)
 
 
 def test_gradients_match_central_differences_away_from_the_medial_axis(exact, grid):
     rng = np.random.default_rng(3)
-    q = rng.uniform([-0.25, -0.55, -0.2], [0.75, 0.55, 0.35], size=(400, 3))
-    # away from the medial axis: the nearest surface point is clearly nearer than the 2nd
-    dd, _ = exact._tree.query(q, k=2)
-    q = q[(dd[:, 1] - dd[:, 0] > 1e-4) & (np.abs(exact.distance(q)) > 5e-3)][:100]
-    assert len(q) >= 50
+    q = rng.uniform([-0.25, -0.55, -0.2], [0.75, 0.55, 0.35], size=(600, 3))
+    q = np.concatenate([q, exact.surface_W[rng.integers(0, len(exact.surface_W), 300)]
+                        + rng.normal(scale=0.01, size=(300, 3))])
+    # away from the medial axis: the gradient is the same 0.1 mm away along every axis
+    g0 = exact.gradient(q)
+    smooth = np.all([np.abs(exact.gradient(q + s * 1e-4 * e) - g0).max(axis=1) < 0.05
+                     for e in np.eye(3) for s in (-1, 1)], axis=0)
+    q = q[smooth & (np.abs(exact.distance(q)) > 5e-3)][:200]
+    assert len(q) >= 150
     h = 1e-6
     for f, tol in ((exact, 1e-6), (grid, 1e-6)):
         g = f.gradient(q)
@@ -81,9 +132,11 @@ def test_inside_the_table_the_distance_is_negative_and_the_gradient_points_out(e
         d, g = f.distance_and_gradient(q)
         np.testing.assert_allclose(d, [-0.05, -0.10, -0.20], atol=2e-3)
         assert np.all(g[:, 2] > 0.99)  # straight up, out of the table
-    # inside the box standing on the table (its top at 0.15 m): out through the nearest face
+    # inside the box standing on the table (its top at 0.15 m, rounded up to a multiple of
+    # 4 mm above the floor at -0.3 m: 0.152 m): out through the top
     d, g = exact.distance_and_gradient(np.array([[0.35, -0.20, 0.14]]))
-    assert d[0] == pytest.approx(-0.01, abs=1e-3) and g[0, 2] > 0.99
+    assert exact.solid.floor_z == pytest.approx(-0.3)
+    assert d[0] == pytest.approx(-(np.ceil(0.45 / 0.004) * 0.004 - 0.3 - 0.14), abs=1e-9) and g[0, 2] > 0.99
     # an unsigned field would push the same point down, deeper into the table
     unsigned = ExactDistanceField(table_top(), signed=False)
     assert unsigned.gradient(q)[0, 2] < -0.99
@@ -95,7 +148,7 @@ def test_field_is_continuous_across_the_unobserved_side_wall(exact):
     q = np.column_stack([x, np.full_like(x, 0.1), np.full_like(x, -0.05)])
     d = exact.distance(q)
     assert d[0] < 0 < d[-1]
-    assert np.max(np.abs(np.diff(d))) < 0.008  # no jump of twice the depth (0.1 m)
+    assert np.max(np.abs(np.diff(d))) <= 1e-4 + 1e-12  # 1-Lipschitz: no jump at the wall
 
 
 def test_grid_field_accuracy_against_exact(exact, grid):
@@ -181,3 +234,10 @@ def test_grid_field_on_a_benchmark_scene_cloud():
     m, band = np.abs(de) < 0.05, (de > 0.015) & (de < 0.05)
     assert err[m].max() < 0.01 and np.quantile(err[m], 0.99) < 0.005
     assert np.quantile(err[band], 0.99) < 0.002 and err[band].max() < 0.006
+    # the exact field is continuous and 1-Lipschitz near the surfaces (the old field, a
+    # nearest-sample distance signed by the solid, jumped by up to 6.9 mm here)
+    u = rng.normal(size=near.shape)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    jump = np.abs(exact.distance(near + 5e-4 * u) - de)[m]
+    assert jump.max() <= 5e-4 + 1e-12
+    np.testing.assert_allclose(np.linalg.norm(exact.gradient(near[m]), axis=1), 1.0, atol=1e-9)

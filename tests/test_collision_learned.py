@@ -21,31 +21,45 @@ def scene() -> np.ndarray:
                            box_surface((0.3, 0.1, 0.05), (0.1, 0.1, 0.1), spacing=0.01)])
 
 
+LEARNED_TEST_TASK = "figure8"
+
+
 @pytest.mark.slow
-def test_learned_field_approximates_the_exact_field(scene):
+def test_learned_field_accuracy_on_a_benchmark_scene():
+    """Issue 6's targets on a shipped scene, default config, fresh random points: within 1 cm
+    of the exact field over the workspace (met), and near surfaces (|d| < 5 cm) p99 within
+    3 mm and mean within 1 mm (met). The near-surface *max* target (3 mm) is NOT met: the
+    benchmark measures 5-6 mm, at the solid's unseen side walls below the table top (issue 6's
+    closing note); the bound below only guards against regressions."""
+    from jfto_drake.data.demoset import DemoSet
+    from jfto_drake.data.registry import shipped_task_dir
+
+    d = shipped_task_dir(LEARNED_TEST_TASK)
+    if not (d / "task.json").is_file():
+        pytest.skip(f"benchmark task not generated at {d}")
     torch.set_num_threads(1)
+    scene = DemoSet.load(d).scene_points_W
     exact = ExactDistanceField(scene)
-    cfg = LearnedFieldConfig(steps=400, batch=4096, finest_cell=0.01, levels=5, pool=100_000)
-    f = LearnedDistanceField.fit(scene, seed=0, config=cfg, exact=exact)
+    f = LearnedDistanceField.fit(scene, seed=0, exact=exact)
     assert any(f.net.hashed) and not all(f.net.hashed)  # the fine levels are hashed, the coarse dense
-    rng = np.random.default_rng(1)
-    near = exact.surface_W[rng.integers(0, len(exact.surface_W), 5000)] + rng.normal(scale=0.02, size=(5000, 3))
-    near = near[near[:, 2] > exact.solid.floor_z]
+    rng = np.random.default_rng(1)  # not the training generator
+    lo, hi = f.net.lo_W, f.net.hi_W
+    ws = rng.uniform(lo, hi, size=(10000, 3))
+    err_ws = np.abs(f.distance(ws) - exact.distance(ws))
+    near = exact.surface_W[rng.integers(0, len(exact.surface_W), 10000)] + rng.normal(scale=0.02, size=(10000, 3))
+    near = near[near[:, 2] > lo[2]]
     de = exact.distance(near)
     m = np.abs(de) < 0.05
     err = np.abs(f.distance(near[m]) - de[m])
-    assert err.mean() < 0.0015 and np.quantile(err, 0.99) < 0.005
-    # workspace: uniform in the box the field was trained on
-    lo, hi = f.net.lo_W, f.net.hi_W
-    ws = rng.uniform(lo, hi, size=(5000, 3))
-    err_ws = np.abs(f.distance(ws) - exact.distance(ws))
-    assert np.quantile(err_ws, 0.99) < 0.008
+    assert err_ws.max() < 0.01, err_ws.max()
+    assert np.quantile(err, 0.99) < 0.003 and err.mean() < 0.001, (np.quantile(err, 0.99), err.mean())
+    assert err.max() < 0.008, err.max()  # regression bound, not the 3 mm target
     # beyond the box: the clamped value plus the distance to the box (1-Lipschitz extension)
     far = np.array([[hi[0] + 0.5, 0.0, 0.2]])
     np.testing.assert_allclose(f.distance(far), f.distance(np.array([[hi[0], 0.0, 0.2]])) + 0.5, atol=1e-12)
     # inside the table, 10 cm under its top: negative, gradient pointing up (out)
-    d, g = f.distance_and_gradient(np.array([[0.0, -0.2, -0.10]]))
-    assert d[0] < -0.07 and g[0, 2] > 0.5
+    dd, g = f.distance_and_gradient(np.array([[0.3, -0.2, -0.10]]))
+    assert dd[0] < -0.09 and g[0, 2] > 0.8
     # torch path is differentiable and equals the numpy path
     p = torch.tensor(near[:50], requires_grad=True)
     f.distance_torch(p).sum().backward()
@@ -89,3 +103,7 @@ def test_bad_config_is_rejected(scene):
         LearnedDistanceField.fit(scene, config=LearnedFieldConfig(steps=0))
     with pytest.raises(LearnedFieldConfigError, match="pool"):
         LearnedDistanceField.fit(scene, config=LearnedFieldConfig(pool=1))
+    with pytest.raises(LearnedFieldConfigError, match="loss"):
+        LearnedDistanceField.fit(scene, config=LearnedFieldConfig(loss="l3"))
+    with pytest.raises(LearnedFieldConfigError, match="hard_fraction"):
+        LearnedDistanceField.fit(scene, config=LearnedFieldConfig(hard_fraction=1.0))

@@ -94,11 +94,11 @@ def test_gradient_of_S_C_moves_a_colliding_piper_out_of_the_table(piper, fk, gri
     for _ in range(60):
         opt.zero_grad()
         s = rc.score_torch(q).sum()
-        if float(s) == 0.0:
+        if float(s.detach()) == 0.0:
             break
         s.backward()
         opt.step()
-    assert float(rc.score_torch(q)[0]) == 0.0
+    assert float(rc.score_torch(q.detach())[0]) == 0.0
     clear, _ = rc.clearance_torch(q.detach())
     assert float(clear.min()) >= 0.01 - 1e-9
     # the independent check agrees that the gripper left the table
@@ -108,30 +108,88 @@ def test_gradient_of_S_C_moves_a_colliding_piper_out_of_the_table(piper, fk, gri
     assert not verify_trajectory(piper, np.repeat(q0[None], 2, axis=0), tabletop_scene(), interp=1).collision_free
 
 
-def test_lift_off_contact_of_the_carried_object_is_not_penalised(piper, fk, grid):
-    from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+def test_offsets_shift_the_hinge_closed_form(plane):
+    # heights above the plane (exact distance = height), offsets o: hinge max(0, l - (d - o)) / l
+    l = 0.01
+    z = torch.tensor([[0.004, -0.003], [0.002, -0.006], [0.030, 0.000]], dtype=torch.float64)  # (T+1, P)
+    pts = torch.zeros(1, 3, 2, 3, dtype=torch.float64)
+    pts[0, :, 0, :2] = torch.tensor([0.1, 0.2], dtype=torch.float64)
+    pts[0, :, 1, :2] = torch.tensor([-0.2, 0.05], dtype=torch.float64)
+    pts[0, :, :, 2] = z
+    radii = torch.zeros(2, dtype=torch.float64)
+    o = torch.tensor([[-0.006, -0.013], [-0.006, -0.013], [0.0, 0.0]], dtype=torch.float64)  # min(d_0 - l, 0)
+    s = collision_score_torch(plane, pts, radii, margin=l, offsets=o)
+    # by hand: t=0 hinges 0, 0 (resting as at t = 0); t=1: 0.2, 0.3 (2 and 3 mm deeper); t=2: 0, 1
+    assert float(s[0]) == pytest.approx((0.2 + 0.3 + 1.0) / 2, abs=1e-12)
+    assert float(collision_score_torch(plane, pts, radii, margin=l, offsets=torch.zeros(3, 2, dtype=torch.float64))[0]) \
+        == pytest.approx(float(collision_score_torch(plane, pts, radii, margin=l)[0]), abs=1e-15)  # paper's S_C
+    with pytest.raises(SceneCloudError, match="offsets"):
+        collision_score_torch(plane, pts, radii, offsets=torch.zeros(3, 3, dtype=torch.float64))
 
+
+def _resting_object_on_table(piper, depth: float = 0.0):
     q0 = piper.q_home
     X_WG = piper.X_WG(q0)
     X_WO = np.eye(4)
-    X_WO[:3, 3] = [X_WG[0, 3], X_WG[1, 3], 0.002]  # object standing on the table under the gripper
+    X_WO[:3, 3] = [X_WG[0, 3], X_WG[1, 3], 0.002 - depth]  # object standing on (or in) the table under G
     X_OG = np.linalg.inv(X_WO) @ X_WG
     rng = np.random.default_rng(0)
     obj_O = np.column_stack([rng.uniform(-0.02, 0.02, (300, 2)), rng.uniform(0.0, 0.05, 300)])
+    return q0, X_OG, obj_O
+
+
+def test_lift_off_resting_as_at_t0_costs_zero_and_only_sinking_costs(piper, fk, grid):
+    from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+
+    q0, X_OG, obj_O = _resting_object_on_table(piper, depth=0.004)
     q = torch.tensor(np.repeat(q0[None, None], 10, axis=1))  # never lifts
+    X = torch.tensor(X_OG)
     with_lift = RobotSceneCollision(piper, grid, obj_O, config=CollisionConfig(liftoff_fraction=0.3), fk=fk)
     no_lift = RobotSceneCollision(piper, grid, obj_O, config=CollisionConfig(liftoff_fraction=0.0), fk=fk)
-    pts, radii, active = with_lift.points_W(q, torch.tensor(X_OG))
-    n = with_lift.n_spheres
-    assert not active[0, :3, n:].all() and active[0, 3:, n:].all()  # 3 of 10 waypoints masked
-    assert active[0, :, :n].all()                                   # robot spheres always checked
-    per_wp = torch.relu(0.01 - (grid.distance_torch(pts) - radii)).sum(-1)[0]
-    pw_obj = torch.relu(0.01 - grid.distance_torch(pts[..., n:, :]))[0]
-    masked = (pw_obj * active[0, :, n:]).sum(-1)
-    assert float(masked[:3].sum()) == 0.0 and float(masked[3:].min()) > 0.0
-    s_l, s_n = float(with_lift.score_torch(q, torch.tensor(X_OG))), float(no_lift.score_torch(q, torch.tensor(X_OG)))
-    assert s_n - s_l == pytest.approx(float(pw_obj[:3].sum()) / 0.01 / 9, rel=1e-9)
-    assert float(per_wp.sum()) > 0
+    pts, radii, active, off = with_lift.points_and_offsets_W(q, X)
+    n, l = with_lift.n_spheres, 0.01
+    assert active.all() and torch.all(off[0, :, :n] == 0) and torch.all(off[0, 3:] == 0)  # 3 of 10 waypoints
+    d0 = grid.distance_torch(pts[0, 0, n:])
+    assert float(d0.min()) < 0  # the base is in the (rounded-up) table top
+    np.testing.assert_allclose(off[0, :3, n:].numpy(), np.minimum(d0.numpy() - l, 0.0)[None].repeat(3, 0), atol=1e-15)
+    # resting exactly as at t = 0 costs nothing inside the window, the paper's S_C after it
+    pw_obj = torch.relu(l - grid.distance_torch(pts[..., n:, :]))[0]  # (T+1, N)
+    s_l, s_n = float(with_lift.score_torch(q, X)), float(no_lift.score_torch(q, X))
+    assert s_n - s_l == pytest.approx(float(pw_obj[:3].sum()) / l / 9, rel=1e-9)
+    assert s_n > s_l > 0
+    # planted fault: the object 1 cm deeper at waypoint 1 (inside the window), same offsets
+    deeper = pts.clone()
+    deeper[0, 1, n:, 2] -= 0.01
+    from jfto_drake.collision import collision_score_torch as S
+
+    base = float(S(grid, pts, radii, l, active, offsets=off))
+    sunk = float(S(grid, deeper, radii, l, active, offsets=off))
+    d1 = grid.distance_torch(deeper[0, 1, n:])
+    expect = float(torch.relu(torch.minimum(d0 - l, torch.zeros_like(d0)) + l - d1).sum()) / l / 9
+    assert sunk - base == pytest.approx(expect, rel=1e-9) and expect > 0.5  # every point costs its extra depth
+    # the gradient of the window's cost lifts the sunk object back up
+    p = deeper.clone().requires_grad_(True)
+    S(grid, p, radii, l, active, offsets=off).sum().backward()
+    gz = p.grad[0, 1, n:, 2]
+    low = d0 < l  # points that start within the margin: their floor is their t = 0 distance
+    assert float(gz[low].max()) < 0 and float(gz.max()) <= 0  # moving up lowers the cost
+
+
+def test_lift_off_cost_penalises_a_planted_sinking_trajectory_at_the_right_waypoint(piper, fk, grid):
+    from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+
+    q0, X_OG, obj_O = _resting_object_on_table(piper)
+    q_down = q0 + np.array([0.0, 0.05, 0.0, 0.0, 0.0, 0.0])  # pushes the object into the table
+    q = np.stack([q0, q_down, q0, q0, q0, q0, q0, q0, q0, q0, q0])  # 11 waypoints, window ceil(0.3 * 11) = 4
+    rc = RobotSceneCollision(piper, grid, obj_O, config=CollisionConfig(liftoff_fraction=0.3), fk=fk)
+    pts, radii, active, off = rc.points_and_offsets_W(torch.tensor(q[None]), torch.tensor(X_OG))
+    n = rc.n_spheres
+    clear = grid.distance_torch(pts[0, :, n:]) - off[0, :, n:]
+    per_wp = torch.relu(0.01 - clear).sum(-1)  # the object's hinge per waypoint
+    assert float(per_wp[0]) == 0.0 and float(per_wp[2:4].sum()) == 0.0  # resting as at t = 0
+    assert float(per_wp[1]) > 0.0  # the sink is priced where it happens
+    assert float(rc.score_torch(torch.tensor(q[None]), torch.tensor(X_OG))) > \
+        float(rc.score_torch(torch.tensor(np.repeat(q0[None, None], 11, axis=1)), torch.tensor(X_OG)))
 
 
 def test_hard_clearance_constraint_jacobian_and_drake_eval(piper, fk, grid):

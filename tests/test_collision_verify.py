@@ -215,3 +215,18 @@ def test_lift_off_window_is_the_costs_window():
     assert liftoff_waypoints(0.0, 33) == 0 and liftoff_waypoints(1.0, 33) == 33
     with pytest.raises(SceneCloudError, match="liftoff_fraction"):
         liftoff_waypoints(1.5, 33)
+
+
+def test_the_tasks_lift_off_window_replaces_the_fixed_fraction(piper, table):
+    from jfto_drake.collision import CollisionWindows
+
+    q_low, X_OG, obj_O = _resting_object(piper, 0.015)
+    # rises only from waypoint 4 on: the fixed 10% window (3 of 21 waypoints) calls the
+    # resting start a collision at waypoint 3, the task's 20% window (5) tolerates it
+    q = np.concatenate([np.repeat(q_low[None], 4, axis=0), np.linspace(q_low, piper.q_home, 18)[1:]])  # 21
+    fixed = verify_trajectory(piper, q, table, X_OG, obj_O, interp=5)
+    assert not fixed.collision_free and fixed.collisions[0].waypoint == pytest.approx(3.0)
+    w = CollisionWindows(0.2, (), "task.json extra.liftoff_phase")
+    res = verify_trajectory(piper, q, table, X_OG, obj_O, interp=5, windows=w)
+    assert res.collision_free, res.collisions
+    assert res.lift_off["window_waypoints"] == 5 and res.lift_off["source"] == w.source

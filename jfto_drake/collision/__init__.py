@@ -7,6 +7,9 @@ Public names::
     field = GridDistanceField.from_points(demos.scene_points_W)   # the planner's field
     S_C = collision_score_torch(field, points_W, radii, margin=0.01)  # (B,)
     result = verify_trajectory(piper, q, demos.scene_points_W, X_OG, demos.object_points_O)
+    windows = task_windows(demos)   # lift-off window + contact phases: give the cost and the verifier the same
+    RobotSceneCollision(piper, field, demos.object_points_O, windows=windows)
+    verify_trajectory(..., windows=windows)
 
 Heavy dependencies (torch, pydrake) load on first use of the names that need them.
 """
@@ -29,6 +32,10 @@ _LAZY = {
     "SceneVerifier": "jfto_drake.collision.verify",
     "VerifyConfig": "jfto_drake.collision.verify",
     "VerificationResult": "jfto_drake.collision.verify",
+    "CollisionWindows": "jfto_drake.collision.windows",
+    "ContactPhase": "jfto_drake.collision.windows",
+    "task_windows": "jfto_drake.collision.windows",
+    "liftoff_waypoints": "jfto_drake.collision.windows",
 }
 
 __all__ = ["DEFAULT_MARGIN_M", "DistanceField", "ExactDistanceField", "GridDistanceField", "HeightmapSolid",

@@ -1,7 +1,7 @@
 """Hard-constraint forms for the Drake program.
 
 * :class:`SceneClearanceConstraint`: clearance of every sphere (and carried-object
-  point) at every waypoint >= ``margin``: value (T+1, P) and Jacobian (T+1, P, 6)
+  point) at every waypoint >= ``margin`` (+ the expected contacts' offsets): value (T+1, P) and Jacobian (T+1, P, 6)
   w.r.t. the joint angles, vectorised (one batched torch FK with forward-mode AD for
   the point Jacobians, chained with the field gradient). :meth:`add_to` adds it to a
   ``MathematicalProgram`` as ONE constraint over all waypoint variables, with the
@@ -40,9 +40,13 @@ class SceneClearanceConstraint:
         self.margin = terms.cfg.margin if margin is None else float(margin)
 
     def value_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """q (T+1, 6) rad -> clearance - margin (T+1, P) m, Jacobian (T+1, P, 6) m/rad, active (T+1, P).
+        """q (T+1, 6) rad -> clearance - margin - offset (T+1, P) m, Jacobian (T+1, P, 6) m/rad,
+        active (T+1, P).
 
-        Inactive points (expected contacts) get value +1 and a zero Jacobian.
+        The offsets are those of S_C's expected contacts
+        (:meth:`RobotSceneCollision.points_and_offsets_W`: at lift-off an object point may not
+        go below its own t = 0 clearance, and so on), held constant. Inactive points get
+        value +1 and a zero Jacobian.
         """
         import torch
         import torch.autograd.forward_ad as fwAD
@@ -63,10 +67,10 @@ class SceneClearanceConstraint:
             x, dx = fwAD.unpack_dual(pts[0])
             x = x.detach()
         x0 = x[:T1]  # (T+1, P, 3)
-        _, _, active = self.terms.points_W(qt[None], X_OG)
+        _, _, active, off = self.terms.points_and_offsets_W(qt[None], X_OG)
         d, g = self.terms.field.distance_and_gradient(x0.reshape(-1, 3).cpu().numpy())
         P = x0.shape[1]
-        c = d.reshape(T1, P) - radii.cpu().numpy() - self.margin
+        c = d.reshape(T1, P) - radii.cpu().numpy() - self.margin - off[0].cpu().numpy()
         dxn = dx.reshape(6, T1, P, 3).cpu().numpy()
         J = np.einsum("tpk,jtpk->tpj", g.reshape(T1, P, 3), dxn)
         act = active[0].cpu().numpy()

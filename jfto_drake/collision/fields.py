@@ -9,11 +9,11 @@ Every field answers, for query points p_W (N, 3) in metres:
 
 Fields:
 
-* :class:`ExactDistanceField`: the exact nearest-neighbour distance (scipy cKDTree) to
-  the cloud plus the unobserved side walls of the scene solid, signed by the solid
-  (:mod:`jfto_drake.collision.solid`): a sphere deep inside the table gets a negative
-  distance whose gradient points to the nearest observed/inferred surface, i.e. out.
-  The reference; exact but a KD-tree query per point (about 1 us each).
+* :class:`ExactDistanceField`: the exact signed distance to the scene solid (the
+  height-map columns below the observed surfaces, :mod:`jfto_drake.collision.solid`,
+  merged into boxes; :mod:`jfto_drake.collision.boxsdf`): continuous, 1-Lipschitz,
+  |grad| = 1 almost everywhere; a sphere deep inside the table gets a negative distance
+  whose gradient points out. The reference.
 * :class:`GridDistanceField`: the exact field sampled on a regular grid and
   interpolated trilinearly (value continuous, gradient the exact derivative of the
   interpolant). Vectorised torch, no Python per point: the field the planner uses.
@@ -28,7 +28,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from jfto_drake.collision.solid import HeightmapSolid, SceneCloudError, check_points
+from jfto_drake.collision.boxsdf import BoxSet
+from jfto_drake.collision.solid import HEIGHT_QUANTUM_M, HeightmapSolid, SceneCloudError, check_points
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
@@ -79,13 +80,36 @@ _FIELD_FN = None
 
 
 class ExactDistanceField(DistanceField):
-    """Exact signed nearest-neighbour distance to the scene cloud (and its inferred walls).
+    """Exact signed distance to the scene solid (and to any cloud point outside it).
+
+    The scene is the :class:`HeightmapSolid` of the cloud with its column tops rounded up
+    to ``height_quantum`` (:meth:`HeightmapSolid.quantized`, the same solid the
+    verification turns into Drake boxes). Its columns are merged into boxes and the
+    field is the exact signed distance to their union (:mod:`jfto_drake.collision.boxsdf`):
+
+    * outside: ``d = min(dist(p, solid), dist(p, cloud points outside the solid))``
+      (with the default floor every cloud point lies in the closed solid, so the second
+      term is empty: the top of a column is the highest point of its cell, rounded up);
+    * inside: ``d = -dist(p, free space)`` (free space = above each column and every
+      empty cell; the nearest free point), so a sphere deep in the table gets an outward
+      gradient.
+
+    The field is continuous and 1-Lipschitz with ``|grad d| = 1`` almost everywhere (it
+    is a true signed distance function; the gradient jumps only on the medial axis),
+    unlike a nearest-neighbour distance to sampled surface points signed by the solid,
+    whose sign flips where the nearest sample is still millimetres away.
 
     Args:
         points_W: (M, 3) scene cloud in W, m.
-        signed: give the scene an inside with :class:`HeightmapSolid` (default). With
-            ``False`` the field is the plain unsigned distance to the cloud.
+        signed: give the scene an inside (default). With ``False`` the field is the plain
+            unsigned nearest-neighbour distance to the cloud points (cKDTree).
         cell, fill_depth, floor_z: passed to :meth:`HeightmapSolid.from_points`.
+        height_quantum: column tops rounded up to this, m (0: the raw highest points).
+
+    Attributes:
+        solid: the (rounded) :class:`HeightmapSolid`, or None when unsigned.
+        surface_W: (K, 3) the cloud plus samples of the solid's unseen walls and tops (for
+            sampling near the surfaces), m.
     """
 
     def __init__(
@@ -95,6 +119,7 @@ class ExactDistanceField(DistanceField):
         cell: float = 0.01,
         fill_depth: float = 0.3,
         floor_z: float | None = None,
+        height_quantum: float = HEIGHT_QUANTUM_M,
     ) -> None:
         from scipy.spatial import cKDTree
 
@@ -102,19 +127,43 @@ class ExactDistanceField(DistanceField):
         if len(p) == 0:
             raise SceneCloudError("scene_points_W is empty; give at least one point")
         self.points_W = p
-        self.solid = HeightmapSolid.from_points(p, cell=cell, fill_depth=fill_depth, floor_z=floor_z) if signed else None
-        walls = self.solid.wall_points() if signed else np.zeros((0, 3))
-        self.surface_W = np.concatenate([p, walls], axis=0)
-        self._tree = cKDTree(self.surface_W)
+        self.solid = None
+        self._tree = None
+        if not signed:
+            self.surface_W = p
+            self._tree = cKDTree(p)
+            return
+        raw = HeightmapSolid.from_points(p, cell=cell, fill_depth=fill_depth, floor_z=floor_z)
+        self.solid = raw.quantized(height_quantum)
+        (s_lo, s_hi), (f_lo, f_hi) = self.solid.column_and_free_boxes()
+        self._solid_boxes, self._free_boxes = BoxSet(s_lo, s_hi), BoxSet(f_lo, f_hi)
+        self.n_boxes = (len(s_lo), len(f_lo))
+        top = self.solid.column_top(p)
+        outside = ~((top > self.solid.floor_z) & (p[:, 2] <= top + 1e-12))
+        self.outside_points_W = p[outside]  # cloud points not in the closed solid (usually none)
+        if len(self.outside_points_W):
+            self._tree = cKDTree(self.outside_points_W)
+        self.surface_W = np.concatenate([p, self.solid.wall_points()], axis=0)
 
     def distance_and_gradient(self, p_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p = check_points(p_W, "p_W")
-        d, idx = self._tree.query(p, k=1, workers=-1)
-        diff = p - self.surface_W[idx]
-        g = diff / np.maximum(d, 1e-12)[:, None]
-        if self.solid is not None:
-            s = np.where(self.solid.inside(p), -1.0, 1.0)
-            d, g = d * s, g * s[:, None]
+        if self.solid is None:
+            d, idx = self._tree.query(p, k=1, workers=-1)
+            return d, (p - self.points_W[idx]) / np.maximum(d, 1e-12)[:, None]
+        inside = self.solid.inside(p)
+        d = np.empty(len(p))
+        near = np.empty((len(p), 3))
+        out = ~inside
+        d[out], near[out] = self._solid_boxes.nearest(p[out])
+        if self._tree is not None and out.any():
+            dc, idx = self._tree.query(p[out], k=1, workers=-1)
+            closer = dc < d[out]
+            io = np.flatnonzero(out)[closer]
+            d[io], near[io] = dc[closer], self.outside_points_W[idx[closer]]
+        din, near[inside] = self._free_boxes.nearest(p[inside])
+        d[inside] = -din
+        g = (p - near) / np.maximum(np.abs(d), 1e-12)[:, None]
+        g[inside] = -g[inside]  # d = -dist(p, free): its gradient points to the free space
         return d, g
 
     def distance_torch(self, p_W: "torch.Tensor") -> "torch.Tensor":

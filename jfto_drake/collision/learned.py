@@ -10,23 +10,22 @@ feature and weight is trained by Adam from labelled samples; nothing of the exac
 is copied into the model.
 
 Training data (from the cloud): the labels are the exact signed field
-(:class:`ExactDistanceField`, which gives the inside of the table its sign and so its
-outward gradient). Half of a fixed pool of samples lies near the surfaces (cloud and
-inferred wall points plus Gaussian offsets of random scale up to ``near_sigma``), half
-uniformly in the workspace box (the cloud's box grown by ``pad``, above the solid's
-floor); the loss is an L1 error weighted by ``near_weight`` where |d| < 5 cm, plus an
-optional eikonal term (|grad d| = 1). L1 rather than L2 because the exact field of a
-discrete cloud has small jumps (a few mm, where the height-map sign flips next to a
-cloud point) that a continuous model cannot follow.
-Outside the workspace box the field is ``d(clamp(p)) + |p - clamp(p)|`` (as the grid field).
+(:class:`ExactDistanceField`: the signed distance to the height-map solid, continuous and
+1-Lipschitz, negative inside the table so that its gradient points out). Half of a
+fixed pool of samples lies near the surfaces (cloud and inferred wall points plus
+Gaussian offsets of random scale up to ``near_sigma``), half uniformly in the workspace
+box (the cloud's box grown by ``pad``, above the solid's floor). The loss is a Huber
+error (quadratic below ``huber_delta`` = 3 mm, linear above; plain L2 diverged from the
+decimetre-sized initial errors at this learning rate, L1 left larger worst errors)
+weighted by ``near_weight`` where |d| < 5 cm, plus an optional eikonal term
+(|grad d| = 1; it did not help here). A quarter of every batch is drawn from the
+currently worst-fitted samples (``hard_fraction``; the targets are on the largest
+error). Outside the workspace box the field is ``d(clamp(p)) + |p - clamp(p)|`` (as the
+grid field).
 
-Accuracy against the exact field (``benchmarks/bench_learned_field.py``, the 8 shipped
-scenes, default config, 32-40 s of CPU time to train on one thread): workspace p99
-3.2-4.1 mm but max 13-18 mm (worst deep inside the table solid); near surfaces
-(|d| < 5 cm) p99 2.8-3.3 mm, mean about 0.6 mm, max 6.6-9.3 mm. The near-surface max is
-bounded below by jumps of the labels themselves (up to 6.9 mm, measured by the
-benchmark). The issue's max targets (1 cm workspace, 3 mm near) are NOT met; the p99s
-are at or near them. See the benchmark's JSON for the numbers of a given run.
+Accuracy against the exact field: see ``benchmarks/bench_learned_field.py`` (per scene
+workspace and near-surface max / p99 / mean, where the worst errors lie) and issue 6's
+closing note for the measured numbers.
 
 Save/load: ``model.safetensors`` + ``config.json`` (format version below); a wrong
 version or shape raises :class:`CheckpointError`.
@@ -69,6 +68,13 @@ class LearnedFieldConfig:
         near_weight: loss weight of samples with |d| < 5 cm (1 elsewhere).
         eikonal_weight: weight of the eikonal term (0: off).
         pool: number of labelled training samples (redrawn from at every step).
+        loss: "l1", "huber" (quadratic below ``huber_delta``, linear above: weighs the
+            larger of the small errors more than l1 without l2's blow-up on the early,
+            decimetre-sized errors) or "l2" (squared error in cm units).
+        huber_delta: the Huber loss's switch point, m.
+        hard_fraction: fraction of each batch drawn from the currently worst-fitted
+            samples (hard-example mining: every 50 steps the errors of 16 batches of the
+            pool are evaluated and the worst 1/8 kept), 0 to disable.
     """
 
     levels: int = 6
@@ -81,11 +87,14 @@ class LearnedFieldConfig:
     steps: int = 1000
     batch: int = 8192
     lr: float = 1e-2
-    near_sigma: float = 0.03
+    near_sigma: float = 0.05
     pad: float = 0.3
     near_weight: float = 3.0
     eikonal_weight: float = 0.0
     pool: int = 400_000
+    loss: str = "huber"
+    huber_delta: float = 0.003
+    hard_fraction: float = 0.25
 
     def cells(self) -> np.ndarray:
         """(levels,) cell size of every level, coarse to fine, m."""
@@ -105,6 +114,11 @@ def _check_config(cfg: LearnedFieldConfig) -> None:
         raise LearnedFieldConfigError(f"need 0 < finest_cell <= coarsest_cell (m), got {cfg.finest_cell}, {cfg.coarsest_cell}")
     if cfg.pool < 2 or not 1 <= cfg.log2_table <= 30:
         raise LearnedFieldConfigError(f"need pool >= 2 and 1 <= log2_table <= 30, got {cfg.pool}, {cfg.log2_table}")
+    if cfg.loss not in ("l1", "l2", "huber") or not cfg.huber_delta > 0:
+        raise LearnedFieldConfigError(f"loss must be 'l1', 'l2' or 'huber' (huber_delta > 0), got {cfg.loss!r}, "
+                                      f"{cfg.huber_delta}")
+    if not 0.0 <= cfg.hard_fraction < 1.0:
+        raise LearnedFieldConfigError(f"hard_fraction must be in [0, 1), got {cfg.hard_fraction}")
     if cfg.steps < 1 or cfg.batch < 1 or not cfg.lr > 0:
         raise LearnedFieldConfigError(f"steps, batch must be >= 1 and lr > 0, got {cfg.steps}, {cfg.batch}, {cfg.lr}")
 
@@ -239,14 +253,32 @@ class LearnedDistanceField(DistanceField):
         sched = torch.optim.lr_scheduler.LambdaLR(
             opt, lambda s: 0.5 * (1 + np.cos(np.pi * min(s, cfg.steps) / cfg.steps)) * min(1.0, (s + 1) / 50))
         gen = torch.Generator().manual_seed(seed)
+        n_hard = int(round(cfg.hard_fraction * cfg.batch))
+        hard = None
         for step in range(cfg.steps):
+            if n_hard and step % 50 == 0 and step >= 100:  # refresh the worst-fitted samples
+                with torch.no_grad():
+                    cand = torch.randint(0, len(Xt), (16 * cfg.batch,), generator=gen)
+                    err = (net(Xt[cand]) - Yt[cand]).abs() * (1.0 + (cfg.near_weight - 1.0) * (Yt[cand].abs() < 0.05))
+                    hard = cand[torch.topk(err, 2 * cfg.batch).indices]
             idx = torch.randint(0, len(Xt), (cfg.batch,), generator=gen)
+            if hard is not None:
+                idx[:n_hard] = hard[torch.randint(0, len(hard), (n_hard,), generator=gen)]
             x, y = Xt[idx], Yt[idx]
             if cfg.eikonal_weight > 0:
                 x = x.clone().requires_grad_(True)
             d = net(x)
             w = 1.0 + (cfg.near_weight - 1.0) * (y.abs() < 0.05)
-            loss = (w * (d - y).abs()).mean()
+            e = d - y
+            # l2 in units of 1 cm (so that its gradient is of the l1's scale near 1 cm errors)
+            if cfg.loss == "l1":
+                per = e.abs()
+            elif cfg.loss == "huber":
+                a, dl = e.abs(), cfg.huber_delta
+                per = torch.where(a < dl, 0.5 * e * e / dl, a - 0.5 * dl)
+            else:
+                per = 100.0 * e * e
+            loss = (w * per).mean()
             if cfg.eikonal_weight > 0:
                 (gx,) = torch.autograd.grad(d.sum(), x, create_graph=True)
                 loss = loss + cfg.eikonal_weight * ((gx.norm(dim=-1) - 1.0) ** 2).mean()

@@ -8,21 +8,28 @@ For joint trajectories q (B, T+1, 6) the points checked against the scene field 
 * the carried object's points, moving with the gripper through the fixed grasp:
   ``p_W = X_WG(q_t) inv(X_OG) p_O`` (radius 0).
 
-Expected contacts, handled explicitly:
+Expected contacts, handled explicitly by a per-point offset ``o <= 0`` of the hinge
+(``collision_score_torch(..., offsets=o)``: the point costs nothing while
+``d - r >= l + o``; the windows are those of :mod:`jfto_drake.collision.windows`, shared
+with the verification):
 
 * **object on its support at lift-off** (and at set-down, if configured): during the
-  first ``liftoff_waypoints(liftoff_fraction, T+1) = ceil(liftoff_fraction * (T+1))``
-  waypoints (the same window the verification uses, :mod:`jfto_drake.collision.verify`),
-  object points that were within
-  ``support_band`` of the scene at t = 0 are switched off (mask computed from the
-  configuration at t = 0, per trajectory);
+  first ``liftoff_waypoints(liftoff_phase, T+1) = ceil(liftoff_phase * (T+1))``
+  waypoints every object point gets ``o = min(d_0 - l, 0)`` with ``d_0`` its own distance
+  at t = 0 (per trajectory, not differentiated): resting exactly as demonstrated costs
+  zero, lifting costs zero, and going deeper than (or, within the margin, closer than)
+  at t = 0 costs ``(d_0 - d) / l`` per point and waypoint, so the optimizer can no longer
+  push the object into its support;
+* **contact phases** (the drill in the foam): at waypoints whose phase t / T lies in a
+  contact interval, object points within 3 cm of their demonstrated position get
+  ``o = -(D + 2 mm) - l``, D the deepest penetration of the demonstrated object into this
+  field over the interval: demonstrated contact costs nothing, deeper costs;
 * **fingers on the object**: the scene field is built from the static background
   cloud, which does not contain the object, so finger spheres never see the object
   here; the verification filters finger/palm-object pairs explicitly.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -31,24 +38,7 @@ import numpy as np
 from jfto_drake.collision.score import DEFAULT_MARGIN_M, check_margin, collision_score_torch
 from jfto_drake.collision.solid import SceneCloudError
 
-#: Default lift-off window, as a fraction of the waypoints from t = 0 (one source of
-#: truth for the cost's mask and the verification's tolerance).
-LIFTOFF_FRACTION = 0.1
-
-
-def liftoff_waypoints(fraction: float, n_waypoints: int) -> int:
-    """Number of waypoints from t = 0 in the lift-off window: ``ceil(fraction * n_waypoints)``.
-
-    The cost masks waypoints ``0 .. n-1``; the verification tolerates the start contact at
-    dense configurations strictly before waypoint ``n`` (path coordinate ``s < n``).
-    Returns 0 when ``fraction <= 0``; never more than ``n_waypoints``.
-    """
-    if not (0.0 <= float(fraction) <= 1.0):
-        raise SceneCloudError(f"liftoff_fraction must be in [0, 1], got {fraction}")
-    if fraction <= 0 or n_waypoints <= 0:
-        return 0
-    return min(int(n_waypoints), math.ceil(float(fraction) * int(n_waypoints)))
-
+from jfto_drake.collision.windows import LIFTOFF_FRACTION, CollisionWindows, liftoff_waypoints  # noqa: F401
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
@@ -64,11 +54,12 @@ class CollisionConfig:
         margin: the paper's l, m.
         exclude_links: links never checked against the scene (welded to the world).
         n_object_points: carried-object points used (farthest-point subsample).
-        liftoff_fraction: fraction of the waypoints (from t = 0) during which object
-            points touching the support at t = 0 are ignored.
-        setdown_fraction: the same at the end of the trajectory (points touching the
-            scene at the last waypoint), 0 to disable.
-        support_band: an object point "touches" the scene when its distance is below this, m.
+        liftoff_fraction: lift-off window as a fraction of the waypoints from t = 0, used
+            when no :class:`CollisionWindows` is given (otherwise its ``liftoff_phase``).
+        setdown_fraction: the same at the end of the trajectory (reference: the last
+            waypoint), 0 to disable.
+        support_band: unused since the lift-off window uses per-point offsets instead of
+            a mask (kept so that existing configurations still construct).
     """
 
     margin: float = DEFAULT_MARGIN_M
@@ -104,12 +95,20 @@ class RobotSceneCollision:
         opening: gripper opening while carrying, m.
         config: :class:`CollisionConfig`.
         fk: a ``PiperTorchFK`` of ``piper`` (made if None; float64).
+        windows: the task's lift-off window and contact phases
+            (:func:`jfto_drake.collision.windows.task_windows`); None: the fixed
+            ``config.liftoff_fraction`` and no contact phases. Give the verifier the same.
 
     One torch FK pass (``fk.link_poses``) per evaluation gives both the spheres and G.
+
+    Attributes:
+        contact_depths_m: per contact phase of ``windows``, the deepest penetration D (m,
+            >= 0) of the demonstrated object into ``field`` over the interval.
     """
 
     def __init__(self, piper, field: "DistanceField", object_points_O: np.ndarray | None = None,
-                 opening: float = 0.0, config: CollisionConfig | None = None, fk=None) -> None:  # noqa: ANN001
+                 opening: float = 0.0, config: CollisionConfig | None = None, fk=None,  # noqa: ANN001
+                 windows: CollisionWindows | None = None) -> None:
         import torch
 
         if fk is None:
@@ -157,6 +156,17 @@ class RobotSceneCollision:
             n_obj = len(po)
         self.n_spheres = len(self.sphere_links)
         self.radii = torch.cat([self.sphere_radii, torch.zeros(n_obj, dtype=fk.dtype, device=fk.device)])
+        self.windows = windows
+        self.liftoff_fraction = float(windows.liftoff_phase if windows is not None else self.cfg.liftoff_fraction)
+        liftoff_waypoints(self.liftoff_fraction, 1)  # validates the fraction
+        self.contact_depths_m: list[float] = []
+        self._contact_points = []  # per contact phase: (n_demos, K, N, 3) demonstrated object points in W
+        if windows is not None and windows.contacts and self.object_points_O is not None:
+            po = self.object_points_O.cpu().numpy()
+            for c in windows.contacts:
+                P = c.demo_points(po)
+                self._contact_points.append(P)
+                self.contact_depths_m.append(max(0.0, -float(field.distance(P.reshape(-1, 3)).min())))
 
     # ------------------------------------------------------------------ points
     def points_W(self, q: "torch.Tensor", X_OG: "torch.Tensor | None" = None):  # noqa: ANN201
@@ -167,8 +177,18 @@ class RobotSceneCollision:
             X_OG: (4, 4) or (B, 4, 4) grasp (pose of G in O); required with an object.
 
         Returns:
-            points (B, T+1, P, 3) in W (m), radii (P,) (m), active (B, T+1, P) bool.
+            points (B, T+1, P, 3) in W (m), radii (P,) (m), active (B, T+1, P) bool (all
+            True: expected contacts are handled by :meth:`points_and_offsets_W`'s offsets).
         """
+        pts, radii, active, _ = self._points(q, X_OG, offsets=False)
+        return pts, radii, active
+
+    def points_and_offsets_W(self, q: "torch.Tensor", X_OG: "torch.Tensor | None" = None):  # noqa: ANN201
+        """:meth:`points_W` plus the hinge offsets (B, T+1, P) (m, <= 0, no gradient) of the
+        expected contacts (module docstring); 0 wherever the paper's S_C applies unchanged."""
+        return self._points(q, X_OG, offsets=True)
+
+    def _points(self, q: "torch.Tensor", X_OG: "torch.Tensor | None", offsets: bool):  # noqa: ANN202
         import torch
 
         if q.ndim != 3 or q.shape[-1] != 6:
@@ -180,8 +200,11 @@ class RobotSceneCollision:
         c_W = (X_WL[..., :3, :3] @ self._c_pad + X_WL[..., :3, 3:4]).transpose(-1, -2)  # (BT, L, k_max, 3)
         spheres = c_W.reshape(BT, -1, 3)[:, self._sphere_flat_index].reshape(B, T1, -1, 3)
         active = torch.ones(B, T1, self.radii.numel(), dtype=torch.bool, device=q.device)
+        off = None
         if self.object_points_O is None:
-            return spheres, self.radii, active
+            if offsets:
+                off = torch.zeros(B, T1, self.radii.numel(), dtype=spheres.dtype, device=q.device)
+            return spheres, self.radii, active, off
         if X_OG is None:
             raise SceneCloudError("X_OG (the grasp, pose of G in O) is needed to place the carried object")
         X_OG = torch.as_tensor(X_OG, dtype=q.dtype, device=q.device)
@@ -196,29 +219,45 @@ class RobotSceneCollision:
         p_G = torch.einsum("bji,bnj->bni", R_OG, self.object_points_O[None] - p_OG[:, None])
         obj = torch.einsum("btij,bnj->btni", R_WG, p_G) + p_WG[..., None, :]
         pts = torch.cat([spheres, obj], dim=2)
-        self._mask_contacts(obj.detach(), active)
-        return pts, self.radii, active
+        if offsets:
+            off = self._offsets(obj.detach(), pts.dtype)
+        return pts, self.radii, active, off
 
-    def _mask_contacts(self, obj: "torch.Tensor", active: "torch.Tensor") -> None:
+    def _offsets(self, obj: "torch.Tensor", dtype) -> "torch.Tensor":  # noqa: ANN001
+        """(B, T+1, P) hinge offsets from the object points obj (B, T+1, N, 3) in W."""
+        import torch
+
         B, T1, N = obj.shape[:3]
-        ns = self.n_spheres
-        for frac, t_ref, rng in (
-            (self.cfg.liftoff_fraction, 0, lambda n: range(0, n)),
-            (self.cfg.setdown_fraction, T1 - 1, lambda n: range(T1 - n, T1)),
-        ):
-            n = liftoff_waypoints(frac, T1)
-            if n == 0:
-                continue
-            d_ref = self.field.distance_torch(obj[:, t_ref])  # (B, N)
-            touching = d_ref < self.cfg.support_band
-            for t in rng(n):
-                active[:, t, ns:] &= ~touching
+        ns, l = self.n_spheres, self.cfg.margin
+        off = torch.zeros(B, T1, ns + N, dtype=dtype, device=obj.device)
+        with torch.no_grad():
+            for frac, t_ref, first in ((self.liftoff_fraction, 0, True), (self.cfg.setdown_fraction, T1 - 1, False)):
+                n = liftoff_waypoints(frac, T1)
+                if n == 0:
+                    continue
+                o = torch.clamp(self.field.distance_torch(obj[:, t_ref]) - l, max=0.0)  # (B, N)
+                ts = slice(0, n) if first else slice(T1 - n, T1)
+                off[:, ts, ns:] = torch.minimum(off[:, ts, ns:], o[:, None].to(dtype))
+            if self.windows is None or not self.contact_depths_m:
+                return off
+            phase = np.linspace(0.0, 1.0, T1) if T1 > 1 else np.zeros(1)
+            for c, D, P in zip(self.windows.contacts, self.contact_depths_m, self._contact_points):
+                tt = np.flatnonzero(c.contains(phase))
+                if len(tt) == 0:
+                    continue
+                p_demo = np.moveaxis(P[:, c.sample_index(phase[tt])], 0, 1)  # (nt, n_demos, N, 3)
+                near = c.within(p_demo[None], obj[:, tt].cpu().numpy())      # (B, nt, N)
+                floor = torch.full_like(off[:, tt, ns:], -(D + c.tolerance_m) - l)
+                cur = off[:, tt, ns:]
+                off[:, tt, ns:] = torch.where(torch.as_tensor(near, device=obj.device), torch.minimum(cur, floor), cur)
+        return off
 
     # ------------------------------------------------------------------ scores
     def score_torch(self, q: "torch.Tensor", X_OG: "torch.Tensor | None" = None) -> "torch.Tensor":
-        """(B,) S_C of trajectories q (B, T+1, 6), differentiable w.r.t. q (and X_OG)."""
-        pts, radii, active = self.points_W(q, X_OG)
-        return collision_score_torch(self.field, pts, radii, self.cfg.margin, active)
+        """(B,) S_C of trajectories q (B, T+1, 6), differentiable w.r.t. q (and X_OG), with the
+        expected contacts' offsets (the paper's S_C wherever the offsets are 0)."""
+        pts, radii, active, off = self.points_and_offsets_W(q, X_OG)
+        return collision_score_torch(self.field, pts, radii, self.cfg.margin, active, offsets=off)
 
     def clearance_torch(self, q: "torch.Tensor", X_OG: "torch.Tensor | None" = None):  # noqa: ANN201
         """(B, T+1, P) clearance d - r of every point (m) and the active mask."""

@@ -14,12 +14,18 @@ the unobserved region):
   is empty;
 * a point p_W is inside the solid when ``z < top_z[cell(x, y)]`` and that cell is not empty.
 
-The solid's surface is the observed cloud plus its inferred faces: the *side walls*
-(vertical faces between a column and a lower neighbour, which no camera saw) and the
-column tops; :meth:`wall_points` samples them so that the signed distance is
-continuous across the solid's boundary.
-The same solid, as boxes, is the scene geometry of the independent verification
-(:meth:`boxes`).
+The solid's surface is made of its column tops and *side walls* (vertical faces
+between a column and a lower neighbour, which no camera saw). Column tops are rounded
+up to ``HEIGHT_QUANTUM_M`` (4 mm) above the floor (:meth:`quantized`), so that equal
+tops merge into few boxes: the scene geometry of the independent verification
+(:meth:`boxes`) and, with their free-space complement (:meth:`column_and_free_boxes`),
+the exact signed distance field (:class:`jfto_drake.collision.ExactDistanceField`).
+:meth:`wall_points` samples the walls and tops (for drawing samples near the surfaces).
+
+Unobserved cells within the observed area (the robot's footprint, cut out of the
+cameras' cloud; table patches in a fixture's camera shadow) are filled (enclosed holes
+to the lowest top around them, the rest of the observed area's convex hull at the
+support level), so they do not read as wells of free space through the table.
 
 Limitations (stated, not hidden): overhangs (a shelf seen from the side, the space
 under a table) are filled; the top of each column is the highest point in its cell,
@@ -32,6 +38,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from jfto_drake.errors import JftoError
+
+#: Column tops are rounded up to multiples of this (m) above the floor: the scene boxes of the
+#: verification and the exact distance field share it, so both see the same solid.
+HEIGHT_QUANTUM_M = 0.004
 
 
 class SceneCloudError(JftoError, ValueError):
@@ -46,6 +56,48 @@ def check_points(p: np.ndarray, name: str = "points_W") -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise SceneCloudError(f"{name} contains NaN or inf; remove those points first")
     return arr
+
+
+def _fill_enclosed_holes(top: np.ndarray, floor_z: float) -> np.ndarray:
+    """Empty cells (top == floor_z) in 4-connected regions that do not touch the map's edge
+    get the lowest top among the filled cells bordering their region (8-neighbourhood)."""
+    from scipy import ndimage
+
+    empty = ~(top > floor_z)
+    labels, n = ndimage.label(empty)
+    if n == 0:
+        return top
+    edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    out = top.copy()
+    for k in range(1, n + 1):
+        if k in edge:
+            continue
+        hole = labels == k
+        rim = ndimage.binary_dilation(hole, structure=np.ones((3, 3), bool)) & ~hole & ~empty
+        if rim.any():
+            out[hole] = top[rim].min()
+    return out
+
+
+def _fill_unobserved(top: np.ndarray, floor_z: float) -> np.ndarray:
+    """Empty cells inside the 2-D convex hull of the filled cells get the support level (the
+    5th percentile of the filled tops)."""
+    from scipy.spatial import Delaunay, QhullError
+
+    filled = top > floor_z
+    empty = ~filled
+    if filled.sum() < 3 or not empty.any():
+        return top
+    ij = np.argwhere(filled).astype(float)
+    try:
+        hull = Delaunay(ij)
+    except QhullError:  # all filled cells on a line: no area to fill
+        return top
+    cand = np.argwhere(empty)
+    inside = hull.find_simplex(cand.astype(float)) >= 0
+    out = top.copy()
+    out[cand[inside, 0], cand[inside, 1]] = np.quantile(top[filled], 0.05)
+    return out
 
 
 @dataclass(frozen=True)
@@ -72,6 +124,7 @@ class HeightmapSolid:
         fill_depth: float = 0.3,
         floor_z: float | None = None,
         close_size: int = 5,
+        fill_holes: bool = True,
     ) -> "HeightmapSolid":
         """Build the solid from a scene cloud.
 
@@ -85,6 +138,13 @@ class HeightmapSolid:
             close_size: side (cells) of the grey closing that fills the gaps of a sparse
                 cloud (holes up to ``close_size - 2`` cells wide); 0 or 1 disables it. The
                 default (5) suits the benchmark clouds (1.2 cm voxels in 1 cm cells).
+            fill_holes: fill the unobserved cells within the observed area: every region of
+                empty cells that the observed surface encloses (the cut-out robot footprint)
+                up to the lowest top around it, then every other empty cell inside the
+                convex hull of the observed cells (a table patch in a fixture's camera
+                shadow, open to the table's edge) at the support level (the 5th percentile
+                of the observed tops: the table). Left empty, such cells read as wells of
+                free space through the table.
         """
         from scipy import ndimage
 
@@ -103,6 +163,8 @@ class HeightmapSolid:
         np.maximum.at(top, (ij[:, 0], ij[:, 1]), np.maximum(p[:, 2], fz))
         if close_size > 1:
             top = np.maximum(top, ndimage.grey_closing(top, size=(close_size, close_size), mode="nearest"))
+        if fill_holes:
+            top = _fill_unobserved(_fill_enclosed_holes(top, fz), fz)
         return cls(origin_xy=origin, cell=float(cell), top_z=top, floor_z=fz)
 
     # ------------------------------------------------------------------ queries
@@ -174,23 +236,24 @@ class HeightmapSolid:
             pts.append(np.column_stack([x.ravel(), y.ravel(), z.ravel()]))
         return np.concatenate(pts, axis=0) if pts else np.zeros((0, 3))
 
-    def boxes(self, min_height: float = 1e-4, height_quantum: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
-        """The solid as few axis-aligned boxes: greedy merge of equal-height cells.
+    def quantized(self, height_quantum: float = HEIGHT_QUANTUM_M, min_height: float = 1e-4) -> "HeightmapSolid":
+        """The same solid with every column top rounded *up* to a multiple of ``height_quantum``
+        (m) above the floor (columns lower than ``min_height`` become empty). The rounded
+        solid contains the original one and is at most ``height_quantum`` taller; equal
+        rounded tops merge into few boxes (:meth:`boxes`). ``height_quantum <= 0``: no rounding."""
+        h = self.top_z - self.floor_z
+        empty = h < min_height
+        if height_quantum > 0:
+            h = np.ceil(h / float(height_quantum) - 1e-9) * float(height_quantum)
+        top = np.where(empty, self.floor_z, self.floor_z + h)
+        return HeightmapSolid(origin_xy=self.origin_xy, cell=self.cell, top_z=top, floor_z=self.floor_z)
 
-        Column tops are first rounded *up* to multiples of ``height_quantum`` (m) above
-        the floor, so a noisy table top merges into few boxes; the boxes are therefore
-        up to ``height_quantum`` taller than the columns (conservative).
-
-        Returns:
-            centers_W: (K, 3) box centres in W, m.
-            sizes: (K, 3) full box extents along x, y, z, m.
-        """
-        top = self.top_z
-        nx, ny = top.shape
-        q = float(height_quantum) if height_quantum > 0 else 1e-6
-        key = np.ceil((top - self.floor_z) / q - 1e-9).astype(np.int64)
-        used = (top - self.floor_z) < min_height
-        centers, sizes = [], []
+    def _rectangles(self, key: np.ndarray, skip: np.ndarray) -> list[tuple[int, int, int, int, int]]:
+        """Greedy merge of equal-``key`` cells into rectangles (i0, j0, i1, j1, key), cells
+        i0..i1 x j0..j1 inclusive, leaving out ``skip`` cells."""
+        nx, ny = key.shape
+        used = skip.copy()
+        out = []
         for i in range(nx):
             for j in range(ny):
                 if used[i, j]:
@@ -203,9 +266,66 @@ class HeightmapSolid:
                 while i2 + 1 < nx and np.all(~used[i2 + 1, j:j2 + 1]) and np.all(key[i2 + 1, j:j2 + 1] == k):
                     i2 += 1
                 used[i:i2 + 1, j:j2 + 1] = True
-                z_top = self.floor_z + k * q
-                lo = self.origin_xy + np.array([i, j]) * self.cell
-                hi = self.origin_xy + np.array([i2 + 1, j2 + 1]) * self.cell
-                centers.append([*(0.5 * (lo + hi)), 0.5 * (z_top + self.floor_z)])
-                sizes.append([*(hi - lo), z_top - self.floor_z])
+                out.append((i, j, i2, j2, int(k)))
+        return out
+
+    def _keys(self, height_quantum: float, min_height: float) -> tuple[np.ndarray, np.ndarray, float]:
+        q = float(height_quantum) if height_quantum > 0 else 1e-6
+        key = np.ceil((self.top_z - self.floor_z) / q - 1e-9).astype(np.int64)
+        return key, (self.top_z - self.floor_z) < min_height, q
+
+    def boxes(self, min_height: float = 1e-4, height_quantum: float = HEIGHT_QUANTUM_M) -> tuple[np.ndarray, np.ndarray]:
+        """The solid as few axis-aligned boxes: greedy merge of equal-height cells.
+
+        Column tops are first rounded *up* to multiples of ``height_quantum`` (m) above
+        the floor, so a noisy table top merges into few boxes; the boxes are therefore
+        up to ``height_quantum`` taller than the columns (conservative). The boxes are
+        exactly the columns of :meth:`quantized` (``height_quantum``) from floor_z up.
+
+        Returns:
+            centers_W: (K, 3) box centres in W, m.
+            sizes: (K, 3) full box extents along x, y, z, m.
+        """
+        key, empty, q = self._keys(height_quantum, min_height)
+        centers, sizes = [], []
+        for i, j, i2, j2, k in self._rectangles(key, empty):
+            z_top = self.floor_z + k * q
+            lo = self.origin_xy + np.array([i, j]) * self.cell
+            hi = self.origin_xy + np.array([i2 + 1, j2 + 1]) * self.cell
+            centers.append([*(0.5 * (lo + hi)), 0.5 * (z_top + self.floor_z)])
+            sizes.append([*(hi - lo), z_top - self.floor_z])
         return np.asarray(centers, dtype=float).reshape(-1, 3), np.asarray(sizes, dtype=float).reshape(-1, 3)
+
+    def column_and_free_boxes(self, far: float = 1e6) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """The solid and its complement as unions of boxes (lo (K, 3), hi (K, 3)), m.
+
+        Solid: merged columns of equal top, from ``-far`` (the columns reach down for ever,
+        as :meth:`inside`) to their top. Complement (free space): above each merged column
+        from its top to ``+far``, and every empty cell's whole column. The map's border
+        ring of empty cells separates the solid from everything outside the map, so the
+        nearest free point of a point inside the solid is always in one of these boxes.
+        Tops are taken as they are (use :meth:`quantized` first to merge noisy tops).
+        """
+        key = np.round((self.top_z - self.floor_z) / 1e-9).astype(np.int64)
+        empty = ~(self.top_z > self.floor_z)
+        key[empty] = -1
+        s_lo, s_hi, f_lo, f_hi = [], [], [], []
+        for i, j, i2, j2, k in self._rectangles(key, np.zeros_like(empty)):
+            lo = self.origin_xy + np.array([i, j]) * self.cell
+            hi = self.origin_xy + np.array([i2 + 1, j2 + 1]) * self.cell
+            if k < 0:
+                f_lo.append([*lo, -far])
+                f_hi.append([*hi, far])
+                continue
+            top = float(self.top_z[i, j])
+            s_lo.append([*lo, -far])
+            s_hi.append([*hi, top])
+            f_lo.append([*lo, top])
+            f_hi.append([*hi, far])
+        # everything outside the map is free: four slabs around it
+        x0, y0 = self.origin_xy
+        x1, y1 = self.origin_xy + np.array(self.top_z.shape) * self.cell
+        f_lo += [[-far, -far, -far], [x1, -far, -far], [x0, -far, -far], [x0, y1, -far]]
+        f_hi += [[x0, far, far], [far, far, far], [x1, y0, far], [x1, far, far]]
+        arr = lambda a: np.asarray(a, dtype=float).reshape(-1, 3)  # noqa: E731
+        return (arr(s_lo), arr(s_hi)), (arr(f_lo), arr(f_hi))

@@ -26,15 +26,25 @@ the start (lift-off, below).
 Lift-off: at waypoint 0 the carried object is at the demonstrated initial pose, on its
 support, and the box scene (a 1 cm height map, tops rounded up) can overlap it by up
 to a few cm. The object-vs-scene signed distance ``d_0`` at dense index 0 is the
-expected start contact. The lift-off window is the same as the cost's mask
-(:func:`jfto_drake.collision.robot_terms.liftoff_waypoints`): with
-``n = ceil(liftoff_fraction * (T+1))`` the cost switches off the support points at
-waypoints ``0 .. n-1``, and the verification tolerates, at every dense configuration
-with path coordinate ``s < n``, object-vs-scene contacts with
-``d >= d_0 - support_tolerance`` when ``d_0 < min_clearance`` (the object started in
-contact; a start clear of the scene tolerates nothing). Deeper than that in the window,
-or any ``d < min_clearance`` after it, is a collision. Tolerated contacts are left out
-of ``min_clearance_m`` and reported in ``VerificationResult.lift_off``.
+expected start contact. The lift-off window is the cost's
+(:mod:`jfto_drake.collision.windows`, one definition): with
+``n = liftoff_waypoints(liftoff_phase, T+1) = ceil(liftoff_phase * (T+1))`` the
+verification tolerates, at every dense configuration with path coordinate ``s < n``,
+object-vs-scene contacts with ``d >= d_0 - support_tolerance`` when ``d_0 < min_clearance``
+(the object started in contact; a start clear of the scene tolerates nothing). Deeper
+than that in the window, or any ``d < min_clearance`` after it, is a collision.
+``liftoff_phase`` is the task's (``windows``) or ``VerifyConfig.liftoff_fraction``.
+Tolerated contacts are left out of ``min_clearance_m`` and reported in
+``VerificationResult.lift_off``.
+
+Contact phases (``windows.contacts``, e.g. the drill bit in the foam): at a dense
+configuration whose phase ``s / T`` lies in a contact interval, an object-vs-scene pair
+is tolerated when its distance is ``>= -(D + tolerance)``, D the deepest penetration
+of the object into the scene boxes at the demonstrated poses of the interval (Drake's
+signed distance, :meth:`SceneVerifier.demonstrated_depth`), and the pair's witness
+point on the object is within ``radius_m`` (3 cm) of where that point of the object is
+in a demonstration at that phase. Reported per contact phase in
+``VerificationResult.contacts``.
 
 The Drake diagram of a (robot, scene, object) is built once and cached; each call
 reuses the context.
@@ -47,7 +57,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from jfto_drake.collision.robot_terms import LIFTOFF_FRACTION, liftoff_waypoints
+from jfto_drake.collision.windows import LIFTOFF_FRACTION, CollisionWindows, ContactPhase, liftoff_waypoints
 from jfto_drake.collision.solid import HeightmapSolid, SceneCloudError, check_points
 
 GRIPPER_LINKS = ("link6", "link7", "link8")
@@ -72,7 +82,8 @@ class VerifyConfig:
             (so a flat patch is a valid convex shape; conservative by this much).
         exclude_scene_links: links never checked against the scene.
         liftoff_fraction: lift-off window as a fraction of the waypoints (the cost's
-            ``CollisionConfig.liftoff_fraction``; window ``s < liftoff_waypoints(...)``).
+            ``CollisionConfig.liftoff_fraction``; window ``s < liftoff_waypoints(...)``),
+            used when ``verify`` gets no ``windows``.
         support_tolerance: during lift-off, how much deeper than at dense index 0 the
             object may go into the scene, m.
     """
@@ -122,6 +133,11 @@ class VerificationResult:
     # deepest accepted signed distance, None when nothing is tolerated),
     # n_tolerated (dense configurations with a tolerated contact), deepest_tolerated_m.
     lift_off: dict = field(default_factory=dict)
+    # per contact phase of the windows given: fixture, start, end, radius_m, tolerance_m,
+    # demo_depth_m (deepest demonstrated penetration, Drake geometry), tolerated_to_m
+    # (-(demo_depth + tolerance)), dense_range (first/last dense index in the interval),
+    # n_tolerated (tolerated object-scene pairs), deepest_tolerated_m.
+    contacts: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -234,6 +250,7 @@ class SceneVerifier:
         self._plant_ctx = plant.GetMyMutableContextFromRoot(self.context)
         self._sg_ctx = sg.GetMyContextFromRoot(self.context)
         self._frame_G = plant.GetFrameByName("G", model)
+        self._demo_depths: dict[int, tuple] = {}
         self._kind_of_geometry = {}
         for gid in inspector.GetAllGeometryIds():
             b = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
@@ -255,21 +272,37 @@ class SceneVerifier:
         }
 
     # ------------------------------------------------------------------ one check
-    def _pairs(self, q: np.ndarray, opening: float, X_GO: np.ndarray | None) -> list[tuple[str, str, str, float]]:
+    def _pairs(self, q: np.ndarray | None, opening: float, X_GO: np.ndarray | None,
+               X_WO: np.ndarray | None = None) -> list[tuple]:
+        """Closest pairs within ``query_distance`` at arm angles q (object at X_WG(q) X_GO, or
+        at ``X_WO`` when given): ``(kind, body_A, body_B, d, witness)``, one per body pair,
+        except object-vs-scene pairs, which are all kept with the object's witness point
+        ``witness = (p_O (3,), p_W (3,))`` in O and W (None for the other kinds)."""
         from pydrake.math import RigidTransform
 
         plant, ctx = self.plant, self._plant_ctx
-        plant.SetPositions(ctx, self.model, self.piper.full_positions(q, opening))
-        if self._object is not None:
-            X_WG = plant.CalcRelativeTransform(ctx, plant.world_frame(), self._frame_G)
-            plant.SetFreeBodyPose(ctx, self._object, X_WG @ RigidTransform(X_GO))
+        if q is not None:
+            plant.SetPositions(ctx, self.model, self.piper.full_positions(q, opening))
+        X = None
+        if self._object is not None and (X_GO is not None or X_WO is not None):
+            if X_WO is None:
+                X = plant.CalcRelativeTransform(ctx, plant.world_frame(), self._frame_G) @ RigidTransform(X_GO)
+            else:
+                X = RigidTransform(X_WO)
+            plant.SetFreeBodyPose(ctx, self._object, X)
         query = self.scene_graph.get_query_output_port().Eval(self._sg_ctx)
         kind_of = self._kind_of_geometry
         best: dict[tuple[str, str, str], float] = {}  # closest distance per (kind, body A, body B)
+        obj_scene = []
         for pr in query.ComputeSignedDistancePairwiseClosestPoints(max_distance=self.cfg.query_distance):
             ka, na = kind_of[pr.id_A]
             kb, nb = kind_of[pr.id_B]
             if ka == "scene" or kb == "scene":
+                if "object" in (ka, kb):  # the object's geometry frames are its body frame O
+                    p_O = pr.p_BCb if kb == "object" else pr.p_ACa
+                    obj_scene.append(("scene", "scene", "carried_object", float(pr.distance),
+                                      (np.asarray(p_O, float), X.multiply(p_O))))
+                    continue
                 key = ("scene", "scene", nb if ka == "scene" else na)  # body_A the scene, body_B the mover
             elif ka == "robot" and kb == "robot":
                 key = ("self", na, nb) if na <= nb else ("self", nb, na)
@@ -278,15 +311,34 @@ class SceneVerifier:
             d = pr.distance
             if d < best.get(key, np.inf):
                 best[key] = d
-        return [(k[0], k[1], k[2], float(d)) for k, d in best.items()]
+        return [(k[0], k[1], k[2], float(d), None) for k, d in best.items()] + obj_scene
+
+    def demonstrated_depth(self, contact: ContactPhase, max_samples: int = 21) -> float:
+        """Deepest penetration (m, >= 0) of the carried object into the scene boxes at the
+        demonstrated poses of a contact phase (Drake's signed distances, cached)."""
+        key = id(contact)
+        if key not in self._demo_depths:
+            if self._object is None:
+                raise SceneCloudError("this verifier carries no object: contact phases need the object's cloud")
+            K = contact.X_WO_demos.shape[1]
+            ks = np.unique(np.linspace(0, K - 1, min(K, max_samples)).round().astype(int))
+            worst = 0.0
+            for X_d in contact.X_WO_demos[:, ks].reshape(-1, 4, 4):
+                for _, _, nb, d, _ in self._pairs(None, 0.0, None, X_WO=X_d):
+                    if nb == "carried_object":
+                        worst = min(worst, d)
+            self._demo_depths[key] = (contact, -worst)  # keep the contact alive: id() stays unique
+        return self._demo_depths[key][1]
 
     def verify(self, q: np.ndarray, X_OG: np.ndarray | None = None, opening: float = 0.0,
-               config: VerifyConfig | None = None) -> VerificationResult:
+               config: VerifyConfig | None = None, windows: CollisionWindows | None = None) -> VerificationResult:
         """Check joint trajectory q (T+1, 6) rad, interpolated ``interp`` times per segment.
 
         ``config`` overrides the check-time settings (interp, min_clearance,
         min_self_distance, liftoff_fraction, support_tolerance); the geometry settings are
-        those the verifier was built with.
+        those the verifier was built with. ``windows`` (the task's lift-off window and
+        contact phases, :func:`jfto_drake.collision.windows.task_windows`; give the cost the
+        same) replaces ``liftoff_fraction`` by its ``liftoff_phase`` and adds its contact phases.
         """
         cfg = config or self.cfg
         q = np.asarray(q, dtype=np.float64)
@@ -309,34 +361,55 @@ class SceneVerifier:
         Q = q[i0] * (1 - f) + q[np.minimum(i0 + 1, len(q) - 1)] * f
         if cfg.support_tolerance < 0:
             raise SceneCloudError(f"support_tolerance must be >= 0 m, got {cfg.support_tolerance}")
-        n_lift = liftoff_waypoints(cfg.liftoff_fraction, len(q)) if len(q) > 1 and X_GO is not None else 0
+        frac = cfg.liftoff_fraction if windows is None else windows.liftoff_phase
+        n_lift = liftoff_waypoints(frac, len(q)) if len(q) > 1 and X_GO is not None else 0
         best = {"scene": None, "self": None, "object_robot": None}
         collisions: dict[tuple, Contact] = {}
-        lift = {"window_waypoints": int(n_lift), "liftoff_fraction": float(cfg.liftoff_fraction),
+        lift = {"window_waypoints": int(n_lift), "liftoff_fraction": float(frac),
+                "source": "VerifyConfig.liftoff_fraction" if windows is None else windows.source,
                 "support_tolerance_m": float(cfg.support_tolerance), "start_distance_m": None,
                 "start_depth_m": 0.0, "tolerated_to_m": None, "n_tolerated": 0, "deepest_tolerated_m": None}
+        phase = s / max(len(q) - 1, 1)
+        contacts = []  # (ContactPhase, report dict)
+        for c in (windows.contacts if windows is not None and X_GO is not None else ()):
+            D = self.demonstrated_depth(c)
+            inside = np.flatnonzero(c.contains(phase))
+            contacts.append((c, {**c.to_dict(), "demo_depth_m": D, "tolerated_to_m": -(D + c.tolerance_m),
+                                 "dense_range": [int(inside[0]), int(inside[-1])] if len(inside) else None,
+                                 "n_tolerated": 0, "deepest_tolerated_m": None}))
         for k, (qk, sk) in enumerate(zip(Q, s)):
             pairs = self._pairs(qk, opening, X_GO)
             if k == 0 and X_GO is not None:
-                d0 = next((d for kind, _, nb, d in pairs if kind == "scene" and nb == "carried_object"), None)
+                d0 = min((d for kind, _, nb, d, _ in pairs if kind == "scene" and nb == "carried_object"), default=None)
                 lift["start_distance_m"] = d0
                 lift["start_depth_m"] = max(0.0, -d0) if d0 is not None else 0.0
                 if n_lift > 0 and d0 is not None and d0 < cfg.min_clearance:
                     lift["tolerated_to_m"] = d0 - cfg.support_tolerance
             tol = lift["tolerated_to_m"]
             tolerated = False
-            for kind, na, nb, d in pairs:
-                if (kind == "scene" and nb == "carried_object" and tol is not None and sk < n_lift
-                        and d < cfg.min_clearance and d >= tol):
-                    tolerated = True  # the object leaving its support, no deeper than at t = 0
-                    if lift["deepest_tolerated_m"] is None or d < lift["deepest_tolerated_m"]:
-                        lift["deepest_tolerated_m"] = d
-                    continue
+            worst_here: dict[tuple, Contact] = {}
+            for kind, na, nb, d, wit in pairs:
+                if kind == "scene" and nb == "carried_object" and d < cfg.min_clearance:
+                    if tol is not None and sk < n_lift and d >= tol:
+                        tolerated = True  # the object leaving its support, no deeper than at t = 0
+                        if lift["deepest_tolerated_m"] is None or d < lift["deepest_tolerated_m"]:
+                            lift["deepest_tolerated_m"] = d
+                        continue
+                    hit = next((rep for c, rep in contacts if c.contains(phase[k]) and d >= rep["tolerated_to_m"]
+                                and c.near_demo(wit[0][None], wit[1][None], np.asarray(phase[k]))[0]), None)
+                    if hit is not None:  # the demonstrated tool-fixture contact, no deeper than shown
+                        hit["n_tolerated"] += 1
+                        if hit["deepest_tolerated_m"] is None or d < hit["deepest_tolerated_m"]:
+                            hit["deepest_tolerated_m"] = d
+                        continue
                 c = Contact(kind, na, nb, d, k, float(sk))
-                if best[kind] is None or d < best[kind].distance_m:
+                if (kind, na, nb) not in worst_here or d < worst_here[(kind, na, nb)].distance_m:
+                    worst_here[(kind, na, nb)] = c
+            for (kind, na, nb), c in worst_here.items():
+                if best[kind] is None or c.distance_m < best[kind].distance_m:
                     best[kind] = c
                 limit = cfg.min_self_distance if kind == "self" else cfg.min_clearance
-                if d < limit and (kind, na, nb) not in collisions:
+                if c.distance_m < limit and (kind, na, nb) not in collisions:
                     collisions[(kind, na, nb)] = c
             lift["n_tolerated"] += int(tolerated)
         cap = cfg.query_distance
@@ -353,8 +426,8 @@ class SceneVerifier:
             worst_scene=best["scene"], worst_self=best["self"],
             collisions=sorted(collisions.values(), key=lambda c: c.dense_index),
             n_configurations=len(Q), scene_geometry=dict(self.scene_geometry), lift_off=lift,
+            contacts=[rep for _, rep in contacts],
         )
-
 
 _CACHE: dict[tuple, SceneVerifier] = {}
 _CACHE_MAX = 4
@@ -384,7 +457,8 @@ def scene_verifier(piper, scene_points_W: np.ndarray, object_points_O: np.ndarra
 
 def verify_trajectory(piper, q: np.ndarray, scene_points_W: np.ndarray, X_OG: np.ndarray | None = None,
                       object_points_O: np.ndarray | None = None, opening: float = 0.0, interp: int = 10,
-                      config: VerifyConfig | None = None) -> VerificationResult:  # noqa: ANN001
+                      config: VerifyConfig | None = None,
+                      windows: CollisionWindows | None = None) -> VerificationResult:  # noqa: ANN001
     """Check a joint trajectory against the scene and itself (see the module docstring).
 
     Args:
@@ -395,6 +469,7 @@ def verify_trajectory(piper, q: np.ndarray, scene_points_W: np.ndarray, X_OG: np
         object_points_O: (N, 3) carried object's cloud in O, m, or None.
         opening: gripper opening along the path, m.
         interp: checks per segment (overrides ``config.interp``).
+        windows: the task's lift-off window and contact phases (see :meth:`SceneVerifier.verify`).
     """
     cfg = config or VerifyConfig()
     if interp != cfg.interp:
@@ -402,4 +477,4 @@ def verify_trajectory(piper, q: np.ndarray, scene_points_W: np.ndarray, X_OG: np
     if (X_OG is None) != (object_points_O is None):
         raise SceneCloudError("give both X_OG and object_points_O (a carried object) or neither")
     ver = scene_verifier(piper, scene_points_W, object_points_O, cfg)
-    return ver.verify(q, X_OG, opening, config=cfg)
+    return ver.verify(q, X_OG, opening, config=cfg, windows=windows)
