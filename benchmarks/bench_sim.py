@@ -1,11 +1,21 @@
-"""Execution-simulation speed and outcome: the self-made box plan, and plan directories.
+"""Execution-simulation speed and outcome: the self-made box plan, reference plans, plan directories.
 
-Run: ``.venv/bin/python benchmarks/bench_sim.py [--plans DIR ...] [--out benchmarks/results]``.
+Run::
+
+    .venv/bin/python benchmarks/bench_sim.py --reference            # all 8 tasks, reference IK plans
+    .venv/bin/python benchmarks/bench_sim.py --reference cup drill  # some tasks
+    .venv/bin/python benchmarks/bench_sim.py --plans out/plans/*    # `jfto plan` outputs
+
 Always simulates the plan of ``jfto_drake.sim.selfplan.simple_box_plan`` (lift 10 cm,
-carry 10 cm, turn 0.4 rad; SimCfg defaults); each ``--plans`` directory (``jfto plan``
-output) is simulated with ``simulate_dir``. Prints and writes ``bench_sim.json`` with
-machine info (load average before and after), versions, the git commit, wall times,
-real-time factors, slip, tracking and the simulated-vs-planned metric differences.
+carry 10 cm, turn 0.4 rad; SimCfg defaults). ``--reference`` builds, per task, the
+*reference plan* of ``jfto_drake.sim.demo_plans`` (IK along a demonstration with the
+task's reference grasp, or a clear candidate grasp: NOT the optimizer's plan) into
+``OUT/reference_plans/<task>/`` and simulates it with ``simulate_dir``; each ``--plans``
+directory (``jfto plan`` output) is simulated the same way. Prints a markdown table per
+group (held, slip, simulated-vs-planned metric differences, peak torque ratio,
+unexpected contacts, reasons) and writes ``bench_sim.json`` and ``bench_sim.md`` with
+machine info (load average before and after), versions, the git commit, wall times and
+real-time factors.
 """
 from __future__ import annotations
 
@@ -76,11 +86,34 @@ def lift_task(piper, name: str, lift_m: float = 0.08, n_grasps: int = 300) -> di
     return {"task": name, "grasps_tried": tried, **_summary(res.to_json())}
 
 
+def _table(title: str, rows: list[dict]) -> list[str]:
+    """Markdown table of simulated runs (``_summary`` rows with name/task)."""
+    out = [f"### {title}", "",
+           "| run | held | slip cm / deg | sim-plan avg dist mm / rot rad | within target | peak torque | "
+           "unexpected contacts | reasons |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if "error" in r:
+            out.append(f"| {r['name']} | - | - | - | no | - | - | {r['error']} |")
+            continue
+        md = r.get("metrics_difference") or {}
+        reasons = "; ".join(r.get("failure_reasons") or []) or "-"
+        out.append(f"| {r['name']} | {'yes' if r['held'] else 'no'} | {r['slip_m'] * 100:.2f} / "
+                   f"{np.rad2deg(r['slip_rad']):.2f} | {md.get('avg_dist_diff_m', float('nan')) * 1000:.1f} / "
+                   f"{md.get('avg_rot_diff_rad', float('nan')):.3f} | {'yes' if r.get('within_target') else 'no'} | "
+                   f"{r['peak_torque_ratio'] * 100:.0f}% | {r['unexpected_contacts']} | {reasons} |")
+    n_ok = sum(bool(r.get("within_target")) for r in rows)
+    n_held = sum(bool(r.get("held")) for r in rows)
+    out += ["", f"held {n_held}/{len(rows)}; held and within 1 cm / 0.05 rad of the plan's metrics: {n_ok}/{len(rows)}", ""]
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plans", nargs="*", default=[], help="plan directories to simulate")
     ap.add_argument("--lift-tasks", nargs="*", default=[],
                     help="benchmark tasks whose object is grasped (first IK-reachable GPG grasp) and lifted 8 cm")
+    ap.add_argument("--reference", nargs="*", default=None,
+                    help="tasks (default all 8) to simulate with reference IK plans (not the optimizer's)")
     ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results")
     args = ap.parse_args()
     import torch
@@ -104,13 +137,37 @@ def main() -> int:
             runs.append({"name": f"lift:{name}", **lift_task(piper, name), "wall_s": time.perf_counter() - t0})
         except Exception as err:  # noqa: BLE001
             runs.append({"name": f"lift:{name}", "error": f"{type(err).__name__}: {err}"})
+    ref_rows = []
+    if args.reference is not None:
+        from jfto_drake.data.registry import TASK_NAMES
+        from jfto_drake.sim.demo_plans import write_reference_plan_dir
+
+        for name in args.reference or list(TASK_NAMES):
+            d = args.out / "reference_plans" / name
+            t0 = time.perf_counter()
+            try:
+                rep, _ = write_reference_plan_dir(piper, name, d)
+                t_ik = time.perf_counter() - t0
+                out, _, _ = simulate_dir(d, piper=piper)
+                info = rep["reference_plan"]
+                ref_rows.append({"name": f"reference:{name}", "task": name, "ik_plan_s": t_ik,
+                                 "wall_s": time.perf_counter() - t0, "demo_index": info["demo_index"],
+                                 "grasp_source": info["grasp_source"], "reference_skipped": info["skipped"],
+                                 "loadavg": os.getloadavg(), **_summary(out)})
+            except Exception as err:  # noqa: BLE001 - a benchmark reports, it does not stop
+                ref_rows.append({"name": f"reference:{name}", "task": name, "error": f"{type(err).__name__}: {err}"})
+            print(f"reference:{name} done ({time.perf_counter() - t0:.0f} s, load {os.getloadavg()})", flush=True)
+    runs += ref_rows
+    plan_rows = []
     for d in args.plans:
         t0 = time.perf_counter()
         try:
             out, _, _ = simulate_dir(d, piper=piper)
-            runs.append({"name": str(d), "wall_s": time.perf_counter() - t0, "task": out.get("task"), **_summary(out)})
+            plan_rows.append({"name": str(d), "wall_s": time.perf_counter() - t0, "task": out.get("task"),
+                              "loadavg": os.getloadavg(), **_summary(out)})
         except Exception as err:  # noqa: BLE001 - a benchmark reports, it does not stop
-            runs.append({"name": str(d), "error": f"{type(err).__name__}: {err}"})
+            plan_rows.append({"name": str(d), "error": f"{type(err).__name__}: {err}"})
+    runs += plan_rows
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
     except OSError:
@@ -135,10 +192,17 @@ def main() -> int:
               f"tracking max {r['tracking']['max_position_diff_m'] * 100:.2f} cm, "
               f"{tm['simulated_s']:.2f} s simulated in {tm['simulate_s']:.2f} s "
               f"(real-time factor {tm['realtime_factor']:.2f}); load {load_before}")
+    md = [f"# bench_sim (commit {commit}, load before {load_before}, after {os.getloadavg()})", ""]
+    if ref_rows:
+        md += _table("Reference IK plans (sim.demo_plans: NOT the optimizer's plans)", ref_rows)
+    if plan_rows:
+        md += _table("Plan directories (--plans)", plan_rows)
+    print("\n".join(md))
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "bench_sim.json"
     path.write_text(json.dumps(result, indent=2, default=float) + "\n")
-    print(f"wrote {path}")
+    (args.out / "bench_sim.md").write_text("\n".join(md) + "\n")
+    print(f"wrote {path} and {args.out / 'bench_sim.md'}")
     return 0
 
 

@@ -6,6 +6,9 @@ def register(sub) -> None:
     p = sub.add_parser("simulate", help="run the plan in DIR in a Drake simulation (writes DIR/simulation.json)")
     p.add_argument("dir", help="directory written by `jfto plan` (plan.npz, report.json)")
     p.add_argument("--task", default=None, help="task name or demonstration-set directory (default: from report.json)")
+    p.add_argument("--reference", metavar="TASK", default=None,
+                   help="first write DIR/plan.npz as TASK's reference IK plan (a demonstration followed with its "
+                        "reference grasp; not the optimizer's plan), then simulate it")
     p.add_argument("--grip-force", type=float, default=None, help="force per finger, N (default 15)")
     p.add_argument("--no-html", action="store_true", help="skip simulation.html")
     p.add_argument("--no-figures", action="store_true", help="skip simulation_errors.png")
@@ -41,6 +44,14 @@ def run(args) -> int:
     from jfto_drake.sim.job import simulate_dir
 
     cfg = SimCfg() if args.grip_force is None else SimCfg(grip_force_N=args.grip_force)
+    if args.reference:
+        from jfto_drake.robot.piper import Piper
+        from jfto_drake.sim.demo_plans import write_reference_plan_dir
+
+        rep, _ = write_reference_plan_dir(Piper(), args.reference, args.dir)
+        info = rep["reference_plan"]
+        print(f"reference plan of {rep['task']}: demonstration {info['demo_index']}, {info['grasp_source']} grasp "
+              f"(written to {args.dir}/plan.npz)")
     bar = tqdm(desc="simulate", leave=False, mininterval=1.0)
 
     def progress(done, total, info):

@@ -10,12 +10,21 @@ import numpy as np
 class SimCfg:
     """Simulation settings (SI units).
 
-    Contact (``contact_model="hydroelastic_with_fallback"``, SAP): the finger pads, the
-    table/support and the object (its convex hull) are *compliant hydroelastic*. A grasp between two flat pads then makes a
-    pressure patch per finger, so it resists torsion about the closing axis; with point
-    contact each pad touches at one point, there is no torsional friction and a grasped
-    object swings about the finger axis. Every other pair (robot links, scene boxes)
-    falls back to point contact.
+    Contact (``contact_model="hydroelastic_with_fallback"``, SAP): the finger pads and the
+    table are *compliant hydroelastic*; the object is compliant when it is one convex
+    piece (a point cloud's hull) and *rigid hydroelastic* when it is several convex
+    pieces of its mesh (thin wall chunks have no room for a pressure field); the task's
+    other fixtures are rigid hydroelastic. A grasp between two flat pads makes a pressure
+    patch per finger, so it resists torsion about the closing axis; with point contact
+    each pad touches at one point, there is no torsional friction and a grasped object
+    swings about the finger axis. Rigid-rigid pairs (object on a fixture) and the robot's
+    links fall back to point contact.
+
+    Grip: each finger pushes with ``grip_force_N`` (its actuator saturates there), pad
+    friction ``friction`` (rubber-like, mu = 1). Holding needs the friction 2 mu F to carry
+    the object's weight and the torsional friction of the two pad patches to carry the
+    gravity torque about the closing axis, which grows with the distance from G to the
+    object's centre of mass.
     """
 
     time_step_s: float = 1e-3
@@ -26,12 +35,16 @@ class SimCfg:
     """Viscous damping of the finger joints, N s/m."""
     torque_limit_Nm: tuple[float, ...] | None = None
     """Arm torque limits (6,); None: the robot model's effort limits."""
-    grip_force_N: float = 15.0
-    """Force per finger while closed (the finger actuators saturate at this)."""
+    grip_force_N: float = 20.0
+    """Force per finger while closed (the finger actuators saturate at this): the robot
+    model's finger effort limit (20 N, an assumption of models/piper/README.md)."""
     kp_arm: tuple[float, ...] = (800.0, 800.0, 800.0, 200.0, 200.0, 200.0)
     """Proportional gains of the joint PD (implicit in SAP), N m/rad."""
     kd_arm: tuple[float, ...] = (40.0, 40.0, 40.0, 8.0, 8.0, 8.0)
     """Derivative gains, N m s/rad."""
+    payload_feedforward: bool = True
+    """Include the grasped object (at the planned grasp) in the inverse-dynamics feedforward
+    from the start of the plan (``controller.py``)."""
     kp_finger: float = 4000.0
     kd_finger: float = 40.0
     a_max: tuple[float, ...] = (6.0, 6.0, 6.0, 12.0, 12.0, 12.0)
@@ -42,7 +55,12 @@ class SimCfg:
     """Coulomb friction of the finger pads on the object (rubber pads)."""
     support_friction: float = 0.5
     object_mass_kg: float = 0.2
-    """Object mass; inertia from its convex hull at uniform density."""
+    """Object mass; inertia from its closed mesh (else its convex hull) at uniform density."""
+    convex_pieces: bool = True
+    """Collision shape from the mesh's convex pieces (``object_shape.convex_pieces``); False:
+    one convex hull (fatter than a non-convex object)."""
+    piece_size_m: float = 0.025
+    """Patch size of the pieces of concave mesh components (thin shells)."""
     hydroelastic_modulus_Pa: float = 2e6
     resolution_hint_m: float = 0.01
     hunt_crossley_dissipation: float = 10.0
@@ -51,6 +69,13 @@ class SimCfg:
     settle_s: float = 0.3
     approach_s: float = 1.0
     close_s: float = 0.6
+    """Least time from the start of closing to the start of the plan; at least the ramp
+    (``open / close_speed_mps``) plus ``close_settle_s``."""
+    close_speed_mps: float = 0.1
+    """Rate at which the commanded opening shrinks (both fingers together; the model's
+    finger joints are limited to 0.1 m/s each). A step command instead slams the first
+    finger into the object at ~1 m/s and pushes it before the other finger arrives."""
+    close_settle_s: float = 0.3
     hold_s: float = 0.5
     record_hz: float = 50.0
     scene_voxel_m: float = 0.015

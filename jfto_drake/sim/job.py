@@ -2,6 +2,9 @@
 
 DIR holds ``plan.npz`` (``jfto plan``) and normally ``report.json`` (its ``task`` names
 the demonstration set; ``model_cache`` the learned density, for the log-density metric).
+The object is simulated with its mesh's convex pieces when the set has a mesh, and the
+scene with the task's fixture meshes when it is a generated benchmark task
+(``fixtures.task_fixtures``), else with boxes around the scene cloud's voxels.
 """
 from __future__ import annotations
 
@@ -14,6 +17,7 @@ import numpy as np
 
 from jfto_drake.errors import JftoError
 from jfto_drake.sim.config import SimCfg
+from jfto_drake.sim.fixtures import task_fixtures
 from jfto_drake.sim.plan_io import load_plan
 from jfto_drake.sim.run import SimResult, simulate_plan
 
@@ -62,8 +66,9 @@ def simulate_dir(plan_dir: str | Path, task: str | None = None, cfg: SimCfg | No
     if plan.opening is None and report.get("opening") is not None:
         plan.opening = float(report["opening"])
     points_O = np.asarray(demos.object_mesh[0]) if demos.object_mesh is not None else demos.object_points_O
+    faces_O = np.asarray(demos.object_mesh[1]) if demos.object_mesh is not None else None
     res = simulate_plan(piper, plan, points_O, demos.scene_points_W, cfg, X_WO_demos=X_WO_demos,
-                        progress=progress)
+                        progress=progress, object_faces_O=faces_O, fixtures_W=task_fixtures(demos))
     out = res.to_json()
     out["task"] = report.get("task") or Path(str(task)).name
     out["task_dir"] = str(task_dir)

@@ -69,26 +69,31 @@ def pregrasp_configuration(piper, q0: np.ndarray, distance_m: float) -> tuple[np
     return ik_dls(piper, X_target, q0, iters=30)
 
 
-def clear_backoff(X_OG: np.ndarray, hull_equations_O: np.ndarray, open_width: float, candidates_m,
+def clear_backoff(X_OG: np.ndarray, hull_equations_O, open_width: float, candidates_m,
                   finger_length_m: float = 0.06, margin_m: float = 0.005) -> float:
     """Smallest back-off along -z_G (from ``candidates_m``) at which the open fingers are
     outside the object's convex hull, so the pre-grasp pose does not start inside the object.
 
     Fingers are sampled as segments at y_G = +-open_width/2, from z_G = 0.01 (past the
     pads) back to z_G = -finger_length_m. ``hull_equations_O``: (F, 4) rows (n, c) with
-    n . p + c <= 0 inside (scipy ConvexHull.equations), in O. Returns the last candidate
+    n . p + c <= 0 inside (scipy ConvexHull.equations), in O, or a list of such arrays
+    (one per convex piece; outside means outside every piece). Returns the last candidate
     when none clears.
     """
     z = np.linspace(0.01, -finger_length_m, 8)
     y = np.array([-open_width / 2.0, open_width / 2.0])
     pts_G = np.array([[0.0, yi, zi] for yi in y for zi in z])
     cands = list(candidates_m)
+    pieces = [np.asarray(hull_equations_O, float)] if not isinstance(hull_equations_O, (list, tuple)) \
+        else [np.asarray(e, float) for e in hull_equations_O]
     for d in cands:
         p_G = pts_G - np.array([0.0, 0.0, d])
         p_O = p_G @ X_OG[:3, :3].T + X_OG[:3, 3]
-        signed = p_O @ hull_equations_O[:, :3].T + hull_equations_O[:, 3]   # (P, F)
-        inside = np.all(signed < margin_m, axis=1)
-        if not np.any(inside):
+        inside = False
+        for eq in pieces:
+            signed = p_O @ eq[:, :3].T + eq[:, 3]   # (P, F)
+            inside = inside or bool(np.any(np.all(signed < margin_m, axis=1)))
+        if not inside:
             return float(d)
     return float(cands[-1])
 
@@ -110,6 +115,13 @@ class Reference:
     t_close0: float
     t_exec0: float
     t_end: float
+    close_speed: float = np.inf
+
+    def opening_rate(self, t: float) -> float:
+        """d(opening)/dt commanded at time t (m/s): the closing ramp, else 0."""
+        if self.t_close0 <= t < self.t_exec0 and self.open_width - self.close_speed * (t - self.t_close0) > 0.0:
+            return -float(self.close_speed)
+        return 0.0
 
     @property
     def t_waypoints(self) -> np.ndarray:
@@ -125,7 +137,7 @@ class Reference:
             return (np.asarray(path.traj.value(tt)).ravel(), np.asarray(path.traj.EvalDerivative(tt, 1)).ravel(),
                     np.asarray(path.traj.EvalDerivative(tt, 2)).ravel(), self.open_width)
         if t < self.t_exec0:
-            return self.q0, z, z, 0.0
+            return self.q0, z, z, max(0.0, self.open_width - self.close_speed * (t - self.t_close0))
         tt = t - self.t_exec0
         path = self.plan_path
         if tt >= path.duration:
@@ -148,6 +160,11 @@ def make_reference(piper, q_plan: np.ndarray, t_plan: np.ndarray | None, open_wi
     plan_path = time_parameterize(q_plan, v_max, a_max, t_nominal=t_plan)
     t_app = cfg.settle_s
     t_close = t_app + approach.duration
-    t_exec = t_close + cfg.close_s
+    speed = float(cfg.close_speed_mps)
+    if not speed > 0:
+        from jfto_drake.errors import JftoError
+
+        raise JftoError(f"close_speed_mps must be positive, got {speed}")
+    t_exec = t_close + max(cfg.close_s, float(open_width) / speed + cfg.close_settle_s)
     return Reference(q_pre, q0, approach, plan_path, float(open_width), t_app, t_close, t_exec,
-                     t_exec + plan_path.duration + cfg.hold_s)
+                     t_exec + plan_path.duration + cfg.hold_s, speed)

@@ -87,7 +87,8 @@ def _contact_pairs(world, plant_ctx, t: float, table: dict) -> None:
         if gid in world.support_geometries:
             return "support", None
         if gid in world.fixture_geometries:
-            return "scene_fixture", None
+            name = inspector.GetName(gid)
+            return ("scene_fixture" if name.startswith("scene_") else name.rsplit("_", 1)[0]), None
         b = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
         return b.name(), b.index()
 
@@ -118,15 +119,19 @@ def _contact_pairs(world, plant_ctx, t: float, table: dict) -> None:
 
 def simulate_plan(piper: Any, plan: PlanData, object_points_O: np.ndarray,
                   scene_points_W: np.ndarray | None = None, cfg: SimCfg | None = None,
-                  X_WO_demos: np.ndarray | None = None, progress: Progress | None = None) -> SimResult:
+                  X_WO_demos: np.ndarray | None = None, progress: Progress | None = None,
+                  object_faces_O: np.ndarray | None = None, fixtures_W: list | None = None) -> SimResult:
     """Run ``plan`` with a contact grasp; see the module docstring.
 
     Args:
         piper: the robot (contract 1).
         plan: joint plan q (T+1, 6), grasp X_OG; the object starts at ``plan.X_WO[0]``
             (else ``X_WG(q_0) inv(X_OG)``), resting on its support.
-        object_points_O: (N, 3) the object's cloud (or mesh vertices) in O; its convex hull
-            is the collision shape.
+        object_points_O: (N, 3) the object's cloud (or mesh vertices) in O.
+        object_faces_O: (F, 3) the mesh's triangles over ``object_points_O``: the collision
+            shape is then the mesh's convex pieces (``world.build_world``); None: the hull.
+        fixtures_W: the scene's fixture meshes [(name, V in W, F)] (``fixtures.task_fixtures``);
+            None: boxes around the voxels of ``scene_points_W``.
         scene_points_W: (M, 3) the static scene (table, fixtures) in W.
         X_WO_demos: (n, T+1, 4, 4) demonstrations on the plan's phase grid; when given,
             ``metrics`` and ``metrics_plan`` hold the plan metrics of the simulated and the
@@ -148,16 +153,16 @@ def simulate_plan(piper: Any, plan: PlanData, object_points_O: np.ndarray,
     open_width = plan.opening if plan.opening is not None else 2.0 * float(piper.finger_travel)
     open_width = float(np.clip(open_width, 0.0, 2.0 * float(piper.finger_travel)))
 
-    world = build_world(piper, object_points_O, X_WO_plan[0], scene_points_W, cfg)
-    from scipy.spatial import ConvexHull
-
+    world = build_world(piper, object_points_O, X_WO_plan[0], scene_points_W, cfg, object_faces_O, fixtures_W)
     from jfto_drake.sim.reference import clear_backoff
 
     d0 = cfg.pregrasp_distance_m
-    backoff = clear_backoff(plan.X_OG, ConvexHull(world.hull_vertices_O).equations, open_width,
+    backoff = clear_backoff(plan.X_OG, world.piece_equations_O, open_width,
                             [d0, d0 + 0.03, d0 + 0.06, d0 + 0.09])
     ref = make_reference(piper, plan.q, plan.t, open_width, cfg, backoff)
-    ctrl = world.builder.AddSystem(make_controller(world, piper, ref, cfg))
+    ctrl = world.builder.AddSystem(make_controller(world, piper, ref, cfg, X_GO_plan,
+                                                   world.object_body.default_spatial_inertia()
+                                                   if cfg.payload_feedforward else None))
     plant = world.plant
     world.builder.Connect(ctrl.GetOutputPort("x_desired"), plant.get_desired_state_input_port(world.model))
     world.builder.Connect(ctrl.GetOutputPort("u_ff"), plant.get_actuation_input_port(world.model))
@@ -237,14 +242,16 @@ def simulate_plan(piper: Any, plan: PlanData, object_points_O: np.ndarray,
     failures = []
     g_to_object = float(np.min(np.linalg.norm(np.asarray(object_points_O, float) - plan.X_OG[:3, 3], axis=1)))
     tracking["grasp_to_object_m"] = g_to_object
+    tracking["fixtures_lowered_m"] = dict(world.lowered_fixtures)
     if g_to_object > 0.05:  # G sits at most half the max opening (0.038 m) inside the object
         failures.append(f"grasp: the planned G is {g_to_object:.3f} m from the nearest object point "
                         "(X_OG is not a grasp of this object)")
     if pushed > 0.005:
         failures.append(f"approach: the fingers pushed the object {pushed * 100:.1f} cm before closing")
-    elif tracking["grasp_offset_after_closing_m"] > 0.01:
-        failures.append(f"grasp: closing moved the object {tracking['grasp_offset_after_closing_m'] * 100:.1f} cm "
-                        "from the planned grasp (not an antipodal grasp of the hull)")
+    elif tracking["grasp_offset_after_closing_m"] > 0.01 or tracking["grasp_offset_after_closing_rad"] > 0.05:
+        failures.append(f"grasp: closing moved the object {tracking['grasp_offset_after_closing_m'] * 100:.1f} cm / "
+                        f"{np.rad2deg(tracking['grasp_offset_after_closing_rad']):.1f} deg from the planned grasp "
+                        "(the pads are not flush with its surface: not an antipodal grasp)")
     if dropped:
         failures.append(f"dropped: the object ended {d_p[-1]:.3f} m from its grasped pose in G")
     elif slip_m >= 0.01 or slip_rad >= np.deg2rad(5.0):

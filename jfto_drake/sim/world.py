@@ -5,11 +5,17 @@
 - the Piper from ``piper.add_to_plant`` (joint damping, torque-limited PD actuators
   on the six arm joints and both fingers; the finger actuators saturate at the grip
   force, so "close the fingers with a set force" is exact);
-- the object as a free body: mass ``cfg.object_mass_kg``, inertia of its convex hull
-  at uniform density, the hull as compliant-hydroelastic collision geometry;
-- the table (top at z = 0 of W where the scene has one), a support box under the
-  object where it starts above the table, and the other fixtures of the scene
-  cloud as point-contact boxes (voxels of ``cfg.scene_voxel_m``).
+- the object as a free body: mass ``cfg.object_mass_kg``, inertia of its closed mesh
+  (else its convex hull) at uniform density; collision shape: the convex pieces of its
+  mesh (``object_shape.convex_pieces``: one per convex part, wall patches of thin
+  shells), rigid hydroelastic against the compliant finger pads and table;
+- the static scene: with ``fixtures_W`` (``fixtures.task_fixtures``: the benchmark
+  task's own fixture meshes) the table and each fixture as convex pieces, a fixture
+  that cuts into the object's start pose lowered until it only touches it (recorded in
+  ``World.lowered_fixtures``); otherwise the table (top at z = 0 of W where the scene
+  has one), a support box under the object where it starts above the table, and the
+  other fixtures of the scene cloud as point-contact boxes (voxels of
+  ``cfg.scene_voxel_m``).
 """
 from __future__ import annotations
 
@@ -20,6 +26,7 @@ import numpy as np
 
 from jfto_drake.errors import JftoError
 from jfto_drake.sim.config import SimCfg
+from jfto_drake.sim.object_shape import convex_hull, convex_pieces, mesh_volume
 
 # The robot model's effort limits (models/piper/piper.urdf), used when its actuators are absent.
 DEFAULT_TORQUE_LIMIT_NM = (10.0, 10.0, 10.0, 3.0, 3.0, 3.0)
@@ -46,25 +53,16 @@ class World:
     support_geometries: set = field(default_factory=set)   # GeometryId (table, support box)
     fixture_geometries: set = field(default_factory=set)   # GeometryId (scene voxels)
     hull_vertices_O: np.ndarray | None = None
+    piece_equations_O: list = field(default_factory=list)  # per convex piece: (F, 4) hull planes in O
+    lowered_fixtures: dict = field(default_factory=dict)   # fixture piece -> m it was lowered by
 
 
 def convex_hull_O(points_O: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Convex hull (V (n, 3), F (m, 3) outward-oriented triangles) of points (N, 3) in O."""
-    from scipy.spatial import ConvexHull
-
     p = np.asarray(points_O, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3 or len(p) < 4:
         raise SimSetupError(f"the object needs at least 4 points (N, 3) for its hull, got {p.shape}")
-    hull = ConvexHull(p)
-    V = p[hull.vertices]
-    remap = {int(v): i for i, v in enumerate(hull.vertices)}
-    F = np.array([[remap[int(i)] for i in s] for s in hull.simplices])
-    c = V.mean(0)
-    for k, (a, b, d) in enumerate(F):  # orient outwards
-        n = np.cross(V[b] - V[a], V[d] - V[a])
-        if np.dot(n, V[a] - c) < 0:
-            F[k] = [a, d, b]
-    return V, F
+    return convex_hull(p)
 
 
 def _obj_text(V: np.ndarray, F: np.ndarray) -> str:
@@ -75,7 +73,7 @@ def _obj_text(V: np.ndarray, F: np.ndarray) -> str:
 
 def hull_volume(V: np.ndarray, F: np.ndarray) -> float:
     """Volume (m^3) of a closed, outward-oriented triangle mesh."""
-    return float(abs(np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum()) / 6.0)
+    return abs(mesh_volume(V, F))
 
 
 def _compliant(cfg: SimCfg, mu: float, modulus: float | None = None):
@@ -84,6 +82,16 @@ def _compliant(cfg: SimCfg, mu: float, modulus: float | None = None):
 
     props = ProximityProperties()
     AddCompliantHydroelasticProperties(cfg.resolution_hint_m, modulus or cfg.hydroelastic_modulus_Pa, props)
+    AddContactMaterial(cfg.hunt_crossley_dissipation, None, CoulombFriction(mu, mu), props)
+    return props
+
+
+def _rigid(cfg: SimCfg, mu: float):
+    from pydrake.geometry import AddContactMaterial, AddRigidHydroelasticProperties, ProximityProperties
+    from pydrake.multibody.plant import CoulombFriction
+
+    props = ProximityProperties()
+    AddRigidHydroelasticProperties(cfg.resolution_hint_m, props)
     AddContactMaterial(cfg.hunt_crossley_dissipation, None, CoulombFriction(mu, mu), props)
     return props
 
@@ -120,14 +128,61 @@ def scene_boxes(scene_points_W: np.ndarray, voxel: float, keep_out: list[tuple[n
     return centroids[np.argsort(-counts, kind="stable")][:max_boxes]
 
 
+def _object_inertia(V_O: np.ndarray, F_O: np.ndarray | None, mass: float, V_hull: np.ndarray,
+                    F_hull: np.ndarray):
+    """Spatial inertia about O of the object at uniform density and total ``mass`` (kg):
+    from its closed mesh when faces are given (a hollow cup is a shell), else its hull."""
+    from pydrake.geometry import SurfaceTriangle, TriangleSurfaceMesh
+    from pydrake.multibody.tree import CalcSpatialInertia
+
+    V, F = (V_hull, F_hull)
+    if F_O is not None and mesh_volume(V_O, F_O) > 1e-8:
+        V, F = np.asarray(V_O, dtype=float), np.asarray(F_O)
+    vol = mesh_volume(V, F)
+    mesh = TriangleSurfaceMesh([SurfaceTriangle(int(a), int(b), int(c)) for a, b, c in F], [v for v in V])
+    return CalcSpatialInertia(mesh, mass / vol)
+
+
+def _surface_samples_W(V_O: np.ndarray, F_O: np.ndarray | None, X_WO: np.ndarray, n: int = 20000) -> np.ndarray:
+    """(n, 3) points on the object's surface (its vertices without faces) at pose X_WO."""
+    V_O = np.asarray(V_O, dtype=float)
+    if F_O is not None:
+        from jfto_drake.data.mesh import sample_surface
+
+        V_O = np.vstack([V_O, sample_surface(V_O, np.asarray(F_O), n, np.random.default_rng(0))])
+    X = np.asarray(X_WO, dtype=float)
+    return V_O @ X[:3, :3].T + X[:3, 3]
+
+
+def _clearing_drop(P_W: np.ndarray, p_WS: np.ndarray, tol: float = 0.001, max_drop: float = 0.05) -> float:
+    """How far (m, 1 mm steps) the convex piece with vertices P_W must move down so that no
+    point of p_WS is more than ``tol`` inside it; 0 when none is. Raises past ``max_drop``."""
+    from scipy.spatial import ConvexHull
+
+    eq = ConvexHull(P_W).equations
+    for dz in np.arange(0.0, max_drop + 1e-9, 0.001):
+        q = p_WS + np.array([0.0, 0.0, dz])     # moving the piece down = the points up
+        if not np.any(np.max(q @ eq[:, :3].T + eq[:, 3], axis=1) < -tol):
+            return float(dz)
+    raise SimSetupError(f"a scene fixture cuts more than {max_drop} m into the object's start pose")
+
+
 def build_world(piper: Any, object_points_O: np.ndarray, X_WO0: np.ndarray,
-                scene_points_W: np.ndarray | None, cfg: SimCfg) -> World:
+                scene_points_W: np.ndarray | None, cfg: SimCfg, object_faces_O: np.ndarray | None = None,
+                fixtures_W: list | None = None) -> World:
     """Build the plant (not yet finalized into a diagram: the caller adds the controller).
 
-    The object's collision shape is the compliant-hydroelastic convex hull of
-    ``object_points_O`` (pass the mesh vertices when there is a mesh); mass and inertia
-    come from that hull at uniform density. A non-convex object (a handle) is therefore
-    fatter in simulation than in the planner's point-cloud checks.
+    The object's collision shape: with ``object_faces_O`` (the mesh's triangles, and
+    ``object_points_O`` its vertices), rigid-hydroelastic convex pieces of the mesh
+    (``object_shape.convex_pieces``: one per convex part, patches of concave shells), so
+    the fingers touch the real surface; mass and inertia from the closed mesh. Without
+    faces, the convex hull of the points (fatter than a non-convex object).
+
+    ``fixtures_W``: [(name, V (n, 3) in W, F)] meshes of the static scene (``fixtures.py``);
+    each becomes convex pieces on the world body (the table compliant, the rest rigid
+    hydroelastic: object-on-fixture falls back to point contact), and those the object touches
+    (within 3 mm) at ``X_WO0`` count as its support. None: the table, a support box under
+    the object and voxel boxes from ``scene_points_W``.
     """
     from pydrake.geometry import Box, Convex, InMemoryMesh, RoleAssign
     from pydrake.common import MemoryFile
@@ -170,17 +225,34 @@ def build_world(piper: Any, object_points_O: np.ndarray, X_WO0: np.ndarray,
         act.set_effort_limit(cfg.grip_force_N)
         act.set_controller_gains(PdControllerGains(p=cfg.kp_finger, d=cfg.kd_finger))
 
-    # The object: a free body with its convex hull.
+    # The object: a free body whose collision shape is a set of convex pieces (object_shape.py).
+    pieces = convex_pieces(object_points_O, object_faces_O, cfg.piece_size_m) if cfg.convex_pieces else \
+        [np.asarray(object_points_O, dtype=float)]
     V, F = convex_hull_O(object_points_O)
     vol = hull_volume(V, F)
     if vol < 1e-8:
         raise SimSetupError(f"the object's hull has volume {vol:.3g} m^3: a flat or degenerate cloud")
-    hull = Convex(InMemoryMesh(mesh_file=MemoryFile(_obj_text(V, F), ".obj", "object_hull")))
     obj_model = plant.AddModelInstance("object")
-    M_BBo = CalcSpatialInertia(hull, cfg.object_mass_kg / vol)
+    M_BBo = _object_inertia(object_points_O, object_faces_O, cfg.object_mass_kg, V, F)
     body = plant.AddRigidBody("object", obj_model, M_BBo)
-    plant.RegisterCollisionGeometry(body, RigidTransform(), hull, "object_collision", _compliant(cfg, cfg.friction))
-    plant.RegisterVisualGeometry(body, RigidTransform(), hull, "object_visual", np.array([0.1, 0.45, 0.95, 1.0]))
+    hull_equations = []
+    from scipy.spatial import ConvexHull
+
+    for k, P in enumerate(pieces):
+        Vk, Fk = convex_hull_O(P)
+        shape = Convex(InMemoryMesh(mesh_file=MemoryFile(_obj_text(Vk, Fk), ".obj", f"object_piece_{k}")))
+        props = _rigid(cfg, cfg.friction) if len(pieces) > 1 else _compliant(cfg, cfg.friction)
+        plant.RegisterCollisionGeometry(body, RigidTransform(), shape, f"object_collision_{k}", props)
+        hull_equations.append(ConvexHull(Vk).equations)
+    if object_faces_O is not None:
+        from pydrake.geometry import Mesh as DrakeMesh
+
+        visual = DrakeMesh(InMemoryMesh(mesh_file=MemoryFile(_obj_text(np.asarray(object_points_O, float),
+                                                                        np.asarray(object_faces_O)), ".obj",
+                                                             "object_mesh")))
+    else:
+        visual = Convex(InMemoryMesh(mesh_file=MemoryFile(_obj_text(V, F), ".obj", "object_hull")))
+    plant.RegisterVisualGeometry(body, RigidTransform(), visual, "object_visual", np.array([0.1, 0.45, 0.95, 1.0]))
 
     world = plant.world_body()
     supports, fixtures = set(), set()
@@ -188,17 +260,34 @@ def build_world(piper: Any, object_points_O: np.ndarray, X_WO0: np.ndarray,
     p_WV = V @ X_WO0[:3, :3].T + X_WO0[:3, 3]
     z_low = float(p_WV[:, 2].min())
     has_table = scene_points_W is not None and np.any(np.abs(np.asarray(scene_points_W)[:, 2]) < 0.005)
-    if has_table or z_low < 0.005:
+    lowered: dict[str, float] = {}
+    if fixtures_W is not None:
+        p_WS = _surface_samples_W(object_points_O, object_faces_O, X_WO0)
+        for name, Vf, Ff in fixtures_W:
+            for k, P in enumerate(convex_pieces(Vf, Ff, cfg.piece_size_m)):
+                dz = _clearing_drop(P, p_WS)
+                if dz > 0.0:  # the fixture cuts into the object's start pose: lower it until they touch
+                    P = P - np.array([0.0, 0.0, dz])
+                    lowered[f"{name}_{k}"] = dz
+                Vk, Fk = convex_hull_O(P)
+                shape = Convex(InMemoryMesh(mesh_file=MemoryFile(_obj_text(Vk, Fk), ".obj", f"{name}_{k}")))
+                props = _compliant(cfg, cfg.support_friction, 1e7) if name == "table" else \
+                    _rigid(cfg, cfg.support_friction)
+                gid = plant.RegisterCollisionGeometry(world, RigidTransform(), shape, f"{name}_{k}", props)
+                eq = ConvexHull(Vk).equations
+                touching = np.any(np.max(p_WS @ eq[:, :3].T + eq[:, 3], axis=1) < 0.003)
+                (supports if name == "table" or touching else fixtures).add(gid)
+    elif has_table or z_low < 0.005:
         gid = plant.RegisterCollisionGeometry(world, RigidTransform([0.35, 0.0, -0.025]), Box(1.6, 1.6, 0.05),
                                               "table", _compliant(cfg, cfg.support_friction, 1e7))
         supports.add(gid)
-    if z_low >= 0.005:
+    if fixtures_W is None and z_low >= 0.005:
         lo, hi = p_WV[:, :2].min(0) - 0.02, p_WV[:, :2].max(0) + 0.02
         c = np.r_[(lo + hi) / 2, z_low - 0.01]
         gid = plant.RegisterCollisionGeometry(world, RigidTransform(c), Box(*(hi - lo), 0.02), "support",
                                               _compliant(cfg, cfg.support_friction, 1e7))
         supports.add(gid)
-    if scene_points_W is not None and cfg.scene_voxel_m > 0:
+    if fixtures_W is None and scene_points_W is not None and cfg.scene_voxel_m > 0:
         r_obj = float(np.linalg.norm(p_WV - p_WV.mean(0), axis=1).max())
         keep_out = [(np.array([0.0, 0.0, 0.06]), 0.12), (p_WV.mean(0), r_obj + cfg.scene_voxel_m)]
         for i, c in enumerate(scene_boxes(scene_points_W, cfg.scene_voxel_m, keep_out, cfg.max_scene_boxes)):
@@ -214,4 +303,4 @@ def build_world(piper: Any, object_points_O: np.ndarray, X_WO0: np.ndarray,
             scene_graph.AssignRole(plant.get_source_id(), gid, _compliant(cfg, cfg.friction), RoleAssign.kReplace)
     actuators = [plant.get_joint_actuator(a) for a in plant.GetJointActuatorIndices(model)]
     return World(builder, plant, scene_graph, model, body, arm, fingers, actuators, tau_max,
-                 finger_bodies, supports, fixtures, V)
+                 finger_bodies, supports, fixtures, V, hull_equations, lowered)
