@@ -9,6 +9,7 @@ Measures, with the learned models already trained (cached; the first run trains 
    Adam's final objective, and the ratio.
 
     .venv/bin/python benchmarks/bench_planner.py [--task cup] [--repeats 5] [--quick]
+    .venv/bin/python benchmarks/bench_planner.py --summarize out/plans/*   # per-task table
 
 Prints the numbers and writes ``benchmarks/results/bench_planner.json`` with machine
 info (platform, CPU count, load average before/after), versions and the git commit.
@@ -40,7 +41,13 @@ def main() -> int:
     ap.add_argument("--log-prob-floor", type=float, default=None,
                     help="ObjectiveCfg.log_prob_floor for the SNOPT/Adam solves (default: the config's)")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "bench_planner.json"))
+    ap.add_argument("--summarize", nargs="+", metavar="DIR", default=None,
+                    help="only print the per-task table of the report.json under each DIR "
+                         "(e.g. the out dirs of `jfto plan --task T --quick` on every task) and exit")
     args = ap.parse_args()
+    if args.summarize:
+        print(summarize(args.summarize))
+        return 0
 
     import torch
     from threadpoolctl import threadpool_limits
@@ -86,6 +93,10 @@ def _main(args) -> int:
                         "objective": objs, "status": c.solver_status,
                         "per_evaluation_ms": 1e3 * statistics.median(times) / max(1, statistics.median(evals)),
                         "terms": ctx.objective("joint", ref_demo=start.demo).evaluate_numpy(c.q)}
+    out["per_evaluation_parts_ms"] = _per_term_ms(ctx, start)
+    out["per_evaluation_parts_ms"]["loadavg"] = list(os.getloadavg())
+    print("per evaluation (ms):", {k: (round(v, 2) if isinstance(v, float) else v)
+                                   for k, v in out["per_evaluation_parts_ms"].items()})
     print(f"SNOPT T=32: median {out['snopt_T32']['median_s']:.3f} s over {args.repeats} "
           f"({statistics.median(evals):.0f} evaluations, {out['snopt_T32']['per_evaluation_ms']:.1f} ms each)")
 
@@ -104,7 +115,7 @@ def _main(args) -> int:
 
     # 2. full `jfto plan` in a subprocess (models cached by now)
     if not args.skip_plan:
-        walls, rss = [], []
+        walls, rss, succ, loads = [], [], [], []
         for i in range(args.repeats):
             with tempfile.TemporaryDirectory() as d:
                 cmd = [str(REPO / ".venv" / "bin" / "jfto"), "plan", "--task", args.task, "--out", d, "--seed", str(i)]
@@ -119,9 +130,11 @@ def _main(args) -> int:
                 rep = json.loads((Path(d) / "report.json").read_text()) if p.returncode == 0 else {}
                 if p.returncode != 0:
                     print(p.stderr[-2000:], file=sys.stderr)
-            print(f"  jfto plan run {i}: {walls[-1]:.2f} s, success {rep.get('success')}")
-        out["jfto_plan"] = {"median_s": statistics.median(walls), "times_s": walls,
-                            "peak_rss_mib": max(rss) if rss else None}
+            succ.append(rep.get("success"))
+            loads.append(os.getloadavg()[0])
+            print(f"  jfto plan run {i}: {walls[-1]:.2f} s, success {rep.get('success')}, load {loads[-1]:.1f}")
+        out["jfto_plan"] = {"median_s": statistics.median(walls), "times_s": walls, "success": succ,
+                            "loadavg_1min": loads, "peak_rss_mib": max(rss) if rss else None}
         print(f"jfto plan: median {out['jfto_plan']['median_s']:.2f} s, peak RSS {out['jfto_plan']['peak_rss_mib']:.0f} MiB")
     out["machine"]["loadavg_end"] = list(os.getloadavg())
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -132,15 +145,79 @@ def _main(args) -> int:
 
 def _first_start(ctx, cfg):
     """The best initial guess of the planner's own start generation (seed 0)."""
-    from jfto_drake import geometry as G
-    from jfto_drake.planning.starts import make_starts_batched
+    from dataclasses import replace
 
-    C = ctx.X_OG_candidates
-    hd = G.pose_distance(C[:, None], ctx.X_OG_human[None], 0.5).min(1) if len(ctx.X_OG_human) else None
-    p = ctx.piper
-    s = make_starts_batched(ctx.fk, p.q_lower, p.q_upper, p.q_home, ctx.X_WO_demos, C, 1, hd,
-                            pos_tol=cfg.reach_pos_tol_m, rot_tol=cfg.reach_rot_tol_rad)[0]
-    return s
+    from jfto_drake.planning.planner import initial_guesses
+
+    return initial_guesses(ctx, replace(cfg, n_starts=1))[0]
+
+
+def _per_term_ms(ctx, start, repeats: int = 20) -> dict:
+    """Milliseconds per value-and-gradient evaluation: the whole cost, and its parts alone."""
+    import numpy as np
+    import torch
+
+    obj = ctx.objective("joint", ref_demo=start.demo)
+    f = obj.flat_cost()
+    x = np.asarray(start.q, float).reshape(-1)
+    rng = np.random.default_rng(0)
+
+    def timed(fn):
+        fn()
+        t = time.perf_counter()
+        for _ in range(repeats):
+            fn()
+        return 1e3 * (time.perf_counter() - t) / repeats
+
+    out = {"cost_total": timed(lambda: f(x + 1e-9 * rng.standard_normal(len(x))))}
+    T1 = len(start.q)
+
+    def part(fn):
+        def run():
+            q = torch.tensor(x.reshape(1, T1, 6), requires_grad=True)
+            with torch.enable_grad():
+                torch.autograd.grad(fn(q).sum(), q, allow_unused=True)
+        return timed(run)
+
+    def fk_obj(q):
+        with obj.fk.shared() if hasattr(obj.fk, "shared") else _null():
+            return obj.grasp_and_object(q)
+
+    out["fk_grasp_and_object"] = part(lambda q: fk_obj(q)[2].sum())
+    out["fk_plus_density"] = part(lambda q: ctx.density.log_prob_torch(fk_obj(q)[2].reshape(-1, 4, 4), obj.phase))
+    out["fk_q0_plus_grasp_score"] = part(lambda q: obj.grasp_score(fk_obj(q[:, :1])[1]))
+    out["fk_q0_plus_collision"] = part(lambda q: obj.collision_term(q, fk_obj(q[:, :1])[1]))
+    return out
+
+
+class _null:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *a):
+        return False
+
+
+def summarize(dirs) -> str:
+    """Markdown table of ``report.json`` in each of ``dirs``: success, the first failure,
+    the paper's metrics, grasp-to-object distance, solve time and solver status."""
+    rows = ["| task | success | failing reason | avg_dist_diff_m | avg_rot_diff_rad | avg_log_density | "
+            "grasp_to_object_m | best solve s | all solves s | starts solved | status |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for d in dirs:
+        f = Path(d) / "report.json"
+        if not f.is_file():
+            rows.append(f"| {Path(d).name} | no report | | | | | | | | | |")
+            continue
+        r = json.loads(f.read_text())
+        m, t = r["metrics"], r["timing"]
+        fail = (r["verification"]["failures"] or [""])[0].replace("|", "/")[:90]
+        fmt = lambda v, k=4: "nan" if v is None else f"{v:.{k}f}"  # noqa: E731
+        rows.append(f"| {r['task']} | {r['success']} | {fail} | {fmt(m.get('avg_dist_diff_m'))} | "
+                    f"{fmt(m.get('avg_rot_diff_rad'))} | {fmt(m.get('avg_log_density'), 2)} | "
+                    f"{fmt(m.get('grasp_to_object_m'))} | {fmt(t.get('best_solve_s'), 1)} | {fmt(t.get('solve_s'), 1)} | "
+                    f"{len(r.get('candidates', []))} | {r['solver_status']} |")
+    return "\n".join(rows)
 
 
 def _time_to(history, target, rel=0.01):

@@ -154,8 +154,8 @@ def test_make_starts_follows_the_demonstration(toy_ctx):
 @pytest.mark.parametrize("method", ["joint", "sequential", "distance"])
 def test_methods_run_and_verify(toy_ctx, method):
     ctx, q_star, X_OG_true = toy_ctx
-    res = plan(ctx, PlannerCfg(method=method, n_starts=2), path_checker=floor_checker(ctx.piper),
-               starts=_starts(q_star, X_OG_true))
+    res = plan(ctx, PlannerCfg(method=method, n_starts=2, stop_at_first_verified=False),
+               path_checker=floor_checker(ctx.piper), starts=_starts(q_star, X_OG_true))
     assert len(res.candidates) == 2
     assert res.success, res.best.verification.failures
     # sequential: the grasp chosen alone (stage 1) need not suit the motion; it still tracks the demo
@@ -166,6 +166,15 @@ def test_methods_run_and_verify(toy_ctx, method):
     np.testing.assert_allclose(res.X_WO[0], ctx.X_WO_demos[0, 0], atol=1e-9)
     if method == "sequential":
         assert "stage1" in res.best.solver_status
+
+
+def test_serial_plan_stops_at_the_first_verified_start(toy_ctx):
+    """Default in-process planning: starts in rank order, the first verified one wins."""
+    ctx, q_star, X_OG_true = toy_ctx
+    res = plan(ctx, PlannerCfg(method="joint", n_starts=2), path_checker=floor_checker(ctx.piper),
+               starts=_starts(q_star, X_OG_true))
+    assert res.success and len(res.candidates) == 1 and res.best.start_index == 0
+    assert res.best.verification is not None and res.best.verification.success
 
 
 def test_adam_solver_runs_the_same_objective(toy_ctx):
@@ -253,8 +262,8 @@ def test_report_has_architecture_fields(toy_ctx, tmp_path):
 
 
 @pytest.mark.slow
-def test_parallel_workers_and_ray_give_the_serial_result(toy_ctx):
-    """Local spawn processes and a local Ray instance solve the same starts as in-process."""
+def test_parallel_workers_give_the_serial_result(toy_ctx):
+    """Local spawn processes solve the same starts as in-process (Ray: tests/test_planning_ray.py)."""
     from jfto_drake.planning.planner import _solve_all
 
     ctx, q_star, X_OG_true = toy_ctx
@@ -264,18 +273,6 @@ def test_parallel_workers_and_ray_give_the_serial_result(toy_ctx):
     for a, b in zip(serial, pool):
         np.testing.assert_allclose(a.q, b.q, atol=1e-9)
         assert a.objective == pytest.approx(b.objective, rel=1e-9)
-    ray = pytest.importorskip("ray")
-    import os
-
-    tests_dir = os.path.dirname(os.path.abspath(__file__))
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
-             runtime_env={"env_vars": {"PYTHONPATH": tests_dir + os.pathsep + os.environ.get("PYTHONPATH", "")}})
-    try:
-        on_ray = _solve_all(ctx, PlannerCfg(n_starts=2, ray_address="local"), starts, toy_context_factory, None)
-    finally:
-        ray.shutdown()
-    for a, b in zip(serial, on_ray):
-        np.testing.assert_allclose(a.q, b.q, atol=1e-9)
 
 
 def test_planner_cfg_rejects_impossible_settings():

@@ -4,60 +4,91 @@ from __future__ import annotations
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="benchmark tables: joint vs sequential, solvers, multimodality")
-    p.add_argument("--tasks", nargs="+", default=None, help="tasks for Table I and the solver comparison")
-    p.add_argument("--methods", nargs="+", default=["joint", "sequential"], choices=["joint", "sequential", "distance"])
-    p.add_argument("--solvers", nargs="+", default=["snopt", "ipopt", "nlopt", "adam"],
-                   choices=["snopt", "ipopt", "nlopt", "adam"])
-    p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--starts", type=int, default=4)
-    p.add_argument("--inits", type=int, default=40, help="initialisations of the multimodality study")
+    # None: the full benchmark's value (BenchCfg) or, with --quick, the quick one (bench.QUICK)
+    p.add_argument("--tasks", nargs="+", default=None, help="Table I tasks (default: the 7 of the paper)")
+    p.add_argument("--solver-tasks", nargs="+", default=None,
+                   help="tasks of the solver comparison (default: --tasks; with --quick the first of them)")
+    p.add_argument("--methods", nargs="+", default=None, choices=["joint", "sequential", "distance"])
+    p.add_argument("--solvers", nargs="+", default=None, choices=["snopt", "ipopt", "nlopt", "adam"])
+    p.add_argument("--seeds", type=int, default=None, help="seeds per task and method (default 3; --quick 1)")
+    p.add_argument("--starts", type=int, default=None, help="initial guesses per plan (default 4; --quick 1)")
+    p.add_argument("--waypoints", type=int, default=None, help="T + 1 waypoints (default 33; --quick 17)")
+    p.add_argument("--inits", type=int, default=None, help="multimodality initialisations (default 40; --quick 6)")
+    p.add_argument("--multimodal-task", default=None, help="default metertape_multimodal")
     p.add_argument("--parts", nargs="+", default=["table1", "solvers", "multimodal"],
                    choices=["table1", "solvers", "multimodal"])
-    p.add_argument("--quick", action="store_true", help="a few-minute version (1 seed, small models, T=16)")
+    p.add_argument("--parameterization", choices=["waypoints", "bspline"], default=None,
+                   help="the planner's decision variables (default waypoints; Adam always uses waypoints)")
+    p.add_argument("--control-points", type=int, default=None, help="B-spline control points per joint (10)")
+    p.add_argument("--workers", type=int, default=None, help="local processes per plan for the multi-start (1)")
+    p.add_argument("--quick", action="store_true",
+                   help="a few-minute version: small models, T = 16, 1 seed, 1 start, 3 tasks, solvers on one, "
+                        "6 inits")
+    p.add_argument("--no-resume", action="store_true", help="rerun finished runs found under --out")
     p.add_argument("--cache", default=None, help="model cache directory")
     p.add_argument("--out", required=True)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    import json
+    from jfto_drake.cli._common import limit_threads
+
+    limit_threads(1)  # one torch and one BLAS thread (see cmd_plan): 684 s vs 54 s uncapped
+    return _run(args)
+
+
+def _git_status_short() -> str:
+    import subprocess
     from pathlib import Path
 
-    import torch
-    from jfto_drake.planning import bench as B
-    from threadpoolctl import threadpool_limits
+    try:
+        r = subprocess.run(["git", "status", "--short"], cwd=Path(__file__).resolve().parents[2],
+                           capture_output=True, text=True, timeout=10)
+        return r.stdout.strip() or "(clean)"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
 
+
+def _run(args) -> int:
+    import json
+    import sys
+    import time
+    from pathlib import Path
+
+    from jfto_drake.cli._common import StageBars
+    from jfto_drake.planning import bench as B
     from jfto_drake.planning.report import _clean, git_commit, machine_info, versions
 
-    torch.set_num_threads(1)  # and one BLAS thread (see cmd_plan): 684 s vs 54 s uncapped
-    with threadpool_limits(1):
-        return _run(args, json, Path, B, _clean, git_commit, machine_info, versions)
-
-
-def _run(args, json, Path, B, _clean, git_commit, machine_info, versions) -> int:
-    from jfto_drake.cli._common import StageBars
-
-    cfg = B.BenchCfg(tasks=tuple(args.tasks or B.TABLE_TASKS), methods=tuple(args.methods),
-                     solvers=tuple(args.solvers), seeds=args.seeds, n_starts=args.starts,
-                     multimodal_inits=args.inits, quick=args.quick, cache_dir=args.cache)
+    given = {"tasks": args.tasks, "solver_tasks": args.solver_tasks, "methods": args.methods,
+             "solvers": args.solvers, "seeds": args.seeds, "n_starts": args.starts, "n_waypoints": args.waypoints,
+             "multimodal_inits": args.inits, "multimodal_task": args.multimodal_task, "cache_dir": args.cache,
+             "parameterization": args.parameterization, "control_points": args.control_points,
+             "workers": args.workers, "resume": False if args.no_resume else None}
     if args.quick:
-        cfg = cfg.shrink()
+        cfg = B.BenchCfg.quick_cfg(**given)
+    else:
+        cfg = B.BenchCfg(**{k: v for k, v in given.items() if v is not None})
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     progress = StageBars()
 
     contexts: dict = {}
     machine = machine_info()
-    doc = {"machine": machine, "versions": versions(), "git_commit": git_commit(), "config": _clean(vars(cfg)),
-           "runs": []}
+    doc = {"machine": machine, "versions": versions(), "git_commit": git_commit(),
+           "git_status_short": _git_status_short(), "command": "jfto " + " ".join(sys.argv[1:]),
+           "config": _clean(vars(cfg)), "part_wall_s": {}, "runs": []}
     t1 = s = mm = None
     if "table1" in args.parts:
+        t0 = time.perf_counter()
         runs = B.run_table1(cfg, out, progress, contexts)
+        doc["part_wall_s"]["table1"] = time.perf_counter() - t0
         doc["runs"] += runs
         t1 = B.table1_summary(runs, cfg.tasks)
         doc["table1"] = t1
     if "solvers" in args.parts:
+        t0 = time.perf_counter()
         runs = B.run_solver_comparison(cfg, out, progress, contexts)
+        doc["part_wall_s"]["solvers"] = time.perf_counter() - t0
         doc["runs"] += runs
         s = B.solver_summary(runs)
         doc["solvers"] = s
@@ -68,19 +99,32 @@ def _run(args, json, Path, B, _clean, git_commit, machine_info, versions) -> int
         except Exception as exc:
             doc["solvers"]["figure_error"] = f"{type(exc).__name__}: {exc}"
     if "multimodal" in args.parts:
-        mm = B.run_multimodality(cfg, out, progress=progress, contexts=contexts)
-        doc["multimodal"] = {k: v for k, v in mm.items() if k not in ("scene_points_W",)}
-        (out / "multimodal.json").write_text(json.dumps(_clean(mm)) + "\n", encoding="utf-8")
-        from jfto_drake.viz.planning_figures import multimodality_figure
-
+        t0 = time.perf_counter()
         try:
-            multimodality_figure(mm, out / "multimodality.png")
-        except Exception as exc:  # the numbers stand without the picture; say so
-            doc["multimodal"]["figure_error"] = f"{type(exc).__name__}: {exc}"
+            mm = B.run_multimodality(cfg, out, progress=progress, contexts=contexts)
+        except Exception as exc:  # e.g. the task's models cannot be loaded: the other parts stand
+            doc["multimodal"] = {"error": f"{type(exc).__name__}: {exc}"}
+        doc["part_wall_s"]["multimodal"] = time.perf_counter() - t0
+        if mm is not None:
+            doc["multimodal"] = {k: v for k, v in mm.items() if k not in ("scene_points_W",)}
+            (out / "multimodal.json").write_text(json.dumps(_clean(mm)) + "\n", encoding="utf-8")
+            from jfto_drake.viz.planning_figures import multimodality_figure
+
+            try:
+                multimodality_figure(mm, out / "multimodality.png")
+            except Exception as exc:  # the numbers stand without the picture; say so
+                doc["multimodal"]["figure_error"] = f"{type(exc).__name__}: {exc}"
     progress.close()
     doc["machine"]["loadavg_end"] = machine_info()["loadavg"]
     (out / "bench.json").write_text(json.dumps(_clean(doc), indent=1) + "\n", encoding="utf-8")
-    md = B.tables_markdown(t1, s, mm, machine)
+    header = {"command": doc["command"], "git commit": doc["git_commit"],
+              "git status --short": doc["git_status_short"].replace("\n", "; "),
+              "load average (start / end)": f"{machine.get('loadavg')} / {doc['machine']['loadavg_end']}",
+              "wall time per part (s)": {k: round(v, 1) for k, v in doc["part_wall_s"].items()},
+              "resumed runs": sum(bool(r.get("resumed")) for r in doc["runs"])}
+    md = B.tables_markdown(t1, s, mm, machine, header)
+    if isinstance(doc.get("multimodal"), dict) and doc["multimodal"].get("error") and mm is None:
+        md += f"\n## Multimodality\n\nnot run: {doc['multimodal']['error']}\n"
     (out / "tables.md").write_text(md + "\n", encoding="utf-8")
     print(md)
     print(f"wrote {out}/bench.json, {out}/tables.md")

@@ -12,10 +12,14 @@ def register(sub) -> None:
     p.add_argument("--cache", default=None, help="model cache directory (default ~/.cache/jfto_drake)")
     p.add_argument("--starts", type=int, default=4, help="number of initial guesses (multi-start)")
     p.add_argument("--workers", type=int, default=None,
-                   help="parallel local processes for the starts (default: min(starts, CPUs); 1 = in-process)")
+                   help="parallel local processes for the starts (default 1: in-process, the starts solved "
+                        "in rank order and the first verified plan wins; N > 1 solves every start)")
     p.add_argument("--ray", default=None, metavar="ADDRESS", help="run the starts on a Ray cluster at ADDRESS")
     p.add_argument("--waypoints", type=int, default=33, help="T + 1 waypoints (default 33: T = 32)")
     p.add_argument("--quick", action="store_true", help="small models (fast training; for smoke runs)")
+    p.add_argument("--parameterization", choices=["waypoints", "bspline"], default="waypoints",
+                   help="decision variables: the waypoints (default) or B-spline control points")
+    p.add_argument("--control-points", type=int, default=10, help="B-spline control points per joint")
     p.add_argument("--no-html", action="store_true", help="skip scene.html")
     p.set_defaults(func=run)
 
@@ -46,14 +50,19 @@ def _run(args) -> int:
     from jfto_drake.cli._common import StageBars
     from jfto_drake.errors import JftoError
     from jfto_drake.planning.models import ModelCfg
+    from jfto_drake.planning.bspline import BsplineCfg
     from jfto_drake.planning.planner import PlannerCfg
     from jfto_drake.planning.problem import ProblemCfg
     from jfto_drake.planning.run import PlanJob, run_plan_job
 
-    workers = args.workers if args.workers is not None else min(args.starts, os.cpu_count() or 1)
+    # in-process by default: each spawned worker loads torch, Drake and the models again
+    # (seconds on a 2-core machine), and serial solves stop at the first verified plan
+    workers = args.workers if args.workers is not None else 1
     job = PlanJob(task=args.task, out_dir=args.out, method=args.method, solver=args.solver, seed=args.seed,
                   cache_dir=args.cache,
-                  planner=PlannerCfg(n_starts=args.starts, workers=workers, ray_address=args.ray),
+                  planner=PlannerCfg(n_starts=args.starts, workers=workers, ray_address=args.ray,
+                                     parameterization=args.parameterization,
+                                     bspline=BsplineCfg(n_control_points=args.control_points)),
                   problem=ProblemCfg(n_waypoints=args.waypoints),
                   models=ModelCfg.quick() if args.quick else ModelCfg())
     try:

@@ -3,11 +3,22 @@
 Library code (no printing, no plotting): each function returns plain dicts and the CLI
 (`jfto bench`) writes ``bench.json``, ``tables.md`` and the figures. Progress goes
 through ``progress(done, total, info)``.
+
+Robust and resumable: every run is one ``jfto plan`` job in ``out/runs/<name>/``; a run
+that raises becomes a failed record (``error``, ``error.json``) and the bench goes on;
+a finished run leaves ``report.json`` beside ``bench_job.json`` (what was asked: task
+content hash, method, solver, seed and every config), and a later bench over the same
+``out`` reuses it when ``bench_job.json`` matches exactly (``resume``; failed runs are
+retried). Table I runs live in ``out/runs/table1/``, the solver comparison in
+``out/runs/solvers/`` (they differ in the number of starts), the multimodality rows in
+``out/runs/multimodal/``.
 """
 from __future__ import annotations
 
+import json
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -27,26 +38,63 @@ PAPER_TABLE_I = {
 }
 TABLE_TASKS = ("hammer", "cup", "saw", "figure8", "drill", "solder", "metertape")
 METRICS = ("avg_dist_diff_m", "avg_rot_diff_rad", "avg_log_density")
+PARTS = ("table1", "solvers", "multimodal")
+
+
+#: the ``--quick`` version: small models, T = 16, one seed and one start, Table I on three
+#: tasks, the solver comparison on the first, 6 multimodality inits (about 5 min at load ~6
+#: on the 2-core machine; see benchmarks/README.md)
+QUICK = dict(tasks=("drill", "cup", "metertape"), solver_tasks=("drill",), seeds=1, n_starts=1, n_waypoints=17,
+             multimodal_inits=6, quick=True)
 
 
 @dataclass
 class BenchCfg:
-    """What to run. ``quick`` shrinks everything to a few-minute version."""
+    """What to run (the defaults are the full benchmark; :meth:`quick_cfg` the few-minute one).
+
+    tasks: Table I tasks; solver_tasks: tasks of the solver comparison (None: ``tasks``).
+    quick: small models (``ModelCfg.quick``).
+    parameterization / control_points: the planner's decision variables (``PlannerCfg``).
+    workers: local processes per plan for the multi-start (1: in-process).
+    resume: reuse finished runs under the same ``out`` whose job description (configs, task
+        content and the package's source) matches.
+    """
 
     tasks: tuple = TABLE_TASKS
     methods: tuple = ("joint", "sequential")
     solvers: tuple = ("snopt", "ipopt", "nlopt", "adam")
+    solver_tasks: tuple | None = None
     seeds: int = 3
     n_starts: int = 4
     n_waypoints: int = 33
     multimodal_inits: int = 40
+    multimodal_task: str = "metertape_multimodal"
     quick: bool = False
     cache_dir: str | None = None
+    parameterization: str = "waypoints"
+    control_points: int = 10
+    workers: int = 1
+    resume: bool = True
 
-    def shrink(self) -> "BenchCfg":
-        """The ``--quick`` version."""
-        return replace(self, seeds=min(self.seeds, 1), n_starts=min(self.n_starts, 2), n_waypoints=17,
-                       multimodal_inits=min(self.multimodal_inits, 10))
+    def __post_init__(self) -> None:
+        from jfto_drake.errors import JftoError
+
+        for k in ("seeds", "n_starts", "multimodal_inits", "workers"):
+            if int(getattr(self, k)) < (0 if k == "multimodal_inits" else 1):
+                raise JftoError(f"BenchCfg.{k} must be >= 1, got {getattr(self, k)}")
+        if self.n_waypoints < 3:
+            raise JftoError(f"BenchCfg.n_waypoints must be >= 3, got {self.n_waypoints}")
+        self.tasks, self.methods, self.solvers = tuple(self.tasks), tuple(self.methods), tuple(self.solvers)
+        if self.solver_tasks is not None:
+            self.solver_tasks = tuple(self.solver_tasks)
+
+    @classmethod
+    def quick_cfg(cls, **overrides) -> "BenchCfg":
+        """The ``--quick`` version (``QUICK``), with explicit ``overrides`` (None: keep quick's)."""
+        given = {k: v for k, v in overrides.items() if v is not None}
+        if "tasks" in given and "solver_tasks" not in given:
+            given["solver_tasks"] = tuple(given["tasks"])[:1]
+        return cls(**{**QUICK, **given})
 
 
 def _mean_std(xs: list) -> tuple[float, float]:
@@ -56,236 +104,441 @@ def _mean_std(xs: list) -> tuple[float, float]:
     return float(a.mean()), float(a.std())
 
 
-def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None, workers=1):
+# -- running one job, robustly and resumably -------------------------------------------
+def _task_hash(task: str, memo: dict) -> str:
+    if task not in memo:
+        from jfto_drake.data.registry import resolve_task
+
+        from .models import task_content_hash
+
+        try:
+            memo[task] = task_content_hash(resolve_task(task))
+        except Exception as exc:  # an unknown task fails in its run, with the runner's message
+            memo[task] = f"unresolved: {type(exc).__name__}"
+    return memo[task]
+
+
+def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None):
+    from .bspline import BsplineCfg
     from .models import ModelCfg
     from .planner import PlannerCfg
     from .problem import ProblemCfg
     from .run import PlanJob
 
-    return PlanJob(task=task, out_dir=out_dir, method=method, solver=solver, seed=seed, cache_dir=cfg.cache_dir,
-                   planner=PlannerCfg(n_starts=n_starts or cfg.n_starts, workers=workers),
-                   problem=ProblemCfg(n_waypoints=cfg.n_waypoints),
+    # Adam always runs on waypoints (it optimises the trajectory tensor itself)
+    planner = PlannerCfg(n_starts=n_starts or cfg.n_starts, workers=cfg.workers,
+                         parameterization=cfg.parameterization if solver != "adam" else "waypoints",
+                         bspline=BsplineCfg(n_control_points=cfg.control_points))
+    return PlanJob(task=task, out_dir=str(out_dir), method=method, solver=solver, seed=seed, cache_dir=cfg.cache_dir,
+                   planner=planner, problem=ProblemCfg(n_waypoints=cfg.n_waypoints),
                    models=ModelCfg.quick() if cfg.quick else ModelCfg())
 
 
-def run_table1(cfg: BenchCfg, out_dir, progress: Callable | None = None, contexts: dict | None = None) -> list[dict]:
-    """Every (task, method, seed) with SNOPT -> list of reports."""
-    from .run import run_plan_job
+_CODE_HASH: list = []
 
+
+def code_hash() -> str:
+    """sha256 (16 hex) over the source of every ``jfto_drake`` module: a resumed run must
+    come from the same code (computed once per process)."""
+    if not _CODE_HASH:
+        import hashlib
+
+        root = Path(__file__).resolve().parents[1]
+        h = hashlib.sha256()
+        for f in sorted(root.rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+        _CODE_HASH.append(h.hexdigest()[:16])
+    return _CODE_HASH[0]
+
+
+def job_description(job, task_hash: str) -> dict:
+    """What identifies a run's result (``bench_job.json``): everything but where it is written,
+    plus the task's content hash and the package's source hash."""
+    return {"task": job.task, "task_hash": task_hash, "code_hash": code_hash(), "method": job.method,
+            "solver": job.solver, "seed": int(job.seed), "planner": repr(job.planner), "problem": repr(job.problem),
+            "models": repr(job.models)}
+
+
+def _failed(job, exc: BaseException) -> dict:
+    return {"task": job.task, "method": job.method, "solver": job.solver, "seed": job.seed, "success": False,
+            "solver_status": f"error: {type(exc).__name__}: {exc}", "metrics": {}, "timing": {},
+            "versions": {}, "error": f"{type(exc).__name__}: {exc}"}
+
+
+def run_job(job, contexts: dict, runner: Callable | None = None, resume: bool = True,
+            hashes: dict | None = None) -> dict:
+    """Run one ``PlanJob`` (or reuse its finished result) -> its report dict.
+
+    ``runner(job, context_cache=...)`` defaults to ``run_plan_job``. Never raises for a
+    failing run (``Exception``): the record has ``success`` False and ``error``.
+    """
+    if runner is None:
+        from .run import run_plan_job as runner
+    d = Path(job.out_dir)
+    desc = job_description(job, _task_hash(job.task, {} if hashes is None else hashes))
+    rp, jp = d / "report.json", d / "bench_job.json"
+    if resume and rp.is_file() and jp.is_file():
+        try:
+            if json.loads(jp.read_text()) == desc:
+                rep = json.loads(rp.read_text())
+                rep["resumed"] = True
+                return rep
+        except (OSError, ValueError):
+            pass  # unreadable leftovers: run again
+    jp.unlink(missing_ok=True)
+    try:
+        rep = runner(job, context_cache=contexts)
+    except Exception as exc:
+        rep = _failed(job, exc)
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "error.json").write_text(json.dumps({"job": desc, "error": rep["error"]}, indent=1) + "\n")
+        return rep
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "error.json").unlink(missing_ok=True)
+    jp.write_text(json.dumps(desc, indent=1) + "\n")
+    return rep
+
+
+# -- Table I ----------------------------------------------------------------------------
+def run_table1(cfg: BenchCfg, out_dir, progress: Callable | None = None, contexts: dict | None = None,
+               runner: Callable | None = None) -> list[dict]:
+    """Every (task, method, seed) with SNOPT -> list of reports (failed runs included)."""
     contexts = {} if contexts is None else contexts
+    hashes: dict = {}
     runs, total, k = [], len(cfg.tasks) * len(cfg.methods) * cfg.seeds, 0
+    if progress:
+        progress(0, total, {"stage": "table I"})
     for task in cfg.tasks:
         for method in cfg.methods:
             for seed in range(cfg.seeds):
-                rep = _safe_run(run_plan_job, _job(task, f"{out_dir}/runs/{task}-{method}-snopt-{seed}", method,
-                                                   "snopt", seed, cfg), contexts, task, method, "snopt", seed)
-                runs.append(rep)
+                d = Path(out_dir) / "runs" / "table1" / f"{task}-{method}-snopt-{seed}"
+                job = _job(task, d, method, "snopt", seed, cfg)
+                runs.append(run_job(job, contexts, runner, cfg.resume, hashes))
                 k += 1
                 if progress:
                     progress(k, total, {"stage": "table I", "task": task, "method": method})
     return runs
 
 
-def _safe_run(fn, job, contexts, task, method, solver, seed) -> dict:
-    """A run that raised becomes a failed report (the bench keeps going and says why)."""
-    try:
-        return fn(job, context_cache=contexts)
-    except Exception as exc:
-        return {"task": task, "method": method, "solver": solver, "seed": seed, "success": False,
-                "solver_status": f"error: {type(exc).__name__}: {exc}", "metrics": {}, "timing": {},
-                "versions": {}, "error": f"{type(exc).__name__}: {exc}"}
-
-
 def table1_summary(runs: list[dict], tasks=TABLE_TASKS) -> dict:
-    """task -> method -> metric -> (mean, std, n) and 'wins' of joint over sequential."""
+    """task -> method -> metric -> (mean, std, n), success rate, errors; and the joint-vs-
+    sequential comparisons (``None`` where a side has no finished run)."""
     out: dict = {}
     for task in tasks:
         out[task] = {}
         for method in ("joint", "sequential"):
-            rs = [r for r in runs if r["task"] == task and r["method"] == method and r.get("metrics")]
-            out[task][method] = {m: (*_mean_std([r["metrics"].get(m) for r in rs]), len(rs)) for m in METRICS}
-            out[task][method]["success_rate"] = float(np.mean([r["success"] for r in rs])) if rs else float("nan")
+            all_rs = [r for r in runs if r["task"] == task and r["method"] == method]
+            rs = [r for r in all_rs if r.get("metrics")]
+            d = {m: (*_mean_std([r["metrics"].get(m) for r in rs]), len(rs)) for m in METRICS}
+            d["success_rate"] = float(np.mean([bool(r["success"]) for r in all_rs])) if all_rs else float("nan")
+            d["n_runs"] = len(all_rs)
+            d["errors"] = [r["error"] for r in all_rs if r.get("error")]
+            out[task][method] = d
         j, s = out[task]["joint"], out[task]["sequential"]
-        out[task]["joint_better_rot"] = bool(j["avg_rot_diff_rad"][0] < s["avg_rot_diff_rad"][0])
-        out[task]["joint_better_logp"] = bool(j["avg_log_density"][0] > s["avg_log_density"][0])
-        out[task]["joint_dist_within_2cm"] = bool(j["avg_dist_diff_m"][0] <= 0.02)
+
+        def cmp(m, better):
+            a, b = j[m][0], s[m][0]
+            return None if not (np.isfinite(a) and np.isfinite(b)) else bool(better(a, b))
+
+        out[task]["joint_better_rot"] = cmp("avg_rot_diff_rad", lambda a, b: a < b)
+        out[task]["joint_better_logp"] = cmp("avg_log_density", lambda a, b: a > b)
+        out[task]["joint_dist_within_2cm"] = None if not np.isfinite(j["avg_dist_diff_m"][0]) \
+            else bool(j["avg_dist_diff_m"][0] <= 0.02)
     return out
 
 
-def run_solver_comparison(cfg: BenchCfg, out_dir, progress=None, contexts: dict | None = None) -> list[dict]:
-    """Every task x solver with the joint method, one start (the same for all solvers)."""
-    from .run import run_plan_job
-
+# -- solver comparison --------------------------------------------------------------------
+def run_solver_comparison(cfg: BenchCfg, out_dir, progress=None, contexts: dict | None = None,
+                          runner: Callable | None = None) -> list[dict]:
+    """Every task x seed x solver with the joint method, one start (the same for all solvers)."""
     contexts = {} if contexts is None else contexts
-    runs, total, k = [], len(cfg.tasks) * len(cfg.solvers) * cfg.seeds, 0
-    for task in cfg.tasks:
+    hashes: dict = {}
+    tasks = cfg.tasks if cfg.solver_tasks is None else cfg.solver_tasks
+    runs, total, k = [], len(tasks) * len(cfg.solvers) * cfg.seeds, 0
+    if progress:
+        progress(0, total, {"stage": "solvers"})
+    for task in tasks:
         for seed in range(cfg.seeds):
             for solver in cfg.solvers:
-                job = _job(task, f"{out_dir}/runs/{task}-joint-{solver}-{seed}", "joint", solver, seed, cfg, n_starts=1)
-                rep = _safe_run(run_plan_job, job, contexts, task, "joint", solver, seed)
-                runs.append(rep)
+                d = Path(out_dir) / "runs" / "solvers" / f"{task}-joint-{solver}-{seed}"
+                job = _job(task, d, "joint", solver, seed, cfg, n_starts=1)
+                runs.append(run_job(job, contexts, runner, cfg.resume, hashes))
                 k += 1
                 if progress:
                     progress(k, total, {"stage": "solvers", "task": task, "solver": solver})
     return runs
 
 
+def _time_to(rep: dict, target) -> float | None:
+    """Seconds into the best candidate's solve at which its cost first came within 1% of target."""
+    from .solvers import time_to_within
+
+    if target is None:
+        return None
+    hist = [(t, v) for t, v in (rep.get("history") or []) if v is not None]
+    return time_to_within(hist, target, 0.01)
+
+
 def solver_summary(runs: list[dict]) -> dict:
     """solver -> success rate, objective, solve time, evaluations, time to within 1% of the best
-    objective any solver reached on that (task, seed); and SNOPT's time to Adam's final objective."""
-    by = {}
+    objective any solver reached on that (task, seed), errors; and SNOPT's speed-up to Adam's
+    final objective (``snopt_vs_adam_speedup``: Adam's time to within 1% of its own final
+    objective over SNOPT's time to within 1% of it; median over the pairs where both got there)."""
+    by: dict = {}
     for r in runs:
         by.setdefault((r["task"], r["seed"]), []).append(r)
     rows: dict = {}
-    speedups = []
+    speedups, snopt_missed = [], 0
     for (task, seed), rs in by.items():
-        objs = [r.get("objective") for r in rs if r.get("objective") is not None]
+        objs = [r["objective"] for r in rs if r.get("objective") is not None and not r.get("error")]
         best = min(objs) if objs else None
-        adam = next((r for r in rs if r["solver"] == "adam" and r.get("objective") is not None), None)
         for r in rs:
             d = rows.setdefault(r["solver"], {"success": [], "objective": [], "solve_s": [], "evaluations": [],
-                                              "t_within_1pct_s": []})
+                                              "t_within_1pct_s": [], "errors": 0})
             d["success"].append(bool(r["success"]))
+            if r.get("error"):
+                d["errors"] += 1
+                continue
             d["objective"].append(r.get("objective"))
             d["solve_s"].append(r.get("timing", {}).get("best_solve_s"))
             d["evaluations"].append(r.get("timing", {}).get("cost_evaluations"))
             d["t_within_1pct_s"].append(_time_to(r, best))
+        adam = next((r for r in rs if r["solver"] == "adam" and r.get("objective") is not None), None)
         snopt = next((r for r in rs if r["solver"] == "snopt" and r.get("objective") is not None), None)
         if adam and snopt:
             t_s, t_a = _time_to(snopt, adam["objective"]), _time_to(adam, adam["objective"])
-            if t_s is not None and t_a is not None and t_s > 0:
+            if t_s is None:
+                snopt_missed += 1
+            elif t_a is not None and t_s > 0:
                 speedups.append(t_a / t_s)
-    out = {}
+    out: dict = {}
     for s, d in rows.items():
         out[s] = {"success_rate": float(np.mean(d["success"])), "objective": _mean_std(d["objective"]),
                   "solve_s": _mean_std(d["solve_s"]), "evaluations": _mean_std(d["evaluations"]),
                   "t_within_1pct_s": _mean_std(d["t_within_1pct_s"]),
-                  "reached_within_1pct": int(sum(t is not None for t in d["t_within_1pct_s"]))}
-    out["snopt_vs_adam_speedup"] = {"median": float(np.median(speedups)) if speedups else None, "n": len(speedups)}
+                  "reached_within_1pct": int(sum(t is not None for t in d["t_within_1pct_s"])),
+                  "n": len(d["success"]), "errors": d["errors"]}
+    out["snopt_vs_adam_speedup"] = {"median": float(np.median(speedups)) if speedups else None,
+                                    "n": len(speedups), "snopt_never_reached_adam": snopt_missed}
     return out
 
 
-def _time_to(rep: dict, target) -> float | None:
-    """Seconds into the best candidate's solve at which its cost first came within 1% of target."""
-    if target is None:
-        return None
-    hist = rep.get("history") or []
-    tol = 0.01 * max(abs(target), 1e-12)
-    for t, v in hist:
-        if v is not None and v <= target + tol:
-            return float(t)
-    return None
+# -- multimodality --------------------------------------------------------------------------
+def multimodal_inits(ctx, n: int, seed: int = 0, noise_rad: float = 0.05) -> tuple[list, dict]:
+    """``n`` initial guesses along blends of two demonstrations of different strategies.
 
-
-def run_multimodality(cfg: BenchCfg, out_dir, task: str = "metertape_multimodal", progress=None,
-                      contexts: dict | None = None) -> dict:
-    """Flow (joint) vs distance on ``task`` over many initialisations.
-
-    Each initialisation: IK along a blend ``w`` ~ U(0, 1) of two demonstrations of
-    different strategies (positions blended, rotations of the nearer one) plus N(0, 0.05)
-    rad joint noise. Reports per method the share inside a demonstrated mode (the
-    executed object stays within the follow tube of its closest demo), the share whose
-    path collides (cuts through the obstacle), and each plan's object path for the figure.
+    The pair (a, b) farthest apart mid-way; for each init ``w`` ~ U(0, 1): object positions
+    ``(1 - w) p_a + w p_b`` with the rotations of the nearer demo, the gripper at the grasp
+    ``X_OG`` of the planner's best start (seed 0), batched damped-least-squares IK warm-
+    started from that start's ``q_0`` along the path (t = 0 at the reference demo's start
+    pose), plus N(0, ``noise_rad``) joint noise after t = 0 (q_0, so the grasp, kept).
+    Returns ``[(w, Start)]`` and ``{"demo_pair", "X_OG", "ik_pos_err_m"}`` (max IK position
+    error per init, m).
     """
-    from .models import ModelCfg, load_context
-    from .planner import PlannerCfg, plan
-    from .problem import ProblemCfg
-    from .starts import Start, ik_along
-    from jfto_drake.data.registry import resolve_task
+    from .starts import Start, batched_ik, make_starts_batched
 
-    task_dir = resolve_task(task)
-    ctx, _ = load_context(task_dir, ModelCfg.quick() if cfg.quick else ModelCfg(),
-                          ProblemCfg(n_waypoints=cfg.n_waypoints), cfg.cache_dir)
     D = ctx.X_WO_demos
-    # two demos of different strategies: the pair farthest apart mid-way
     mid = D.shape[1] // 2
     dd = np.linalg.norm(D[:, None, mid, :3, 3] - D[None, :, mid, :3, 3], axis=-1)
-    a, b = np.unravel_index(np.argmax(dd), dd.shape)
-    rng = np.random.default_rng(0)
-    from .starts import make_starts_batched
-
+    a, b = (int(i) for i in np.unravel_index(np.argmax(dd), dd.shape))
     p = ctx.piper
-    X_OG = make_starts_batched(ctx.fk, p.q_lower, p.q_upper, p.q_home, ctx.X_WO_demos, ctx.X_OG_candidates, 1)[0].X_OG
-    out = {"task": task, "demo_pair": [int(a), int(b)], "methods": {}, "X_WO_demos": D[:, :, :3, 3].tolist()}
-    inits = []
-    for i in range(cfg.multimodal_inits):
-        w = rng.uniform()
-        X = D[a].copy() if w < 0.5 else D[b].copy()
-        X[:, :3, 3] = (1 - w) * D[a, :, :3, 3] + w * D[b, :, :3, 3]
-        q, ok = ik_along(ctx.piper, X @ X_OG, q_seed=None)
-        q = q + rng.normal(scale=0.05, size=q.shape)
-        inits.append((w, Start(q=np.clip(q, ctx.piper.q_lower, ctx.piper.q_upper), X_OG=X_OG,
-                               demo=int(a if w < 0.5 else b), grasp_index=0, reached=ok)))
+    s0 = make_starts_batched(ctx.fk, p.q_lower, p.q_upper, p.q_home, D, ctx.X_OG_candidates, 1)[0]
+    rng = np.random.default_rng(seed)
+    w = rng.uniform(size=n)
+    X = np.where((w < 0.5)[:, None, None, None], D[a][None], D[b][None]).copy()    # (n, T1, 4, 4)
+    X[:, :, :3, 3] = (1 - w)[:, None, None] * D[a, :, :3, 3] + w[:, None, None] * D[b, :, :3, 3]
+    ref = np.where(w < 0.5, a, b)
+    X[:, 0] = D[ref, 0]  # start exactly at the reference demo's start: the grasp is the start's X_OG
+    targets = X @ s0.X_OG
+    T1 = D.shape[1]
+    q = np.zeros((n, T1, 6))
+    err = np.zeros((n, T1))
+    prev = np.tile(s0.q[0], (n, 1))
+    for t in range(T1):
+        q[:, t], err[:, t], _ = batched_ik(ctx.fk, targets[:, t], prev, p.q_lower, p.q_upper,
+                                           iters=40 if t == 0 else 15)
+        prev = q[:, t]
+    # noise after t = 0 only: noise on q_0 moves the grasp off the object (the grasp constraints
+    # then start violated and SNOPT wandered off: info 13 with objectives in the thousands)
+    q[:, 1:] = np.clip(q[:, 1:] + rng.normal(scale=noise_rad, size=q[:, 1:].shape), p.q_lower, p.q_upper)
+    inits = [(float(w[i]), Start(q=q[i], X_OG=s0.X_OG, demo=int(ref[i]), grasp_index=s0.grasp_index,
+                                 reached=err[i] <= 0.01, source="multimodal_blend")) for i in range(n)]
+    return inits, {"demo_pair": [a, b], "X_OG": s0.X_OG, "ik_pos_err_m": err.max(1)}
+
+
+def _demo_mode(ctx, pair) -> np.ndarray:
+    """(n_demo,) 0 or 1: which demo of ``pair`` each demonstration is nearer mid-way (its strategy)."""
+    D = ctx.X_WO_demos
+    mid = D.shape[1] // 2
+    pa, pb = D[pair[0], mid, :3, 3], D[pair[1], mid, :3, 3]
+    return (np.linalg.norm(D[:, mid, :3, 3] - pb, axis=1) < np.linalg.norm(D[:, mid, :3, 3] - pa, axis=1)).astype(int)
+
+
+def multimodal_summary(rows: list[dict]) -> dict:
+    """Shares over the finished rows: inside a demonstrated mode (``follows_demonstration``),
+    colliding (the dense check found a collision: cut through the obstacle or the table),
+    verified; per-strategy counts of the in-mode plans; errors counted apart."""
+    done = [r for r in rows if not r.get("error")]
+    share = (lambda k: float(np.mean([bool(r[k]) for r in done])) if done else float("nan"))  # noqa: E731
+    modes: dict = {}
+    for r in done:
+        if r["follows_demonstration"]:
+            modes[str(r["mode"])] = modes.get(str(r["mode"]), 0) + 1
+    return {"in_mode_share": share("follows_demonstration"), "collision_share": share("in_collision"),
+            "success_share": share("success"), "n": len(done), "errors": [r["error"] for r in rows if r.get("error")],
+            "in_mode_by_strategy": modes}
+
+
+def run_multimodality(cfg: BenchCfg, out_dir, task: str | None = None, progress=None,
+                      contexts: dict | None = None) -> dict:
+    """Flow (joint) vs distance on ``task`` over ``cfg.multimodal_inits`` initialisations
+    (``multimodal_inits``); one SNOPT plan per init and method from that init alone. Per
+    method: the shares of ``multimodal_summary`` and each plan's object path (the figure)."""
+    from .bspline import BsplineCfg
+    from .models import ModelCfg, load_context, task_content_hash
+    from .planner import PlannerCfg, plan
+    from .problem import ProblemCfg
+    from jfto_drake.data.registry import resolve_task
+
+    task = task or cfg.multimodal_task
+    task_dir = resolve_task(task)
+    mcfg, pcfg = ModelCfg.quick() if cfg.quick else ModelCfg(), ProblemCfg(n_waypoints=cfg.n_waypoints)
+    key = (str(task_dir), repr(mcfg), repr(pcfg))
+    if contexts is not None and key in contexts:
+        ctx = contexts[key][0]
+    else:
+        ctx, info = load_context(task_dir, mcfg, pcfg, cfg.cache_dir)
+        if contexts is not None:
+            contexts[key] = (ctx, info)
+    inits, meta = multimodal_inits(ctx, cfg.multimodal_inits, seed=0)
+    demo_mode = _demo_mode(ctx, meta["demo_pair"])
+    D = ctx.X_WO_demos
+    out = {"task": task, "demo_pair": meta["demo_pair"], "methods": {}, "X_WO_demos": D[:, :, :3, 3].tolist(),
+           "demo_strategy": demo_mode.tolist(), "init_ik_max_pos_err_m": meta["ik_pos_err_m"].tolist()}
+    rows_dir = Path(out_dir) / "runs" / "multimodal"
+    rows_dir.mkdir(parents=True, exist_ok=True)
+    base = {"task_hash": task_content_hash(task_dir), "code_hash": code_hash(), "models": repr(mcfg),
+            "problem": repr(pcfg),
+            "parameterization": cfg.parameterization, "control_points": cfg.control_points}
     total, k = 2 * len(inits), 0
+    if progress:
+        progress(0, total, {"stage": "multimodality"})
     for method in ("joint", "distance"):
         rows = []
-        for w, s in inits:
-            t0 = time.perf_counter()
-            r = plan(ctx, PlannerCfg(method=method, n_starts=1), starts=[s])
-            rows.append({"w": float(w), "follows_demonstration": bool(r.metrics["follows_demonstration"]),
-                         "closest_demonstration": int(r.metrics["closest_demonstration"]),
-                         "max_dist_diff_m": r.metrics["max_dist_diff_m"],
-                         "in_collision": bool(r.best.verification.in_collision),
-                         "min_clearance_m": r.metrics["min_clearance_m"], "success": bool(r.success),
-                         "p_WO": r.X_WO[:, :3, 3].tolist(), "time_s": time.perf_counter() - t0})
+        pl = PlannerCfg(method=method, n_starts=1, parameterization=cfg.parameterization,
+                        bspline=BsplineCfg(n_control_points=cfg.control_points))
+        for i, (w, s) in enumerate(inits):
+            desc = dict(base, method=method, init=i, w=w, q_init_sum=float(np.sum(s.q)))
+            f = rows_dir / f"{method}-{i:03d}.json"
+            row = None
+            if cfg.resume and f.is_file():
+                try:
+                    saved = json.loads(f.read_text())
+                    row = saved["row"] if saved.get("desc") == desc else None
+                except (OSError, ValueError, KeyError):
+                    row = None
+            if row is None:
+                t0 = time.perf_counter()
+                try:
+                    r = plan(ctx, pl, starts=[s])
+                    row = {"w": w, "follows_demonstration": bool(r.metrics["follows_demonstration"]),
+                           "closest_demonstration": int(r.metrics["closest_demonstration"]),
+                           "mode": int(demo_mode[int(r.metrics["closest_demonstration"])]),
+                           "max_dist_diff_m": r.metrics["max_dist_diff_m"],
+                           "in_collision": bool(r.best.verification.in_collision),
+                           "min_clearance_m": r.metrics["min_clearance_m"], "success": bool(r.success),
+                           "objective": r.best.objective, "solver_status": r.best.solver_status,
+                           "p_WO": r.X_WO[:, :3, 3].tolist(), "time_s": time.perf_counter() - t0}
+                    f.write_text(json.dumps({"desc": desc, "row": _json_safe(row)}) + "\n")
+                except Exception as exc:  # one failed init is recorded, not fatal (and retried on resume)
+                    row = {"w": w, "error": f"{type(exc).__name__}: {exc}", "time_s": time.perf_counter() - t0}
+            rows.append(row)
             k += 1
             if progress:
                 progress(k, total, {"stage": "multimodality", "method": method})
-        out["methods"][method] = {
-            "in_mode_share": float(np.mean([x["follows_demonstration"] for x in rows])),
-            "collision_share": float(np.mean([x["in_collision"] for x in rows])),
-            "success_share": float(np.mean([x["success"] for x in rows])),
-            "plans": rows,
-        }
+        out["methods"][method] = {**multimodal_summary(rows), "plans": rows}
     out["scene_points_W"] = ctx.demos.scene_points_W[:: max(1, len(ctx.demos.scene_points_W) // 3000)].tolist()
     out["follow_tube_m"] = PlannerCfg().verify.follow_tube_m
     return out
 
 
-def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict | None, machine: dict) -> str:
+def _json_safe(x):
+    from .report import _clean
+
+    return _clean(x)
+
+
+# -- tables.md ------------------------------------------------------------------------------
+def _f(x, fmt=".4f") -> str:
+    return "nan" if x is None or not np.isfinite(x) else format(x, fmt)
+
+
+def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict | None, machine: dict,
+                    header: dict | None = None) -> str:
     """``tables.md``: the three tables, with the paper's Table I beside ours."""
     L = ["# jfto bench", "", f"Machine: {machine}", ""]
+    for k, v in (header or {}).items():
+        L.append(f"- {k}: {v}")
+    if header:
+        L.append("")
     if table1:
         L += ["## Table I: joint vs sequential (mean ± std over seeds; paper in brackets)", "",
-              "| task | method | avg dist diff (m) | avg rot diff (rad) | avg log density | success |",
-              "| --- | --- | --- | --- | --- | --- |"]
+              "| task | method | avg dist diff (m) | avg rot diff (rad) | avg log density | verified success | runs |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
         for task, d in table1.items():
             for method in ("joint", "sequential"):
+                if d[method].get("n_runs", 1) == 0:
+                    continue  # not asked for
                 cells = []
                 for m in METRICS:
                     mu, sd, n = d[method][m]
                     paper = PAPER_TABLE_I[method][m].get(task)
-                    cells.append(f"{mu:.4f} ± {sd:.4f} [{paper if paper is not None else '-'}]")
-                L.append(f"| {task} | {method} | " + " | ".join(cells) + f" | {d[method]['success_rate']:.2f} |")
-        wins_r = sum(d["joint_better_rot"] for d in table1.values())
-        wins_l = sum(d["joint_better_logp"] for d in table1.values())
-        within = sum(d["joint_dist_within_2cm"] for d in table1.values())
-        L += ["", f"Joint beats sequential on rotation error on {wins_r}/{len(table1)} tasks, on log-density on "
-                  f"{wins_l}/{len(table1)}; the joint method's position error is within 2 cm on "
-                  f"{within}/{len(table1)}.", ""]
+                    cells.append(f"{_f(mu)} ± {_f(sd)} [{paper if paper is not None else '-'}]")
+                e = len(d[method].get("errors", []))
+                L.append(f"| {task} | {method} | " + " | ".join(cells) +
+                         f" | {_f(d[method]['success_rate'], '.2f')} | {d[method].get('n_runs', '-')}"
+                         + (f" ({e} failed to run)" if e else "") + " |")
+        cmp = [d for d in table1.values() if d["joint_better_rot"] is not None]
+        wins_r = sum(bool(d["joint_better_rot"]) for d in cmp)
+        wins_l = sum(bool(d["joint_better_logp"]) for d in table1.values() if d["joint_better_logp"] is not None)
+        n_l = sum(d["joint_better_logp"] is not None for d in table1.values())
+        within = [d["joint_dist_within_2cm"] for d in table1.values() if d["joint_dist_within_2cm"] is not None]
+        L += ["", f"Joint beats sequential on rotation error on {wins_r}/{len(cmp)} tasks, on log-density on "
+                  f"{wins_l}/{n_l}; the joint method's position error is within 2 cm on "
+                  f"{sum(within)}/{len(within)} (tasks with finished runs on both sides).", ""]
     if solvers:
         L += ["## Solver comparison (joint method, one start)", "",
-              "| solver | success rate | final objective | solve time (s) | evaluations | time to best within 1% (s) | reached |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
+              "| solver | success rate | final objective | solve time (s) | evaluations | "
+              "time to best within 1% (s) | reached | runs |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for s, d in solvers.items():
-            if s == "snopt_vs_adam_speedup":
+            if s in ("snopt_vs_adam_speedup", "figure_error"):
                 continue
-            L.append(f"| {s} | {d['success_rate']:.2f} | {d['objective'][0]:.4f} ± {d['objective'][1]:.4f} | "
-                     f"{d['solve_s'][0]:.3f} ± {d['solve_s'][1]:.3f} | {d['evaluations'][0]:.0f} | "
-                     f"{d['t_within_1pct_s'][0]:.3f} | {d['reached_within_1pct']} |")
+            e = d.get("errors", 0)
+            L.append(f"| {s} | {d['success_rate']:.2f} | {_f(d['objective'][0])} ± {_f(d['objective'][1])} | "
+                     f"{_f(d['solve_s'][0], '.3f')} ± {_f(d['solve_s'][1], '.3f')} | {_f(d['evaluations'][0], '.0f')} | "
+                     f"{_f(d['t_within_1pct_s'][0], '.3f')} | {d['reached_within_1pct']} | {d.get('n', '-')}"
+                     + (f" ({e} failed to run)" if e else "") + " |")
         sp = solvers.get("snopt_vs_adam_speedup", {})
         if sp.get("median") is None:
             L += ["", "SNOPT did not come within 1% of Adam's final objective on any task/seed pair "
-                      "(no speed-up can be stated).", ""]
+                      f"({sp.get('snopt_never_reached_adam', 0)} pairs where it never did; no speed-up can be "
+                      "stated).", ""]
         else:
             L += ["", f"SNOPT reaches Adam's final objective (within 1%) {sp['median']:.2f}x sooner (median over "
-                      f"{sp['n']} task/seed pairs where both reached it).", ""]
+                      f"{sp['n']} task/seed pairs where both reached it; on {sp.get('snopt_never_reached_adam', 0)} "
+                      "more SNOPT never did).", ""]
     if multimodal:
-        L += [f"## Multimodality ({multimodal['task']}, {len(multimodal['methods']['joint']['plans'])} initialisations)", "",
-              "| objective | inside a demonstrated mode | collides (cuts through the obstacle) | verified success |",
-              "| --- | --- | --- | --- |"]
+        n = len(multimodal["methods"]["joint"]["plans"])
+        L += [f"## Multimodality ({multimodal['task']}, {n} initialisations)", "",
+              "| objective | inside a demonstrated mode | collides (cuts through the obstacle) | verified success | "
+              "in-mode plans per strategy | finished |",
+              "| --- | --- | --- | --- | --- | --- |"]
         for m, name in (("joint", "flow (JFTO)"), ("distance", "distance-based")):
             d = multimodal["methods"][m]
-            L.append(f"| {name} | {d['in_mode_share']:.2f} | {d['collision_share']:.2f} | {d['success_share']:.2f} |")
+            L.append(f"| {name} | {_f(d['in_mode_share'], '.2f')} | {_f(d['collision_share'], '.2f')} | "
+                     f"{_f(d['success_share'], '.2f')} | {d.get('in_mode_by_strategy', {})} | "
+                     f"{d.get('n', n)}/{n} |")
         L.append("")
     return "\n".join(L)

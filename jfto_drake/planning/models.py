@@ -65,11 +65,59 @@ def cache_key(task_dir: str | Path, cfg: ModelCfg) -> str:
     return f"{task_content_hash(task_dir)}-{hashlib.sha256(c.encode()).hexdigest()[:12]}"
 
 
-def _make_field(demos, kind: str):
-    from jfto_drake.collision.fields import ExactDistanceField, GridDistanceField
+def source_hash(*modules) -> str:
+    """sha256 (12 hex) over the source of ``modules`` (module objects; a package counts with
+    every ``.py`` file in its folder): part of the key of derived data cached beside the
+    models (the grid field, the GPG grasps, their validity), so a change of the code that
+    computes them recomputes them."""
+    h = hashlib.sha256()
+    for m in modules:
+        f = getattr(m, "__file__", None)
+        if not f:
+            h.update(repr(m).encode())
+            continue
+        files = sorted(Path(f).parent.glob("*.py")) if Path(f).name == "__init__.py" else [Path(f)]
+        for p in files:
+            h.update(p.name.encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _atomic_save(f: Path, save) -> None:
+    """``save(tmp_path)`` then rename onto ``f`` (concurrent writers never leave a torn file)."""
+    f.parent.mkdir(parents=True, exist_ok=True)
+    tmp = f.with_name(f"{f.stem}.{os.getpid()}.tmp{f.suffix}")
+    save(tmp)
+    os.replace(tmp, f)
+
+
+def _grid_field_cached(demos, cache_dir: Path | None):
+    """``GridDistanceField.from_points(scene)``, stored in ``cache_dir/grid_<hash>.npz``
+    (values, origin, spacing) keyed by the source of the collision module's field code;
+    sampling the exact field on the grid takes ~4-8 s, loading it ~10 ms."""
+    import jfto_drake.collision as C
+    from jfto_drake.collision import fields as F
+
+    f = None if cache_dir is None else Path(cache_dir) / f"grid_{source_hash(C)}.npz"
+    if f is not None and f.is_file():
+        try:
+            z = np.load(f)
+            out = F.GridDistanceField(z["values"], z["origin_W"], float(z["spacing"]))
+            out.points_W = np.asarray(demos.scene_points_W, float)
+            return out
+        except Exception:  # a damaged cache file: recompute it
+            pass
+    out = F.GridDistanceField.from_points(demos.scene_points_W)
+    if f is not None:
+        _atomic_save(f, lambda t: np.savez(t, values=out.values, origin_W=out.origin_W, spacing=np.asarray(out.spacing)))
+    return out
+
+
+def _make_field(demos, kind: str, cache_dir: Path | None = None):
+    from jfto_drake.collision.fields import ExactDistanceField
 
     if kind == "grid":
-        return GridDistanceField.from_points(demos.scene_points_W)
+        return _grid_field_cached(demos, cache_dir)
     if kind == "exact":
         return ExactDistanceField(demos.scene_points_W)
     if kind == "learned":
@@ -134,32 +182,133 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
         grasp_model.save(d / "grasp")
         (d / "key.json").write_text(json.dumps({"task_dir": str(task_dir), "model_cfg": asdict(cfg),
                                                 "version": MODEL_CACHE_VERSION}, indent=2))
-    return {"density": density, "grasp_model": grasp_model, "field": _make_field(demos, cfg.field),
+    return {"density": density, "grasp_model": grasp_model, "field": _make_field(demos, cfg.field, d),
             "cache_dir": d, "trained": trained}
 
 
-def grasp_candidates_O(demos, gripper, X_OG_human: np.ndarray, n_near: int = 32, n_spread: int = 32,
-                       seed: int = 0) -> np.ndarray:
-    """Grasp candidates for the initial guesses (K, 4, 4) in O: the human grasps mapped to
-    the gripper, the ``n_near`` GPG grasps nearest to them (D_SE3), and ``n_spread`` more
-    GPG grasps drawn at random (seeded) so reachable grasps far from the human's exist."""
+def _gpg_grasps_cached(P_O, N_O, gripper, seed: int, cache_dir: Path | None) -> np.ndarray:
+    """All GPG grasps (N, 4, 4) of the object (mu = 0.5, as ``sample_gpg_grasps``), stored in
+    ``cache_dir/gpg_<hash>.npz`` keyed by the grasp module's source and the seed (sampling
+    takes ~4-9 s on this machine, loading ~1 ms). Empty when GPG finds nothing."""
+    import jfto_drake.grasp as GP
     from jfto_drake.grasp import GPGConfig, GraspCriteria, sample_gpg
 
-    from .starts import rank_grasps_near_human
-
-    P_O, N_O = object_normals_O(demos)
+    f = None if cache_dir is None else Path(cache_dir) / f"gpg_{source_hash(GP)}_s{seed}.npz"
+    if f is not None and f.is_file():
+        try:
+            return np.load(f)["X_OG"].reshape(-1, 4, 4)
+        except Exception:  # a damaged cache file: sample again
+            pass
     try:
         base = GPGConfig()  # as sample_gpg_grasps (mu = 0.5), which takes no normals
         gcfg = GPGConfig(**{**base.__dict__, "criteria": GraspCriteria(**{**base.criteria.__dict__, "mu": 0.5})})
         X_gpg = np.asarray(sample_gpg(P_O, gripper, gcfg, seed, normals_O=N_O).X_OG).reshape(-1, 4, 4)
     except Exception:  # GPG finding nothing is not fatal: human grasps remain
-        X_gpg = np.zeros((0, 4, 4))
+        return np.zeros((0, 4, 4))
+    if f is not None:
+        _atomic_save(f, lambda t: np.savez(t, X_OG=X_gpg))
+    return X_gpg
+
+
+def reference_grasps_O(demos) -> np.ndarray:
+    """``task.json`` ``extra.reference_grasps_O`` (K, 4, 4) when the task ships them, else (0, 4, 4).
+
+    These are *not* human grasps: the benchmark generator designed each demonstration so
+    that the Piper can follow it with that grasp. The planner never plans with them; it only
+    uses the GPG grasps nearest to them as extra initial guesses (``grasp_candidates_O``).
+    """
+    md = getattr(demos, "metadata", None)
+    refs = (getattr(md, "extra", None) or {}).get("reference_grasps_O") if md is not None else None
+    if refs is None:
+        return np.zeros((0, 4, 4))
+    r = np.asarray(refs, float)
+    return r.reshape(-1, 4, 4) if r.size and r.size % 16 == 0 else np.zeros((0, 4, 4))
+
+
+#: a parallel-gripper grasp turned half a turn about its approach axis z_G: the same grasp
+#: with the fingers swapped, reached with the wrist turned by pi
+X_FLIP_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+def grasp_candidates_O(demos, gripper, X_OG_human: np.ndarray, n_near: int = 32, n_spread: int | None = 256,
+                       seed: int = 0, cache_dir: str | Path | None = None, n_near_reference: int = 2,
+                       return_sources: bool = False, flipped: bool = True):
+    """Grasp candidates for the initial guesses (K, 4, 4) in O.
+
+    In this order: the human grasps mapped to the gripper; the ``n_near`` GPG grasps nearest
+    to them (D_SE3); for a benchmark task that ships ``extra.reference_grasps_O`` (grasps the
+    Piper can follow each demonstration with; not human grasps), the ``n_near_reference``
+    GPG grasps nearest to each of them -- GPG grasps sampled on the object like every other
+    candidate, used as *seeds* only (the report's ``starts[].source`` says so); then
+    ``n_spread`` more GPG grasps in a seeded random order (None: all of them). With
+    ``flipped``, each GPG grasp is followed by its twin turned half a turn about z_G
+    (:data:`X_FLIP_Z`; the same contacts, the wrist turned by pi: on cup the GPG grasps
+    nearest the reachable ones were the flipped twins). With ``return_sources``: also the
+    (K,) source of each ("human", "gpg_near_human", "gpg_near_reference", "gpg", and
+    "...+flip" for a twin).
+    """
+    from .starts import rank_grasps_near_human
+
+    P_O, N_O = object_normals_O(demos)
+    X_gpg = _gpg_grasps_cached(P_O, N_O, gripper, seed, None if cache_dir is None else Path(cache_dir))
     order = rank_grasps_near_human(X_gpg, X_OG_human)
-    near, rest = order[:n_near], order[n_near:]
+    near = [int(i) for i in order[:n_near]]
+    used = set(near)
+    ref_idx: list[int] = []
+    X_ref = reference_grasps_O(demos)
+    if len(X_gpg) and len(X_ref) and n_near_reference > 0:
+        from jfto_drake import geometry as G
+
+        X2 = np.concatenate([X_gpg, X_gpg @ X_FLIP_Z])
+        D = G.pose_distance(X2[:, None], X_ref[None], 0.5)                 # (2N, K_ref)
+        for k in range(D.shape[1]):
+            for i in np.argsort(D[:, k], kind="stable")[:n_near_reference]:
+                i = int(i) % len(X_gpg)
+                if i not in used:
+                    used.add(i)
+                    ref_idx.append(i)
+    rest = np.array([i for i in order[n_near:] if int(i) not in used], dtype=np.int64)
     rng = np.random.default_rng(seed)
-    spread = rng.choice(rest, size=min(n_spread, len(rest)), replace=False) if len(rest) else rest
-    parts = [x for x in (X_OG_human, X_gpg[near], X_gpg[np.sort(spread)]) if len(x)]
-    return np.concatenate(parts) if parts else np.zeros((0, 4, 4))
+    n_rest = len(rest) if n_spread is None else min(n_spread, len(rest))
+    spread = rng.choice(rest, size=n_rest, replace=False) if len(rest) else rest
+    X = [np.asarray(X_OG_human, float).reshape(-1, 4, 4)]
+    src = ["human"] * len(X[0])
+    for idx, name in ((near, "gpg_near_human"), (ref_idx, "gpg_near_reference"), (list(spread), "gpg")):
+        for i in idx:
+            X.append(X_gpg[int(i)][None])
+            src.append(name)
+            if flipped:
+                X.append((X_gpg[int(i)] @ X_FLIP_Z)[None])
+                src.append(name + "+flip")
+    X = np.concatenate(X) if len(src) else np.zeros((0, 4, 4))
+    src = np.array(src, dtype=object)
+    return (X, src) if return_sources else X
+
+
+def grasp_validity_cached(X_OG: np.ndarray, demos, gripper, cache_dir: str | Path | None = None) -> np.ndarray:
+    """(K,) bool: the verification's geometric grasp check (``check_grasp`` on the mesh points
+    and normals) for every candidate, in one batched call; stored in ``cache_dir`` keyed by
+    the poses and the grasp module's source (the check takes ~2-10 s for ~600 grasps)."""
+    import jfto_drake.grasp as GP
+    from jfto_drake.grasp import check_grasp
+
+    X = np.asarray(X_OG, float).reshape(-1, 4, 4)
+    if len(X) == 0:
+        return np.zeros(0, bool)
+    key = hashlib.sha256(np.ascontiguousarray(X).tobytes()).hexdigest()[:12]
+    f = None if cache_dir is None else Path(cache_dir) / f"grasp_valid_{source_hash(GP)}_{key}.npy"
+    if f is not None and f.is_file():
+        try:
+            v = np.load(f)
+            if v.shape == (len(X),):
+                return v.astype(bool)
+        except Exception:
+            pass
+    P_O, N_O = object_normals_O(demos)
+    v = np.asarray(check_grasp(X, P_O, gripper, normals_O=N_O).valid, bool)
+    if f is not None:
+        _atomic_save(f, lambda t: np.save(t, v))
+    return v
 
 
 def carry_opening(demos, piper, clearance_m: float = 0.005) -> float:
@@ -194,9 +343,16 @@ def load_context(task_dir: str | Path, model_cfg: ModelCfg, problem_cfg: Problem
     piper = piper or Piper()
     models = load_or_train(task_dir, demos, piper, model_cfg, cache_dir, progress)
     X_h = human_grasps_gripper_O(demos)
-    cands = grasp_candidates_O(demos, grasp_gripper(piper), X_h, seed=model_cfg.seed)
+    cands, sources = grasp_candidates_O(demos, grasp_gripper(piper), X_h, seed=model_cfg.seed,
+                                        cache_dir=models["cache_dir"], return_sources=True)
+    valid = grasp_validity_cached(cands, demos, grasp_gripper(piper), models["cache_dir"])
     opening = carry_opening(demos, piper)
-    ctx = PlanningContext(demos=demos, piper=piper, fk=PiperTorchFK(piper), density=models["density"],
+    from .fk_cache import SharedFK
+
+    # one FK pass per evaluation shared by the objective (X_WG) and the collision term (links)
+    ctx = PlanningContext(demos=demos, piper=piper, fk=SharedFK(PiperTorchFK(piper), opening),
+                          density=models["density"],
                           grasp_model=models["grasp_model"], field=models["field"], X_OG_human=X_h,
-                          cfg=problem_cfg, X_OG_candidates=cands, opening=opening)
+                          cfg=problem_cfg, X_OG_candidates=cands, opening=opening,
+                          X_OG_candidate_sources=sources, X_OG_candidate_valid=valid)
     return ctx, {"cache_dir": str(models["cache_dir"]), "trained": models["trained"]}

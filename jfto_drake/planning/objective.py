@@ -197,9 +197,19 @@ class JftoObjective:
 
     # -- terms ------------------------------------------------------------------
     def terms(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
-        """All terms, each (B,), and ``score`` (B,) to maximise, for ``q`` (B, T+1, 6) float64."""
+        """All terms, each (B,), and ``score`` (B,) to maximise, for ``q`` (B, T+1, 6) float64.
+
+        With an FK that can share one pass between terms (``SharedFK.shared``), the grasp,
+        the carried object and the collision spheres come from one FK pass."""
         if q.ndim != 3 or q.shape[1] != self.n_waypoints:
             raise ValueError(f"q must be (B, {self.n_waypoints}, n_joints), got {tuple(q.shape)}")
+        shared = getattr(self.fk, "shared", None)
+        if shared is None:
+            return self._terms(q)
+        with shared():
+            return self._terms(q)
+
+    def _terms(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
         cfg = self.cfg
         B, T1, n_j = q.shape
         _, X_OG, X_WO = self.grasp_and_object(q)

@@ -1,9 +1,11 @@
 """Planning a task: initial guesses, multi-start solves, verification, metrics.
 
 ``plan(ctx, cfg)`` runs one method (joint / sequential / distance) with one solver
-(snopt / ipopt / nlopt / adam) from several initial guesses and returns the best
-verified candidate (or, when none verifies, the best one with ``success`` False and
-the reasons). Multi-start solves run in local processes (``workers`` > 1, spawn, one
+(snopt / ipopt / nlopt / adam) from several initial guesses and returns a verified
+candidate (or, when none verifies, the best one with ``success`` False and the
+reasons): in-process Drake solves go through the starts in rank order and stop at the
+first verified plan (``stop_at_first_verified``); otherwise every start is solved and
+the best verified objective wins. Multi-start solves run in local processes (``workers`` > 1, spawn, one
 torch thread each) or on Ray (``ray_address``) when a picklable ``ctx_factory`` is
 given; otherwise in this process.
 """
@@ -18,6 +20,7 @@ import numpy as np
 import torch
 
 from .adam import AdamCfg, solve_adam
+from .bspline import BsplineCfg  # the B-spline variant (bench engineer): parameterization='bspline'
 from .problem import PlanningContext, ProblemCfg
 from .program import add_cost, add_vector_constraint, build_trajectory_program
 from .solvers import IpoptCfg, NloptCfg, SnoptCfg, solve_program
@@ -32,6 +35,7 @@ METHODS = ("joint", "sequential", "distance")
 class PlannerConfigError(JftoError, ValueError):
     """An impossible planner setting (the CLI prints it without a traceback)."""
 SOLVERS = ("snopt", "ipopt", "nlopt", "adam")
+PARAMETERIZATIONS = ("waypoints", "bspline")
 
 
 @dataclass
@@ -45,6 +49,10 @@ class PlannerCfg:
     ray_address: str | None = None
     seed: int = 0
     a_max: float | None = None          # rad/s^2 on every joint, None: no acceleration limit
+    #: serial Drake solves (workers 1, no Ray): solve the starts in rank order (the best IK
+    #: guess first), verify each right away and stop at the first verified plan; False: solve
+    #: every start, then verify in order of objective (the best verified objective wins)
+    stop_at_first_verified: bool = True
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
     reach_rot_tol_rad: float = 0.1
     snopt: SnoptCfg = field(default_factory=SnoptCfg)
@@ -52,8 +60,16 @@ class PlannerCfg:
     nlopt: NloptCfg = field(default_factory=NloptCfg)
     adam: AdamCfg = field(default_factory=AdamCfg)
     verify: VerifyCfg = field(default_factory=VerifyCfg)
+    #: "waypoints" (default: q_0..q_T are the variables) or "bspline" (control points, ``bspline.py``)
+    parameterization: str = "waypoints"
+    bspline: BsplineCfg = field(default_factory=BsplineCfg)
 
     def __post_init__(self) -> None:
+        if self.parameterization not in PARAMETERIZATIONS:
+            raise PlannerConfigError(f"parameterization must be one of {PARAMETERIZATIONS}, got {self.parameterization!r}")
+        if self.parameterization == "bspline" and self.solver == "adam":
+            raise PlannerConfigError("the B-spline parameterization runs with a Drake solver; "
+                                     "use --solver snopt, ipopt or nlopt (or --parameterization waypoints)")
         if self.method not in METHODS:
             raise PlannerConfigError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.solver not in SOLVERS:
@@ -167,14 +183,82 @@ def _add_grasp_on_object_constraint(tp, ctx: PlanningContext, obj, q0_start: np.
     add_vector_constraint(tp, value_and_jac, 1, [-np.inf], [ub], "grasp_on_object")
 
 
-def _add_clearance_constraint(tp, ctx: PlanningContext, obj) -> None:
-    """Per waypoint: softmin clearance of the robot spheres and carried-object points >= min
-    (the object at t = 0 and the contacts the collision module expects at lift-off left out).
+def _add_grasp_geometry_constraint(tp, ctx: PlanningContext, obj) -> None:
+    """The smooth grasp tests at X_OG(q_0) (``grasp_geometry.py``; 3 rows over q_0, named
+    ``grasp_geometry``): no object point in the open fingers or palm, pads centred, enough
+    points between the pads."""
+    gg = ctx.grasp_geometry()
+    if gg is None:
+        return
+    n = tp.flat_vars.shape[0]
+    n_j = tp.q_vars.shape[1]
+    lo, hi = gg.bounds()
 
-    One vector constraint (T+1 rows) over all waypoint variables. The grasp X_OG enters
-    detached (held at its value at the current q_0 in each evaluation), which makes the
-    Jacobian block-diagonal: one backward pass gives it exactly except for the q_0 column of
-    the object rows (the collision module's SceneClearanceConstraint does the same).
+    def value_and_jac(x: np.ndarray):
+        q0 = torch.tensor(x[:n_j].reshape(1, 1, n_j), requires_grad=True)
+        with torch.enable_grad():
+            v = gg.values(obj.grasp_and_object(q0)[1])[0]
+            rows = [torch.autograd.grad(v[k], q0, retain_graph=k < len(v) - 1)[0].reshape(-1)
+                    for k in range(len(v))]
+        J = np.zeros((len(v), n))
+        J[:, :n_j] = torch.stack(rows).numpy()
+        return v.detach().numpy(), J
+
+    add_vector_constraint(tp, value_and_jac, len(lo), lo, hi, "grasp_geometry")
+
+
+def _robot_clearance_q0(ctx: PlanningContext):
+    """``q0 (B, 6) tensor -> (B,)`` smooth minimum (a lower bound) of the scene clearance of the
+    robot's spheres at one configuration (m), or None without the collision module."""
+    rsc = ctx.robot_scene_collision()
+    if rsc is None:
+        return None
+    tau = 0.0005  # m: the soft minimum is at most tau log(n near-contact spheres) (~1.5 mm) below the minimum
+
+    def clearance(q0: torch.Tensor) -> torch.Tensor:
+        pts, radii, _ = rsc.points_W(q0[:, None], None) if rsc.object_points_O is None else \
+            rsc.points_W(q0[:, None], torch.eye(4, dtype=q0.dtype).expand(q0.shape[0], 4, 4))
+        d = ctx.field.distance_torch(pts[:, 0, :rsc.n_spheres]) - radii[:rsc.n_spheres]
+        return -tau * torch.logsumexp(-d / tau, dim=-1)
+
+    return clearance
+
+
+def _add_grasp_clearance_constraint(tp, ctx: PlanningContext) -> None:
+    """At the grasp (waypoint 0) the robot's spheres clear the scene: smooth-min clearance >=
+    ``grasp_clearance_min_m`` (one row over q_0, named ``grasp_clearance``). The soft S_C let
+    the hammer plan's fingers 1.4 cm into the table at the grasp (verification: link8)."""
+    f = _robot_clearance_q0(ctx)
+    if f is None or ctx.cfg.grasp_clearance_min_m is None:
+        return
+    n = tp.flat_vars.shape[0]
+    n_j = tp.q_vars.shape[1]
+
+    def value_and_jac(x: np.ndarray):
+        q0 = torch.tensor(x[:n_j].reshape(1, n_j), requires_grad=True)
+        with torch.enable_grad():
+            v = f(q0)[0]
+            (g,) = torch.autograd.grad(v, q0)
+        J = np.zeros((1, n))
+        J[0, :n_j] = g.reshape(-1).numpy()
+        return np.array([float(v.detach())]), J
+
+    add_vector_constraint(tp, value_and_jac, 1, [ctx.cfg.grasp_clearance_min_m], [np.inf], "grasp_clearance")
+
+
+def _add_clearance_constraint(tp, ctx: PlanningContext, obj) -> None:
+    """Per waypoint: softmin clearance of the robot spheres and carried-object points >= its floor.
+
+    Floors: ``clearance_min_m`` for every point, except where the collision module expects
+    contact (its hinge offsets ``o < 0``, ``RobotSceneCollision.points_and_offsets_W``): there
+    the floor is ``l + o`` (e.g. the drill in the foam: the demonstrated depth + 2 mm). The
+    carried object is left out during the lift-off window (it rests on its support; the
+    cost's per-point t = 0 floors keep it from sinking). One vector constraint (T+1 rows,
+    ``value - floor`` >= 0, softmin temperature ``clearance_softmin_m``) over all waypoint
+    variables. The grasp X_OG enters detached (held at its value at the current q_0 in each
+    evaluation), which makes the Jacobian block-diagonal: one backward pass gives it exactly
+    except for the q_0 column of the object rows (the collision module's
+    SceneClearanceConstraint does the same).
     """
     rsc = ctx.robot_scene_collision()
     if rsc is None or not ctx.cfg.clearance_constraint:
@@ -182,18 +266,32 @@ def _add_clearance_constraint(tp, ctx: PlanningContext, obj) -> None:
     T1, n_j = tp.q_vars.shape
     n = tp.flat_vars.shape[0]
     tau = ctx.cfg.clearance_softmin_m
+    cmin = ctx.cfg.clearance_min_m
+    l = float(rsc.cfg.margin)
+    try:
+        from jfto_drake.collision.windows import liftoff_waypoints
+    except ImportError:  # pragma: no cover - older collision module
+        from jfto_drake.collision.robot_terms import liftoff_waypoints
+    frac = float(getattr(rsc, "liftoff_fraction", getattr(rsc.cfg, "liftoff_fraction", 0.1)))
+    n_lift = max(1, liftoff_waypoints(frac, T1))
+    with_offsets = hasattr(rsc, "points_and_offsets_W")
 
     def value_and_jac(x: np.ndarray):
         q = torch.tensor(x.reshape(1, T1, n_j), requires_grad=True)
         with torch.enable_grad():
             X_OG = obj.grasp_and_object(q[:, :1])[1].detach()
-            pts, radii, active = rsc.points_W(q, X_OG)
+            if with_offsets:
+                pts, radii, active, off = rsc.points_and_offsets_W(q, X_OG)
+            else:
+                (pts, radii, active), off = rsc.points_W(q, X_OG), None
             d = ctx.field.distance_torch(pts) - radii
-            # the collision module's expected contacts (object on its support at lift-off) are
-            # left out, and so is the object at t = 0 (it rests there by definition)
-            d = torch.where(active, d, torch.full_like(d, 1.0))
-            d[:, 0, rsc.n_spheres:] = 1.0
-            c = -tau * torch.logsumexp(-d / tau, dim=-1)[0]  # (T1,)
+            floor = torch.full_like(d, cmin)
+            if off is not None:
+                floor = torch.where(off < 0, l + off, floor)
+            m = d - floor
+            m = torch.where(active, m, torch.full_like(m, 1.0))
+            m[:, :n_lift, rsc.n_spheres:] = 1.0   # the carried object during lift-off: the cost's floors
+            c = -tau * torch.logsumexp(-m / tau, dim=-1)[0]  # (T1,)
             (g,) = torch.autograd.grad(c.sum(), q)
         g = g[0].numpy()
         J = np.zeros((T1, n))
@@ -201,8 +299,7 @@ def _add_clearance_constraint(tp, ctx: PlanningContext, obj) -> None:
             J[t, t * n_j:(t + 1) * n_j] = g[t]
         return c.detach().numpy(), J
 
-    add_vector_constraint(tp, value_and_jac, T1, np.full(T1, ctx.cfg.clearance_min_m), np.full(T1, np.inf),
-                          "scene_clearance")
+    add_vector_constraint(tp, value_and_jac, T1, np.zeros(T1), np.full(T1, np.inf), "scene_clearance")
 
 
 def _add_self_collision(tp, ctx: PlanningContext) -> None:
@@ -216,12 +313,13 @@ def _add_self_collision(tp, ctx: PlanningContext) -> None:
 
 def _adam_score(ctx: PlanningContext, obj, weight: float = 10.0, on_object_weight: float = 1e5):
     """The objective plus quadratic penalties (Adam's form of the Drake constraints): below the
-    feasibility logit threshold (``weight``) and beyond the grasp-on-object tolerance
-    (``on_object_weight`` per m^2: 1 at 3 mm beyond)."""
+    feasibility logit threshold (``weight``), beyond the grasp-on-object tolerance and outside
+    the smooth grasp tests' bounds (``on_object_weight`` per m^2: 1 at 3 mm beyond)."""
     logit = ctx.grasp_logit()
     use_logit = logit is not None and ctx.cfg.grasp_feasibility_constraint
     use_on = ctx.cfg.grasp_on_object_constraint and obj.grasp_points_O is not None and len(obj.grasp_points_O) > 0
-    if not (use_logit or use_on):
+    gg = ctx.grasp_geometry()
+    if not (use_logit or use_on or gg is not None):
         return obj.score
     m = ctx.cfg.grasp_min_logit
 
@@ -232,6 +330,8 @@ def _adam_score(ctx: PlanningContext, obj, weight: float = 10.0, on_object_weigh
             out = out - weight * torch.relu(m - logit(X_OG)) ** 2
         if use_on:
             out = out - on_object_weight * torch.relu(obj.grasp_distance(X_OG) - obj.cfg.grasp_contact_tol_m) ** 2
+        if gg is not None:
+            out = out - on_object_weight * gg.penalty(X_OG)
         return out
 
     return score
@@ -239,6 +339,10 @@ def _adam_score(ctx: PlanningContext, obj, weight: float = 10.0, on_object_weigh
 
 def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int) -> Candidate:
     """Solve one start with a Drake solver (snopt/ipopt/nlopt) for ``cfg.method``."""
+    if cfg.parameterization == "bspline":  # control points instead of waypoints (bspline.py)
+        from .bspline import solve_start_bspline
+
+        return solve_start_bspline(ctx, cfg, start, index)
     lo, hi, vmax, amax = _limits(ctx, cfg)
     scfg = cfg.solver_cfg()
     if cfg.method in ("joint", "distance"):
@@ -247,6 +351,8 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         add_cost(tp, obj.flat_cost(), f"jfto_{cfg.method}")
         _add_grasp_constraint(tp, ctx, obj)
         _add_grasp_on_object_constraint(tp, ctx, obj, start.q[0])
+        _add_grasp_geometry_constraint(tp, ctx, obj)
+        _add_grasp_clearance_constraint(tp, ctx)
         _add_clearance_constraint(tp, ctx, obj)
         _add_self_collision(tp, ctx)
         r = solve_program(tp, scfg)
@@ -258,6 +364,8 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
     add_cost(tp1, obj1.flat_cost(), "sequential_grasp")
     _add_grasp_constraint(tp1, ctx, obj1)
     _add_grasp_on_object_constraint(tp1, ctx, obj1, start.q[0])
+    _add_grasp_geometry_constraint(tp1, ctx, obj1)
+    _add_grasp_clearance_constraint(tp1, ctx)
     r1 = solve_program(tp1, scfg)
     q_init = start.q.copy()
     q_init[0] = r1.q[0]
@@ -347,8 +455,11 @@ def default_path_checker(ctx: PlanningContext, interp: int = 10) -> Callable[[np
     verifier = scene_verifier(ctx.piper, ctx.demos.scene_points_W, ctx.demos.object_points_O,
                               VerifyConfig(interp=interp))
 
+    windows = ctx.collision_windows() if hasattr(ctx, "collision_windows") else None
+    kw = {} if windows is None else {"windows": windows}
+
     def check(q: np.ndarray, X_OG: np.ndarray) -> PathCheck:
-        r = verifier.verify(np.asarray(q, float), X_OG=X_OG, opening=ctx.opening)
+        r = verifier.verify(np.asarray(q, float), X_OG=X_OG, opening=ctx.opening, **kw)
         selfc = any(c.kind == "self" for c in r.collisions)
         where = "; ".join(f"{c.kind} {c.body_A}-{c.body_B} "
                           f"at waypoint {c.waypoint:.1f} ({c.distance_m:.4f} m)" for c in r.collisions[:3])
@@ -356,6 +467,49 @@ def default_path_checker(ctx: PlanningContext, interp: int = 10) -> Callable[[np
                          self_collision=bool(selfc), where=where, details={"n_configurations": r.n_configurations})
 
     return check
+
+
+def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callable | None = None,
+                    progress: Callable | None = None) -> list[Start]:
+    """The planner's ranked initial guesses (``cfg.n_starts``) for ``ctx``: batched IK along the
+    demonstrations for every grasp candidate (:func:`~jfto_drake.planning.starts.make_starts_batched`),
+    ranked by reach, grasp validity (the verification's geometric check and the smooth grasp
+    tests), velocity limits and clearance at the grasp; the robot's own IK for stand-in FKs."""
+    cands_O = ctx.X_OG_candidates if ctx.X_OG_candidates is not None else ctx.X_OG_human
+    if cands_O is None or len(cands_O) == 0:
+        from jfto_drake.errors import JftoError
+
+        raise JftoError("no grasp candidates: the task has no human grasps and GPG found none")
+    rng = np.random.default_rng(cfg.seed)
+    order = np.arange(len(cands_O))
+    if cfg.seed:  # other seeds: a different order of the candidates after the first
+        order[1:] = rng.permutation(order[1:])
+    cands_O = cands_O[order]
+    if hasattr(ctx.fk, "X_WG_and_jacobian"):  # batched torch IK over every candidate
+        from jfto_drake import geometry as G
+
+        hd = G.pose_distance(cands_O[:, None], ctx.X_OG_human[None], 0.5).min(1) \
+            if len(ctx.X_OG_human) else None
+        p = ctx.piper
+        src = ctx.X_OG_candidate_sources
+        src = None if src is None or len(src) != len(order) else np.asarray(src)[order]
+        valid = ctx.X_OG_candidate_valid
+        if grasp_checker is not None or valid is None or len(valid) != len(order):
+            gcheck0 = grasp_checker or ctx.grasp_checker()
+            valid = np.array([bool(gcheck0(X).valid) for X in cands_O])  # the verification's own grasp check
+        else:
+            valid = np.asarray(valid, bool)[order]
+        gg = ctx.grasp_geometry()
+        if gg is not None:  # start inside the smooth grasp constraint's bounds where possible
+            valid = valid & gg.satisfied(cands_O)
+        starts = make_starts_batched(ctx.fk, p.q_lower, p.q_upper, p.q_home, ctx.X_WO_demos, cands_O,
+                                     cfg.n_starts, hd, seed=cfg.seed, pos_tol=cfg.reach_pos_tol_m,
+                                     rot_tol=cfg.reach_rot_tol_rad, valid=valid, sources=src,
+                                     v_max=np.asarray(p.v_max, float), dt=ctx.dt,
+                                     clearance_q0=_robot_clearance_q0(ctx))
+    else:  # the robot's own IK, waypoint by waypoint
+        starts = make_starts(ctx.piper, ctx.X_WO_demos, cands_O, cfg.n_starts, progress=progress)
+    return starts
 
 
 def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = None,
@@ -370,47 +524,48 @@ def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = N
     t0 = time.perf_counter()
     torch.manual_seed(cfg.seed)
     if starts is None:
-        cands_O = ctx.X_OG_candidates if ctx.X_OG_candidates is not None else ctx.X_OG_human
-        if cands_O is None or len(cands_O) == 0:
-            from jfto_drake.errors import JftoError
-
-            raise JftoError("no grasp candidates: the task has no human grasps and GPG found none")
-        rng = np.random.default_rng(cfg.seed)
-        order = np.arange(len(cands_O))
-        if cfg.seed:  # other seeds: a different order of the candidates after the first
-            order[1:] = rng.permutation(order[1:])
-        cands_O = cands_O[order]
-        if hasattr(ctx.fk, "X_WG_and_jacobian"):  # batched torch IK over every candidate
-            from jfto_drake import geometry as G
-
-            hd = G.pose_distance(cands_O[:, None], ctx.X_OG_human[None], 0.5).min(1) \
-                if len(ctx.X_OG_human) else None
-            p = ctx.piper
-            starts = make_starts_batched(ctx.fk, p.q_lower, p.q_upper, p.q_home, ctx.X_WO_demos, cands_O,
-                                         cfg.n_starts, hd, seed=cfg.seed, pos_tol=cfg.reach_pos_tol_m,
-                                         rot_tol=cfg.reach_rot_tol_rad)
-        else:  # the robot's own IK, waypoint by waypoint
-            starts = make_starts(ctx.piper, ctx.X_WO_demos, cands_O, cfg.n_starts, progress=progress)
+        starts = initial_guesses(ctx, cfg, grasp_checker=grasp_checker, progress=progress)
     t_starts = time.perf_counter() - t0
-    cands = _solve_all(ctx, cfg, starts, ctx_factory, progress)
-    t_solve = time.perf_counter() - t0 - t_starts
     checker = path_checker or default_path_checker(ctx)
     gcheck = grasp_checker or ctx.grasp_checker()
     lo, hi, vmax, _ = _limits(ctx, cfg)
     gf = lambda X: float(np.asarray(ctx.grasp_model.feasibility(np.asarray(X)[None]))[0])  # noqa: E731
-    # verify in order of objective and stop at the first verified plan (the dense Drake
-    # geometry check is the expensive part); with none verified, the best objective wins
-    best = None
-    for c in sorted(cands, key=lambda c: (not np.isfinite(c.objective), c.objective)):
+
+    def verify(c: Candidate) -> bool:
         X_WG = np.asarray(ctx.piper.X_WG_batch(c.q))
         X_OG, _ = executed_object_trajectory(X_WG, ctx.X_WO_demos[c.demo, 0])
         c.verification = verify_plan(c.q, X_OG, lo, hi, vmax, ctx.dt, checker, gf, cfg.verify, gcheck)
-        if c.verification.success:
-            best = c
-            break
-    if best is None:
+        return bool(c.verification.success)
+
+    best = None
+    serial = cfg.solver != "adam" and not cfg.ray_address and (cfg.workers <= 1 or ctx_factory is None)
+    t_verify = 0.0
+    if cfg.stop_at_first_verified and serial:
+        # starts in rank order, each verified right after its solve; the first verified wins
+        cands = []
+        for i, s in enumerate(starts):
+            cands.append(solve_start(ctx, cfg, s, i))
+            tv = time.perf_counter()
+            ok = verify(cands[-1])
+            t_verify += time.perf_counter() - tv
+            if progress:
+                progress(i + 1, len(starts), {"stage": "solve"})
+            if ok:
+                best = cands[-1]
+                break
+        t_solve = time.perf_counter() - t0 - t_starts - t_verify
+    else:
+        cands = _solve_all(ctx, cfg, starts, ctx_factory, progress)
+        t_solve = time.perf_counter() - t0 - t_starts
+        # verify in order of objective and stop at the first verified plan (the dense Drake
+        # geometry check is the expensive part)
+        for c in sorted(cands, key=lambda c: (not np.isfinite(c.objective), c.objective)):
+            if verify(c):
+                best = c
+                break
+        t_verify = time.perf_counter() - t0 - t_starts - t_solve
+    if best is None:  # none verified: the best objective wins, success False
         best = min(cands, key=lambda c: (not np.isfinite(c.objective), c.objective))
-    t_verify = time.perf_counter() - t0 - t_starts - t_solve
     X_WG = np.asarray(ctx.piper.X_WG_batch(best.q))
     X_OG, X_WO = executed_object_trajectory(X_WG, ctx.X_WO_demos[best.demo, 0])
     metrics = plan_metrics(ctx, best, X_OG, X_WO, cfg.verify)
@@ -419,8 +574,8 @@ def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = N
     # phases that no initial guess reached by IK (for any grasp tried)
     reached_any = np.any(np.stack([s.reached for s in starts]), axis=0) if starts else np.zeros(0, bool)
     unreachable = [float(ctx.phase[t]) for t in np.flatnonzero(~reached_any)]
-    starts_info = [{"demo": s.demo, "grasp_index": s.grasp_index, "reach_fraction": s.reach_fraction}
-                   for s in starts]
+    starts_info = [{"demo": s.demo, "grasp_index": s.grasp_index, "reach_fraction": s.reach_fraction,
+                    "source": s.source} for s in starts]
     timing = {"total_s": time.perf_counter() - t0, "starts_s": t_starts, "solve_s": t_solve,
               "verify_s": t_verify, "best_solve_s": best.solve_s,
               "cost_evaluations": int(sum(c.evaluations for c in cands))}

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .grasp_geometry import GraspGeometryCfg
 from .objective import JftoObjective, ObjectiveCfg
 
 
@@ -37,19 +38,36 @@ class ProblemCfg:
         feasible set, where sigma(f) has no gradient left to bring it back.
     clearance_constraint: per waypoint, the smooth minimum (temperature
         ``clearance_softmin_m``, a lower bound of the true minimum) of the scene clearance of
-        every active sphere and object point >= ``clearance_min_m`` (3 mm: the verification
+        every active sphere and object point >= ``clearance_min_m`` (2 mm: the verification
         also checks between waypoints): the hard-constraint form
         of collision (Drake solvers; Adam keeps the S_C penalty only). S_C is soft (a 1 cm
         penetration costs ~2 per point against log-density slopes of ~100 per cm), so
         without it plans can graze the scene (drill, T = 32: the object 1 to 2 mm into the
-        scene mid-path by the dense check). Off by default: in the trials so far it did not
-        fix that case (-2.4 mm between waypoints) and made the solve 2.5x slower.
+        scene mid-path by the dense check). Off by default: on drill (quick models, T = 32,
+        2 starts) it did not change the verdict (the carried object 3.4 mm into the scene at
+        waypoint 10.3 by the Drake-geometry check while the grid field gives the plan's
+        object >= 5 mm clearance along that segment: the cost's 32 object points and field
+        disagree with the verifier's geometry there), and the B-spline variant does not take
+        it yet. Floors and the lift-off window: ``planner._add_clearance_constraint``. The temperature is 0.3 mm
+        (the soft minimum is at most ``tau log P`` ~ 1.6 mm below the minimum over P ~ 200
+        points); 2 mm made the resting object infeasible. It costs a second FK and field pass
+        per evaluation (an earlier trial: 2.5x slower solves).
     self_collision_constraint: Drake's MinimumDistanceLowerBoundConstraint on the Piper's
         own collision geometry at every waypoint (the collision module's ``SelfCollision``),
         distance >= ``self_collision_min_m``. Off by default: on drill (T = 16) it made SNOPT
         stall at infeasible points (info 41) from IK guesses; verification checks
         self-collision regardless.
     n_grasp_points: object points (random subset) of the grasp-on-object term S_O.
+    grasp_clearance_min_m: at the grasp (waypoint 0) the smooth minimum of the robot spheres'
+        scene clearance (spheres bloated up to 1 cm over the links) >= this, as a hard
+        constraint ``grasp_clearance`` (None: off); the starts are also ranked by it.
+    grasp_geometry_constraint: hold the smooth grasp tests (``grasp_geometry.py``: no object
+        point inside the open fingers or palm, pads centred on the object, enough points
+        between the pads; settings ``grasp_geometry``) at X_OG(q_0) as a hard constraint
+        named ``grasp_geometry`` (Drake solvers) / a quadratic penalty (Adam), so the plan's
+        grasp passes the verification's geometric check, not only the classifier. Without
+        it, drill and metertape plans ended with fingers in the handle (``off_centre``,
+        ``finger_or_palm_hits_cloud``) although G was within 1.3 cm of the object.
     grasp_feasibility_constraint: hold ``logit f(E(X_OG)) >= grasp_min_logit`` as a hard
         constraint (Drake solvers) / a quadratic penalty (Adam), so the verified grasp
         check (classifier accepts) holds at the solution.
@@ -76,8 +94,11 @@ class ProblemCfg:
     clearance_constraint: bool = False
     self_collision_constraint: bool = False
     self_collision_min_m: float = 0.002
-    clearance_min_m: float = 0.003
-    clearance_softmin_m: float = 0.002
+    clearance_min_m: float = 0.002
+    clearance_softmin_m: float = 0.0003
+    grasp_geometry_constraint: bool = True
+    grasp_clearance_min_m: float | None = 0.0
+    grasp_geometry: GraspGeometryCfg = field(default_factory=GraspGeometryCfg)
     objective: ObjectiveCfg = field(default_factory=ObjectiveCfg)
 
 
@@ -100,6 +121,11 @@ class PlanningContext:
     X_OG_human: np.ndarray
     cfg: ProblemCfg = field(default_factory=ProblemCfg)
     X_OG_candidates: np.ndarray | None = None
+    #: (K,) where each candidate came from ("human", "gpg_near_human", "gpg_near_reference",
+    #: "gpg_random"), or None
+    X_OG_candidate_sources: np.ndarray | None = None
+    #: (K,) bool: the geometric grasp check of each candidate (precomputed, cached), or None
+    X_OG_candidate_valid: np.ndarray | None = None
     opening: float = 0.0
     #: optional replacements of the contract functions (``grasp_score_torch`` closed over the
     #: model, ``collision_score_torch`` closed over the field), e.g. for other models
@@ -179,11 +205,43 @@ class PlanningContext:
             if not hasattr(self.fk, "X_WG_and_jacobian"):  # a stand-in FK: points + collision_score
                 self._rsc = False
                 return None
+            kw = {}
+            w = self.collision_windows()
+            if w is not None:
+                kw["windows"] = w
             rsc = RobotSceneCollision(self.piper, self.field, self.demos.object_points_O, self.opening,
                                       CollisionConfig(margin=self.cfg.objective.collision_margin_m,
-                                                      n_object_points=self.cfg.n_object_points), fk=self.fk)
+                                                      n_object_points=self.cfg.n_object_points), fk=self.fk, **kw)
             self._rsc = rsc
         return rsc.score_torch if rsc else None
+
+    def grasp_geometry(self):
+        """The smooth grasp tests (:class:`~jfto_drake.planning.grasp_geometry.GraspGeometry`) on
+        the task's mesh points with the robot's gripper (built once), or None (switched off,
+        or a stand-in robot without a gripper)."""
+        if not self.cfg.grasp_geometry_constraint or not hasattr(self.piper, "gripper"):
+            return None
+        gg = getattr(self, "_grasp_geometry", None)
+        if gg is None:
+            from .grasp_geometry import GraspGeometry
+            from .models import grasp_gripper, object_normals_O
+
+            P_O, _ = object_normals_O(self.demos)
+            gg = self._grasp_geometry = GraspGeometry(P_O, grasp_gripper(self.piper), self.cfg.grasp_geometry)
+        return gg
+
+    def collision_windows(self):
+        """The task's lift-off window and contact phases (``jfto_drake.collision.windows.task_windows``),
+        shared by the collision cost and the verification; None where the collision module has
+        no windows (then both use its fixed lift-off fraction)."""
+        if not hasattr(self, "_windows"):
+            try:
+                from jfto_drake.collision.windows import task_windows
+            except ImportError:
+                self._windows = None
+            else:
+                self._windows = task_windows(self.demos)
+        return self._windows
 
     def self_collision(self):
         """The collision module's ``SelfCollision`` for this robot (built once), or None."""

@@ -27,13 +27,21 @@ def time_to_within(history: list, target: float, rel: float = 0.01) -> float | N
 @dataclass
 class SnoptCfg:
     """SNOPT settings. ``major_optimality_tolerance`` 1e-4 reached the same optimum as the
-    default 1e-6 with 40% fewer evaluations in the prototype (PERFORMANCE_NOTES)."""
+    default 1e-6 with 40% fewer evaluations in the prototype (PERFORMANCE_NOTES).
+    ``major_step_limit`` (SNOPT's "Major step limit": a line search changes x by at most
+    that times (1 + ||x||)); None keeps SNOPT's default (2). Measured on drill (quick models,
+    T = 32, one IK start, load ~8): None -11.6721 in 388 evaluations (info 32), 0.1 -11.6724
+    / 433 (info 32), 0.02 -11.6726 / 230 (info 41), 0.005 -11.6719 / 227 (info 41): no clear
+    gain, and a small limit stalls problems that must move far (the acceleration toy test),
+    so the default stays. (The wild first steps seen before came from a scrambled initial
+    guess, fixed in :func:`solve_program`.)"""
 
     major_optimality_tolerance: float = 1e-4
     major_feasibility_tolerance: float = 1e-6
     major_iterations_limit: int = 300
     iterations_limit: int = 100000
     time_limit_s: float | None = None
+    major_step_limit: float | None = None
 
     name = "snopt"
 
@@ -46,6 +54,8 @@ class SnoptCfg:
         o.SetOption(sid, "Iterations limit", int(self.iterations_limit))
         if self.time_limit_s is not None:
             o.SetOption(sid, "Time limit", float(self.time_limit_s))
+        if self.major_step_limit is not None:
+            o.SetOption(sid, "Major step limit", float(self.major_step_limit))
         return o
 
 
@@ -140,7 +150,14 @@ def solve_program(tp: TrajectoryProgram, cfg=None) -> SolveResult:
         raise RuntimeError(f"{cfg.name} is not available in this Drake build; run `jfto doctor`")
     for c in tp.costs:
         c.reset_counters()
-    x0 = None if tp.q_init is None else tp.q_init.reshape(-1)
+    # The initial guess in the program's own variable order. (Passing ``q_init.reshape(-1)``
+    # here was a bug: Drake orders a matrix of variables column-major, ``q_vars.reshape(-1)``
+    # is row-major, so every solve started from a scrambled guess.)
+    x0 = None
+    if tp.q_init is not None:
+        x0 = np.asarray(tp.prog.GetInitialGuess(tp.prog.decision_variables()), float)
+        idx = tp.prog.FindDecisionVariableIndices(tp.flat_vars)
+        x0[idx] = np.asarray(tp.q_init, float).reshape(-1)
     t0 = time.perf_counter()
     result = solver.Solve(tp.prog, x0, cfg.options())
     solve_s = time.perf_counter() - t0

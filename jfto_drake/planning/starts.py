@@ -134,37 +134,116 @@ def batched_ik(fk, X_target: np.ndarray, q_init: np.ndarray, q_lower: np.ndarray
 def make_starts_batched(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np.ndarray, X_WO_demos: np.ndarray,
                         X_OG_candidates: np.ndarray, n_starts: int, human_distance: np.ndarray | None = None,
                         n_seeds: int = 4, seed: int = 0, pos_tol: float = 5e-3, rot_tol: float = 0.05,
-                        demos_to_use: list[int] | None = None) -> list[Start]:
-    """Initial guesses for *all* grasp candidates at once (batched torch IK), best ``n_starts`` kept.
+                        demos_to_use: list[int] | None = None, max_pairs: int = 1024, max_follow: int = 128,
+                        valid: np.ndarray | None = None, sources: np.ndarray | None = None,
+                        v_max: np.ndarray | None = None, dt: float | None = None,
+                        follow_iters: int = 8, clearance_q0=None) -> list[Start]:
+    """Initial guesses for (grasp, demonstration) pairs at once (batched torch IK), best ``n_starts`` kept.
 
-    Candidate i follows demonstration ``demos_to_use[i % len]``. Its first waypoint is
-    solved from ``n_seeds`` seeds (q_home and random in-limit ones; the one with the
-    smallest error kept), every later waypoint warm-started from the previous one. Ranked
-    by the share of reached waypoints, then by ``human_distance`` (K,) (closer first).
+    Every grasp candidate (K, 4, 4) is paired with up to ``max_pairs // K`` (at least one)
+    demonstrations of ``demos_to_use`` (all by default; candidate i starts at demo
+    ``i mod n`` so the demonstrations are spread). Stage 1 solves the first waypoint of every
+    pair from ``n_seeds`` seeds (q_home and random in-limit ones, the smallest error kept);
+    stage 2 follows the demonstration for the ``max_follow`` pairs with the smallest t = 0
+    error, each waypoint warm-started from the previous solution (``follow_iters`` damped
+    least-squares steps), so the guess moves continuously along the path instead of
+    restarting from q_home. Ranked by: the share of reached waypoints, the grasp's
+    geometric validity (``valid`` (K,) bool, when given), staying within the velocity
+    limits (``v_max`` (6,) rad/s with ``dt`` s, when given), the robot clearing the scene at
+    the grasp (``clearance_q0(q0 (F, 6) tensor) -> (F,)`` m >= 0, when given), then
+    ``human_distance`` (K,) (closer first). The best pair of each distinct grasp comes first; other pairs fill up.
     """
     K, T1 = len(X_OG_candidates), X_WO_demos.shape[1]
-    if K == 0:
+    if K == 0 or n_starts < 1:
         return []
-    demos_to_use = list(range(len(X_WO_demos))) if demos_to_use is None else demos_to_use
-    demo_of = np.array([demos_to_use[i % len(demos_to_use)] for i in range(K)])
-    targets = X_WO_demos[demo_of] @ X_OG_candidates[:, None]        # (K, T1, 4, 4)
+    demos_to_use = list(range(len(X_WO_demos))) if demos_to_use is None else list(demos_to_use)
+    nd = len(demos_to_use)
+    per = max(1, min(nd, max_pairs // K))
+    g_of = np.repeat(np.arange(K), per)                                     # (P,) grasp of each pair
+    demo_of = np.array([demos_to_use[(i + j) % nd] for i in range(K) for j in range(per)])
+    P = len(g_of)
+    X_OG = np.asarray(X_OG_candidates, float)
+    targets0 = X_WO_demos[demo_of, 0] @ X_OG[g_of]                           # (P, 4, 4)
     rng = np.random.default_rng(seed)
-    seeds = np.concatenate([np.tile(q_home, (K, 1))] + [rng.uniform(q_lower, q_upper, size=(K, 6))
+    seeds = np.concatenate([np.tile(q_home, (P, 1))] + [rng.uniform(q_lower, q_upper, size=(P, 6))
                                                          for _ in range(n_seeds - 1)])
-    q0, p0, r0 = batched_ik(fk, np.tile(targets[:, 0], (n_seeds, 1, 1)), seeds, q_lower, q_upper, iters=40)
-    err0 = (p0 / pos_tol + r0 / rot_tol).reshape(n_seeds, K)
+    q0, p0, r0 = batched_ik(fk, np.tile(targets0, (n_seeds, 1, 1)), seeds, q_lower, q_upper, iters=40)
+    err0 = (p0 / pos_tol + r0 / rot_tol).reshape(n_seeds, P)
     best_seed = np.argmin(err0, axis=0)
-    q = np.zeros((K, T1, 6))
-    reached = np.zeros((K, T1), bool)
-    q[:, 0] = q0.reshape(n_seeds, K, 6)[best_seed, np.arange(K)]
-    reached[:, 0] = (p0.reshape(n_seeds, K)[best_seed, np.arange(K)] <= pos_tol) & \
-                    (r0.reshape(n_seeds, K)[best_seed, np.arange(K)] <= rot_tol)
+    e0 = err0[best_seed, np.arange(P)]
+    keep = np.argsort(e0, kind="stable")[:max_follow]                        # the pairs worth following
+    F = len(keep)
+    targets = X_WO_demos[demo_of[keep]] @ X_OG[g_of[keep]][:, None]          # (F, T1, 4, 4)
+    q = np.zeros((F, T1, 6))
+    reached = np.zeros((F, T1), bool)
+    q[:, 0] = q0.reshape(n_seeds, P, 6)[best_seed, np.arange(P)][keep]
+    reached[:, 0] = (p0.reshape(n_seeds, P)[best_seed, np.arange(P)][keep] <= pos_tol) & \
+                    (r0.reshape(n_seeds, P)[best_seed, np.arange(P)][keep] <= rot_tol)
     for t in range(1, T1):
-        qt, pt, rt = batched_ik(fk, targets[:, t], q[:, t - 1], q_lower, q_upper, iters=10)
+        qt, pt, rt = batched_ik(fk, targets[:, t], q[:, t - 1], q_lower, q_upper, iters=follow_iters)
         q[:, t] = qt
         reached[:, t] = (pt <= pos_tol) & (rt <= rot_tol)
     frac = reached.mean(1)
+    g = g_of[keep]
     hd = np.zeros(K) if human_distance is None else np.asarray(human_distance, float)
-    order = np.lexsort((hd, -frac))
-    return [Start(q=q[i], X_OG=X_OG_candidates[i], demo=int(demo_of[i]), grasp_index=int(i), reached=reached[i],
-                  source="batched_ik") for i in order[:n_starts]]
+    bad_grasp = np.zeros(F) if valid is None else (~np.asarray(valid, bool)[g]).astype(float)
+    if v_max is not None and dt is not None and T1 > 1:
+        vr = np.max(np.abs(np.diff(q, axis=1)) / (np.asarray(v_max, float) * dt), axis=(1, 2))
+        too_fast = (vr > 1.0).astype(float)
+    else:
+        too_fast = np.zeros(F)
+    hits = np.zeros(F)
+    if clearance_q0 is not None:
+        import torch
+
+        with torch.no_grad():
+            hits = (np.asarray(clearance_q0(torch.as_tensor(q[:, 0]))) < 0).astype(float)
+    order = np.lexsort((hd[g], hits, too_fast, bad_grasp, -frac))
+    first, rest, seen = [], [], set()
+    for i in order:
+        (rest if int(g[i]) in seen else first).append(i)
+        seen.add(int(g[i]))
+    chosen = (first + rest)[:n_starts]
+    src = (lambda i: "batched_ik" if sources is None else f"batched_ik:{sources[int(g[i])]}")
+    return [Start(q=q[i], X_OG=X_OG[g[i]], demo=int(demo_of[keep][i]), grasp_index=int(g[i]), reached=reached[i],
+                  source=src(i)) for i in chosen]
+
+
+def blend_starts(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np.ndarray, X_WO_demos: np.ndarray,
+                 X_OG: np.ndarray, demo_a: int, demo_b: int, weights: np.ndarray, noise_rad: float = 0.0,
+                 seed: int = 0, n_seeds: int = 8, follow_iters: int = 10, pos_tol: float = 5e-3,
+                 rot_tol: float = 0.05) -> list[Start]:
+    """Initial guesses along blends of two demonstrations (the multimodality study), one per weight.
+
+    For weight w in [0, 1] the object path is ``p = (1 - w) p_a + w p_b`` (positions of
+    demonstrations ``demo_a``, ``demo_b`` on the phase grid) with the rotations of the nearer
+    demonstration; the gripper follows it with the grasp ``X_OG`` (4, 4). The first waypoint
+    is solved from ``n_seeds`` seeds (q_home, random), every later one warm-started from the
+    previous solution (batched damped least squares), so a guess follows its blend
+    continuously (IK from q_home at every waypoint jumped between branches by tens of cm).
+    ``noise_rad`` adds seeded N(0, noise) joint noise *after* the path is solved, clipped to
+    the limits. ``Start.demo`` is the nearer demonstration, ``reached`` per waypoint.
+    """
+    w = np.asarray(weights, float).reshape(-1)
+    D = np.asarray(X_WO_demos, float)
+    X = np.where((w < 0.5)[:, None, None, None], D[demo_a][None], D[demo_b][None]).copy()   # (W, T1, 4, 4)
+    X[..., :3, 3] = (1 - w)[:, None, None] * D[demo_a, :, :3, 3] + w[:, None, None] * D[demo_b, :, :3, 3]
+    targets = X @ np.asarray(X_OG, float)
+    Wn, T1 = targets.shape[:2]
+    rng = np.random.default_rng(seed)
+    seeds = np.concatenate([np.tile(q_home, (Wn, 1))] + [rng.uniform(q_lower, q_upper, size=(Wn, 6))
+                                                          for _ in range(n_seeds - 1)])
+    q0, p0, r0 = batched_ik(fk, np.tile(targets[:, 0], (n_seeds, 1, 1)), seeds, q_lower, q_upper, iters=40)
+    err = (p0 / pos_tol + r0 / rot_tol).reshape(n_seeds, Wn)
+    b = np.argmin(err, axis=0)
+    q = np.zeros((Wn, T1, 6))
+    ok = np.zeros((Wn, T1), bool)
+    q[:, 0] = q0.reshape(n_seeds, Wn, 6)[b, np.arange(Wn)]
+    ok[:, 0] = (p0.reshape(n_seeds, Wn)[b, np.arange(Wn)] <= pos_tol) & (r0.reshape(n_seeds, Wn)[b, np.arange(Wn)] <= rot_tol)
+    for t in range(1, T1):
+        qt, pt, rt = batched_ik(fk, targets[:, t], q[:, t - 1], q_lower, q_upper, iters=follow_iters)
+        q[:, t], ok[:, t] = qt, (pt <= pos_tol) & (rt <= rot_tol)
+    if noise_rad > 0:
+        q = np.clip(q + rng.normal(scale=noise_rad, size=q.shape), q_lower, q_upper)
+    return [Start(q=q[i], X_OG=np.asarray(X_OG, float), demo=int(demo_a if w[i] < 0.5 else demo_b), grasp_index=0,
+                  reached=ok[i], source=f"blend w={w[i]:.3f}") for i in range(Wn)]

@@ -1,0 +1,137 @@
+"""A smooth form of the geometric grasp tests, for the optimizer (torch, differentiable in X_OG).
+
+The verification's grasp check (``jfto_drake.grasp.check_grasp``) is a set of hard
+tests on the object cloud moved into the grasp frame G, ``p_G = inv(X_OG) p_O``. The
+classifier and the grasp-on-object distance keep G *near* the object but not *valid*
+(drill, metertape: fingers in the handle, pads off centre). This module gives the
+optimizer smooth stand-ins of the tests that failed, as constraint values for one grasp:
+
+- ``penetration`` (m): ``sqrt(sum_p relu(depth_p + margin)^2)``, ``depth_p`` the Chebyshev
+  depth of point p inside the open fingers' and the palm's boxes (``GripperDims``,
+  positive inside, ``min_axis min(p - lo, hi - p)``); 0 when every object point is at
+  least ``margin`` outside every box (the check's ``finger_or_palm_hits_cloud`` /
+  ``inside_solid``). Bound: ``<= 0`` (C1: a squared hinge under the root, + 1e-12).
+- ``centre`` (m): ``(y_max + y_min) / 2`` of the points in the closing region, with
+  soft membership ``w_p = exp(-sum_faces softplus(-s_f / tau)^2)`` (``s_f`` the depth inside
+  each face of the region; quadratic decay outside, so a point outside the region cannot
+  win the extremes through its larger |y|) and soft extremes ``y_max = tau log sum_p w_p exp(y_p / tau)``
+  (``y_min`` likewise); the check's ``off_centre`` (|centre| <= 4 mm). Bound: ``|centre| <=
+  centre_tol_m``.
+- ``count``: ``sum_p w_p`` scaled to the full cloud (the check's ``too_few_points``:
+  at least 10 points of the ~5000-point mesh cloud). Bound: ``>= min_points``.
+
+The smooth extremes over-estimate |y| by up to ``tau log n`` for n points on a flat pad
+face; the two errors cancel in the centre for a face-symmetric grasp, which is why width
+(whose errors add) is not constrained here (the classifier and the start grasp hold it).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+
+@dataclass
+class GraspGeometryCfg:
+    """Bounds and smoothing of the grasp-geometry constraint.
+
+    margin_m: object points are kept this far outside the finger and palm boxes (0: the
+        check's own box test; 1 mm rejected 21 of 94 valid GPG drill grasps, points within 1 mm
+        of a finger are common on valid grasps).
+    centre_tol_m: |centre| bound (the check's is 4 mm: 1 mm margin).
+    min_points: soft count of the closing region (the check's is 10 points).
+    tau_m: temperature of the soft membership and soft extremes.
+    n_points: object points used (random subset of the mesh cloud, seeded).
+    """
+
+    margin_m: float = 0.0
+    centre_tol_m: float = 0.003
+    min_points: float = 15.0
+    tau_m: float = 0.0005
+    n_points: int = 1500
+
+    def __post_init__(self) -> None:
+        for k in ("margin_m", "centre_tol_m", "tau_m"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and (v > 0 or (k == "margin_m" and v == 0))):
+                raise ValueError(f"GraspGeometryCfg.{k} must be a positive length in metres, got {v}")
+        if self.n_points < 1 or not self.min_points >= 0:
+            raise ValueError("GraspGeometryCfg.n_points must be >= 1 and min_points >= 0")
+
+
+class GraspGeometry:
+    """Smooth grasp tests of one object for a parallel gripper; see the module docstring.
+
+    Args:
+        points_O: (M, 3) object points in O, m (the mesh cloud the verification checks).
+        gripper: ``GripperDims`` (``jfto_drake.grasp.gripper_dims``): boxes in G at full opening.
+        cfg: :class:`GraspGeometryCfg`.
+    """
+
+    names = ("penetration", "centre", "count")
+
+    def __init__(self, points_O: np.ndarray, gripper, cfg: GraspGeometryCfg | None = None, seed: int = 0) -> None:
+        self.cfg = cfg or GraspGeometryCfg()
+        P = np.asarray(points_O, float).reshape(-1, 3)
+        if len(P) == 0:
+            raise ValueError("GraspGeometry needs at least one object point")
+        self.count_scale = 1.0
+        if len(P) > self.cfg.n_points:
+            idx = np.random.default_rng(seed).choice(len(P), self.cfg.n_points, replace=False)
+            self.count_scale = len(P) / self.cfg.n_points
+            P = P[idx]
+        self.points_O = torch.as_tensor(P, dtype=torch.float64)
+        self.boxes = torch.as_tensor(np.asarray(gripper.obstacle_boxes(), float))        # (F+1, 2, 3)
+        self.region = torch.as_tensor(np.asarray(gripper.closing_box(), float))           # (2, 3)
+
+    def points_G(self, X_OG: torch.Tensor) -> torch.Tensor:
+        """(B, P, 3) object points in G for grasps ``X_OG`` (B, 4, 4)."""
+        R, p = X_OG[:, :3, :3], X_OG[:, :3, 3]
+        return torch.einsum("bji,bnj->bni", R, self.points_O[None] - p[:, None])
+
+    def values(self, X_OG: torch.Tensor) -> torch.Tensor:
+        """(B, 3) ``[penetration m, centre m, count]`` for ``X_OG`` (B, 4, 4) float64."""
+        cfg, tau = self.cfg, self.cfg.tau_m
+        Q = self.points_G(X_OG)                                                       # (B, P, 3)
+        lo, hi = self.boxes[:, 0], self.boxes[:, 1]                                   # (K, 3)
+        d = torch.minimum(Q[:, None] - lo[None, :, None], hi[None, :, None] - Q[:, None]).amin(-1)  # (B, K, P)
+        h = torch.relu(d + cfg.margin_m)
+        pen = torch.sqrt((h * h).sum(dim=(1, 2)) + 1e-12) - 1e-6
+        rlo, rhi = self.region[0], self.region[1]
+        # log-membership: ~0 inside, -(s / tau)^2 at depth -s outside (quadratic, so points
+        # outside the region cannot win the soft extremes through their larger |y|)
+        lm = lambda x: -torch.nn.functional.softplus(-x / tau) ** 2  # noqa: E731
+        logw = (lm(Q[..., 0] - rlo[0]) + lm(rhi[0] - Q[..., 0]) + lm(Q[..., 2] - rlo[2]) + lm(rhi[2] - Q[..., 2])
+                + lm(Q[..., 1] - rlo[1]) + lm(rhi[1] - Q[..., 1]))                   # (B, P)
+        w = torch.exp(logw)
+        y = Q[..., 1]
+        y_max = tau * torch.logsumexp(y / tau + logw, dim=-1)
+        y_min = -tau * torch.logsumexp(-y / tau + logw, dim=-1)
+        centre = 0.5 * (y_max + y_min)
+        count = w.sum(-1) * self.count_scale
+        return torch.stack([pen, centre, count], dim=-1)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds (3,) of :meth:`values` for a valid grasp."""
+        c = self.cfg
+        return (np.array([-np.inf, -c.centre_tol_m, c.min_points]),
+                np.array([0.0, c.centre_tol_m, np.inf]))
+
+    def satisfied(self, X_OG: np.ndarray) -> np.ndarray:
+        """(K,) bool: grasps ``X_OG`` (K, 4, 4) within the bounds (no gradient)."""
+        X = torch.as_tensor(np.asarray(X_OG, float).reshape(-1, 4, 4))
+        out = []
+        with torch.no_grad():
+            for i in range(0, len(X), 64):
+                out.append(self.values(X[i:i + 64]).numpy())
+        v = np.concatenate(out) if out else np.zeros((0, 3))
+        lo, hi = self.bounds()
+        return np.all((v >= lo - 1e-12) & (v <= hi + 1e-12), axis=1)
+
+    def penalty(self, X_OG: torch.Tensor) -> torch.Tensor:
+        """(B,) squared violation of the bounds (m^2; count in units of 1 mm per point), for Adam."""
+        v = self.values(X_OG)
+        lo, hi = self.bounds()
+        out = torch.relu(v[:, 0] - hi[0]) ** 2 + torch.relu(v[:, 1].abs() - hi[1]) ** 2
+        return out + (1e-3 * torch.relu(lo[2] - v[:, 2])) ** 2

@@ -1,0 +1,173 @@
+"""``jfto bench`` (planning/bench.py, cli/cmd_bench.py): summaries in closed form, robust and
+resumable runs, the CLI's files — with a stand-in for the planning job (no solver runs here)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from jfto_drake.planning import bench as B
+
+
+def _rep(task, method, solver, seed, dist, rot, logp, success=True, objective=None, history=None, solve_s=1.0,
+         evals=100):
+    return {"task": task, "method": method, "solver": solver, "seed": seed, "success": success,
+            "metrics": {"avg_dist_diff_m": dist, "avg_rot_diff_rad": rot, "avg_log_density": logp},
+            "objective": objective, "history": history or [],
+            "timing": {"best_solve_s": solve_s, "cost_evaluations": evals}}
+
+
+class FakeRunner:
+    """Stands in for run_plan_job: writes report.json like it; raises for ``fail_tasks``."""
+
+    def __init__(self, fail_tasks=()):
+        self.calls, self.fail_tasks = [], set(fail_tasks)
+
+    def __call__(self, job, context_cache=None):
+        from pathlib import Path
+
+        self.calls.append((job.task, job.method, job.solver, job.seed))
+        if job.task in self.fail_tasks:
+            raise RuntimeError(f"planted failure on {job.task}")
+        k = len(self.calls)
+        rep = _rep(job.task, job.method, job.solver, job.seed, 0.01 * k, 0.1 * k, 5.0 + k, objective=-float(k))
+        Path(job.out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(job.out_dir) / "report.json").write_text(json.dumps(rep))
+        return rep
+
+
+def test_table1_summary_in_closed_form():
+    runs = [_rep("cup", "joint", "snopt", s, d, r, lp) for s, (d, r, lp) in
+            enumerate([(0.01, 0.2, 7.0), (0.03, 0.4, 5.0)])]
+    runs += [_rep("cup", "sequential", "snopt", 0, 0.02, 0.5, 1.0, success=False)]
+    runs += [{"task": "cup", "method": "sequential", "solver": "snopt", "seed": 1, "success": False, "metrics": {},
+              "error": "RuntimeError: boom"}]
+    t = B.table1_summary(runs, tasks=("cup", "saw"))
+    j, s = t["cup"]["joint"], t["cup"]["sequential"]
+    assert j["avg_dist_diff_m"] == pytest.approx((0.02, 0.01, 2))
+    assert j["avg_rot_diff_rad"] == pytest.approx((0.3, 0.1, 2))
+    assert j["avg_log_density"] == pytest.approx((6.0, 1.0, 2))
+    assert j["success_rate"] == 1.0 and s["success_rate"] == 0.0 and s["n_runs"] == 2
+    assert s["errors"] == ["RuntimeError: boom"] and s["avg_rot_diff_rad"][2] == 1
+    assert t["cup"]["joint_better_rot"] is True and t["cup"]["joint_better_logp"] is True
+    assert t["cup"]["joint_dist_within_2cm"] is True
+    # a task without finished runs compares nothing (None), it does not count as a loss
+    assert t["saw"]["joint_better_rot"] is None and t["saw"]["joint_dist_within_2cm"] is None
+    md = B.tables_markdown(t, None, None, {"cpu_count": 2})
+    assert "| cup | joint | 0.0200 ± 0.0100 [0.015] |" in md
+    assert "[-2.7326]" in md and "on rotation error on 1/1 tasks" in md and "(1 failed to run)" in md
+
+
+def test_solver_summary_times_and_speedup():
+    # SNOPT reaches Adam's final objective (-10) within 1% at 0.2 s; Adam itself at 1.0 s -> 5x
+    runs = [_rep("cup", "joint", "snopt", 0, 0, 0, 0, objective=-10.5,
+                 history=[(0.1, -5.0), (0.2, -9.95), (0.5, -10.5)], solve_s=0.6),
+            _rep("cup", "joint", "adam", 0, 0, 0, 0, objective=-10.0,
+                 history=[(0.5, -8.0), (1.0, -9.92), (2.0, -10.0)], solve_s=2.0),
+            _rep("cup", "joint", "ipopt", 0, 0, 0, 0, success=False, objective=40.0, history=[(1.0, 40.0)]),
+            {"task": "cup", "method": "joint", "solver": "nlopt", "seed": 0, "success": False,
+             "error": "RuntimeError: planted", "metrics": {}, "timing": {}}]
+    s = B.solver_summary(runs)
+    assert s["snopt_vs_adam_speedup"]["median"] == pytest.approx(5.0) and s["snopt_vs_adam_speedup"]["n"] == 1
+    # time to within 1% of the best objective any solver reached (-10.5): SNOPT at 0.5 s, Adam never
+    assert s["snopt"]["t_within_1pct_s"][0] == pytest.approx(0.5) and s["snopt"]["reached_within_1pct"] == 1
+    assert s["adam"]["reached_within_1pct"] == 0 and s["ipopt"]["success_rate"] == 0.0
+    assert s["nlopt"]["errors"] == 1 and s["nlopt"]["n"] == 1
+    md = B.tables_markdown(None, s, None, {})
+    assert "5.00x sooner" in md and "| nlopt | 0.00 |" in md
+
+
+def test_runs_survive_failures_and_resume(tmp_path, monkeypatch):
+    cfg = B.BenchCfg(tasks=("cup", "saw"), methods=("joint",), seeds=2, quick=True)
+    fake = FakeRunner(fail_tasks={"saw"})
+    runs = B.run_table1(cfg, tmp_path, runner=fake)
+    assert len(runs) == 4 and len(fake.calls) == 4
+    saw = [r for r in runs if r["task"] == "saw"]
+    assert all(not r["success"] and "planted failure on saw" in r["error"] for r in saw)
+    assert (tmp_path / "runs" / "table1" / "saw-joint-snopt-0" / "error.json").is_file()
+    # rerun: the finished cup runs are reused, the failed saw runs are tried again
+    fake2 = FakeRunner()
+    runs2 = B.run_table1(cfg, tmp_path, runner=fake2)
+    assert sorted(c[0] for c in fake2.calls) == ["saw", "saw"]
+    cup = [r for r in runs2 if r["task"] == "cup"]
+    assert all(r.get("resumed") for r in cup)
+    assert [r["metrics"] for r in cup] == [r["metrics"] for r in runs if r["task"] == "cup"]
+    assert not (tmp_path / "runs" / "table1" / "saw-joint-snopt-0" / "error.json").exists()
+    # a changed setting (more starts) is a different job: nothing is reused
+    fake3 = FakeRunner()
+    B.run_table1(B.BenchCfg(tasks=("cup",), methods=("joint",), seeds=1, n_starts=3, quick=True), tmp_path,
+                 runner=fake3)
+    assert fake3.calls == [("cup", "joint", "snopt", 0)]
+    # other code (the package's source hash): nothing is reused
+    monkeypatch.setattr(B, "_CODE_HASH", ["0123456789abcdef"])
+    fake5 = FakeRunner()
+    B.run_table1(B.BenchCfg(tasks=("cup",), methods=("joint",), seeds=1, n_starts=3, quick=True), tmp_path,
+                 runner=fake5)
+    assert len(fake5.calls) == 1
+    # resume off: everything runs again
+    fake4 = FakeRunner()
+    B.run_table1(B.BenchCfg(tasks=("cup",), methods=("joint",), seeds=1, n_starts=3, quick=True, resume=False),
+                 tmp_path, runner=fake4)
+    assert len(fake4.calls) == 1
+
+
+def test_jobs_carry_the_settings():
+    cfg = B.BenchCfg(tasks=("cup",), n_waypoints=21, parameterization="bspline", control_points=7, workers=2)
+    j = B._job("cup", "o", "joint", "snopt", 1, cfg)
+    assert j.problem.n_waypoints == 21 and j.planner.parameterization == "bspline"
+    assert j.planner.bspline.n_control_points == 7 and j.planner.workers == 2 and j.seed == 1
+    assert B._job("cup", "o", "joint", "adam", 0, cfg).planner.parameterization == "waypoints"
+    q = B.BenchCfg.quick_cfg()
+    assert (q.seeds, q.n_starts, q.n_waypoints, q.multimodal_inits, q.quick) == (1, 1, 17, 6, True)
+    assert q.tasks == ("drill", "cup", "metertape") and q.solver_tasks == ("drill",)
+    q = B.BenchCfg.quick_cfg(tasks=["saw", "cup"], seeds=2, n_starts=None)
+    assert q.tasks == ("saw", "cup") and q.solver_tasks == ("saw",) and q.seeds == 2 and q.n_starts == 1
+    from jfto_drake.errors import JftoError
+
+    with pytest.raises(JftoError, match="seeds must be >= 1"):
+        B.BenchCfg(seeds=0)
+
+
+def test_multimodal_summary_counts():
+    rows = [{"follows_demonstration": True, "in_collision": False, "success": True, "mode": 0},
+            {"follows_demonstration": True, "in_collision": False, "success": False, "mode": 1},
+            {"follows_demonstration": False, "in_collision": True, "success": False, "mode": 1},
+            {"w": 0.3, "error": "RuntimeError: x"}]
+    s = B.multimodal_summary(rows)
+    assert s["in_mode_share"] == pytest.approx(2 / 3) and s["collision_share"] == pytest.approx(1 / 3)
+    assert s["success_share"] == pytest.approx(1 / 3) and s["n"] == 3 and s["errors"] == ["RuntimeError: x"]
+    assert s["in_mode_by_strategy"] == {"0": 1, "1": 1}
+
+
+def test_cli_writes_tables_and_keeps_going(tmp_path, monkeypatch, capsys):
+    """`jfto bench` with the planning job replaced: a failing task and a failing multimodality
+    part are recorded in bench.json / tables.md, the command still succeeds."""
+    import jfto_drake.planning.run as run_mod
+    from jfto_drake.cli.main import main
+
+    fake = FakeRunner(fail_tasks={"saw"})
+    monkeypatch.setattr(run_mod, "run_plan_job", fake)
+
+    def broken_multimodality(*a, **k):
+        raise RuntimeError("planted multimodality failure")
+
+    monkeypatch.setattr(B, "run_multimodality", broken_multimodality)
+    out = tmp_path / "bench"
+    assert main(["bench", "--quick", "--tasks", "cup", "saw", "--solver-tasks", "cup", "saw", "--solvers", "snopt",
+                 "adam", "--out", str(out)]) == 0
+    doc = json.loads((out / "bench.json").read_text())
+    assert len(doc["runs"]) == 2 * 2 + 2 * 2  # table I: 2 tasks x 2 methods; solvers: 2 tasks x 2
+    assert doc["table1"]["cup"]["joint"]["success_rate"] == 1.0
+    assert doc["table1"]["saw"]["joint"]["errors"] and doc["solvers"]["adam"]["errors"] == 1
+    assert "planted multimodality failure" in doc["multimodal"]["error"]
+    assert doc["git_commit"] and "loadavg_end" in doc["machine"] and doc["config"]["n_waypoints"] == 17
+    md = (out / "tables.md").read_text()
+    assert "## Table I" in md and "## Solver comparison" in md and "not run: RuntimeError" in md
+    assert "git commit" in md and "load average" in md
+    n_calls = len(fake.calls)
+    assert main(["bench", "--quick", "--tasks", "cup", "--solvers", "snopt", "--parts", "table1", "solvers",
+                 "--out", str(out)]) == 0
+    assert len(fake.calls) == n_calls  # all resumed
+    assert json.loads((out / "bench.json").read_text())["runs"][0]["resumed"] is True
+    capsys.readouterr()
