@@ -235,3 +235,44 @@ def test_cli_generate_and_show(tmp_path):
     assert a.std() > 5  # not a blank image
     r = subprocess.run(exe + ["data", "generate", "--task", "nope", "--out", str(tmp_path)], capture_output=True, text=True)
     assert r.returncode == 2 and "unknown task" in r.stderr
+
+
+def test_human_grasp_family_out_of_reach_is_a_clear_error(monkeypatch):
+    """A spec whose human grasps all come from below (the Piper cannot) fails generation, naming it."""
+    import dataclasses
+    import importlib
+
+    from jfto_drake.data.tasks.specs import SPECS
+
+    gen = importlib.import_module("jfto_drake.data.tasks.generate")  # the module, not the function
+
+    obj, build = SPECS["metertape"]
+
+    def from_below(rng, i, n):
+        spec = build(rng, i, n)
+        X = np.eye(4)
+        X[:3, :3] = np.diag([-1.0, -1.0, 1.0])  # z_G = +z_O: the hand approaching from below the tape
+        return dataclasses.replace(spec, human=lambda r: X)
+
+    monkeypatch.setitem(SPECS, "metertape", (obj, from_below))
+    with pytest.raises(gen.GenerationError, match="no human grasp"):
+        gen.generate_task("metertape", n_demos=2)
+
+
+def test_contact_phases_from_motion_planted():
+    """A box dipped onto a fixture at a known phase interval gives that interval (and nothing for a
+    fixture it never comes near)."""
+    from jfto_drake.data.mesh import box
+    from jfto_drake.data.scenes import Fixture, Scene
+    from jfto_drake.data.tasks.generate import contact_phases_from_motion
+
+    P_O = np.random.default_rng(0).uniform(-0.01, 0.01, (200, 3))
+    s = np.linspace(0, 1, 101)
+    X = np.tile(np.eye(4), (101, 1, 1))
+    X[:, 0, 3] = 0.3
+    X[:, 2, 3] = np.where((s > 0.395) & (s < 0.605), 0.105, 0.2)  # 5 mm above the pad's top in [0.4, 0.6]
+    scene = Scene("t", [Fixture("pad", box((0.1, 0.1, 0.09), (0.3, 0.0, 0.045))),
+                        Fixture("far", box((0.05, 0.05, 0.05), (-0.3, 0.0, 0.025)))])
+    cp = contact_phases_from_motion(scene, [X], [s], P_O, ("pad", "far"))
+    assert len(cp) == 1 and cp[0]["fixture"] == "pad"
+    assert cp[0]["start"] == pytest.approx(0.39, abs=1e-9) and cp[0]["end"] == pytest.approx(0.61, abs=1e-9)

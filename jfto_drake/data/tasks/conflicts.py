@@ -23,8 +23,9 @@ GRASP_CONFLICTS: dict[str, str] = {
            "pure wrist roll within range.",
     "saw": "Humans hold the grip across its thickness, the hand from behind or above. The saw stands on the rear "
            "of its teeth and the heel of its handle on a tool rest; the grasps are reachable there, but turning "
-           "the blade into the cutting direction (phase ~0.2) needs joint limits or runs the gripper into the "
-           "wood block. The reference grasp holds the grip with the approach along the blade.",
+           "the saw toward the cut just after lifting it (phase ~0.18-0.2) swings most of these grippers down "
+           "into the tool rest, the others into joint limits. The reference grasp holds the grip with the "
+           "approach along the blade.",
     "figure8": "Rim pinches anywhere on the human's reachable side of the bowl, from above or tilted out: reachable "
                "at rest, but on the figure-eight's lobes (phase ~0.1-0.3) most run into joint limits. The "
                "reference pinch is on the near rim, 60 deg down.",

@@ -244,7 +244,8 @@ def _human_grasp(piper, clearance, spec: DemoSpec, X_WO0: np.ndarray, rng: np.ra
 
 def contact_phases_from_motion(scene, X_WOs, phases, P_O: np.ndarray, fixtures, dist_m: float = CONTACT_DIST_M) -> list:
     """Phase intervals in which the (noise-free) demonstrated object comes within ``dist_m`` of each
-    named fixture's mesh, merged over demonstrations: ``[{"fixture", "start", "end"}, ...]``."""
+    named fixture's mesh, merged over demonstrations (gaps under 0.01 in phase closed):
+    ``[{"fixture", "start", "end"}, ...]``."""
     from jfto_drake._open3d import o3d
 
     out = []
@@ -272,7 +273,7 @@ def contact_phases_from_motion(scene, X_WOs, phases, P_O: np.ndarray, fixtures, 
         ivals.sort()
         merged = []
         for a, b in ivals:
-            if merged and a <= merged[-1][1]:
+            if merged and a <= merged[-1][1] + 0.01:  # overlapping or within 1% of the phase
                 merged[-1][1] = max(merged[-1][1], b)
             else:
                 merged.append([a, b])

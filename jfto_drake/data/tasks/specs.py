@@ -182,8 +182,8 @@ def _p(rng, p, s=0.008):
 STANDS: dict[str, Stand] = {
     "hammer": Stand(down_O=(0.0, -1.0, 0.0), top_z=0.20, x_keep=-0.07, x_range=(-0.072, 0.20),
                     w_range=(-0.10, 0.10), p_OG=(-0.11, 0.0, 0.0), p_WG_xy=(0.30, -0.16)),
-    "saw": Stand(down_O=(-0.243, 0.0, -0.970), top_z=0.26, x_keep=None, x_range=(-0.10, 0.09),
-                 w_range=(-0.045, 0.045), p_OG=(0.03, 0.0, 0.0), p_WG_xy=(0.26, -0.16)),
+    "saw": Stand(down_O=(-0.243, 0.0, -0.970), top_z=0.26, x_keep=None, x_range=(-0.06, 0.09),
+                 w_range=(-0.045, 0.045), p_OG=(0.03, 0.0, 0.012), p_WG_xy=(0.26, -0.16)),
     "toy_drill": Stand(down_O=(0.0, 0.0, -1.0), top_z=0.07, x_keep=None, x_range=(-0.035, 0.095),
                        w_range=(-0.05, 0.05), p_OG=(-0.03, 0.0, 0.03), p_WG_xy=(0.23, -0.14)),
     "soldering_iron": Stand(down_O=(-0.02, 0.0, 1.0), top_z=0.22, x_keep=0.0, x_range=(-0.002, 0.15),
