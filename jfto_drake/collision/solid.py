@@ -82,7 +82,7 @@ def _fill_enclosed_holes(top: np.ndarray, floor_z: float) -> np.ndarray:
 def _fill_unobserved(top: np.ndarray, floor_z: float) -> np.ndarray:
     """Empty cells inside the 2-D convex hull of the filled cells get the support level (the
     5th percentile of the filled tops)."""
-    from scipy.spatial import Delaunay, QhullError
+    from scipy.spatial import ConvexHull, QhullError
 
     filled = top > floor_z
     empty = ~filled
@@ -90,11 +90,12 @@ def _fill_unobserved(top: np.ndarray, floor_z: float) -> np.ndarray:
         return top
     ij = np.argwhere(filled).astype(float)
     try:
-        hull = Delaunay(ij)
+        hull = ConvexHull(ij)
     except QhullError:  # all filled cells on a line: no area to fill
         return top
     cand = np.argwhere(empty)
-    inside = hull.find_simplex(cand.astype(float)) >= 0
+    # inside the hull: on the inner side of every facet (A x + b <= 0)
+    inside = np.all(cand.astype(float) @ hull.equations[:, :2].T + hull.equations[:, 2] <= 1e-9, axis=1)
     out = top.copy()
     out[cand[inside, 0], cand[inside, 1]] = np.quantile(top[filled], 0.05)
     return out
