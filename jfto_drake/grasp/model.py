@@ -61,13 +61,16 @@ class GraspModelConfig:
     sigma_t: float = 0.01             # Sigma_small = diag(sigma_t^2 I3, sigma_r^2 I3), metres
     sigma_r: float = 0.15             # radians
     hard_scales: tuple[float, ...] = (1.0, 0.35)  # hard negatives drawn at c^2 Sigma_small for each c
-    mining_rounds: int = 1            # rounds of hard-negative mining by gradient ascent
-    mining_ratio: float = 2.0         # mined poses per training positive and round
+    # three rounds of mining from Sigma_small perturbations of training positives, then a
+    # calibrated threshold: on toy_drill (held out) recall 0.896 -> 0.928, ascent from
+    # Sigma_small 0.83 -> 0.905 (benchmarks/bench_grasp.py --accuracy)
+    mining_rounds: int = 3            # rounds of hard-negative mining by gradient ascent
+    mining_ratio: float = 1.0         # mined poses per training positive and round
     mining_steps: int = 60            # ascent steps of the mining (refine.ascend_feasibility)
-    mining_epochs: int = 40           # training epochs after each round
-    mining_perturbed: float = 0.0     # share of mining starts drawn as X exp(eps), eps ~ N(0, Sigma_small),
+    mining_epochs: int = 20           # training epochs after each round
+    mining_perturbed: float = 1.0     # share of mining starts drawn as X exp(eps), eps ~ N(0, Sigma_small),
                                       # of training positives (the rest: training negatives)
-    calibration: float = 0.0          # share of training GPG grasps (with their negatives) kept for the threshold
+    calibration: float = 0.1          # share of training GPG grasps (with their negatives) kept for the threshold
     calibration_recall: float = 0.95  # ... which keeps at least this share of them feasible (see calibrate_threshold)
     # more positives than the sampler's default (target 300): held-out recall on the cup
     # rose from 0.80 to 0.92 with ~1000 GPG grasps (benchmarks/bench_grasp.py --accuracy)
@@ -224,7 +227,7 @@ class GraspModel:
             kind_tr = np.concatenate([kind_tr, np.full(len(X_m), KIND_HARD)])
             n_mined += len(X_m)
             loss = _train(net, encode(X_tr, enc), y_tr, cfg.mining_epochs, cfg, gen, report_epoch)
-        tot, n = loss, len(y_tr)
+        tot = loss
         report = {
             "seed": seed,
             "n_gpg": int(len(gres.X_OG)),
