@@ -80,3 +80,23 @@ def test_closing_ramp_reaches_zero_at_the_commanded_speed():
     assert ref.at(1.38)[3] == pytest.approx(0.076 - 0.038)
     assert ref.opening_rate(1.38) == pytest.approx(-0.1)
     assert ref.at(1.9)[3] == 0.0 and ref.opening_rate(1.9) == 0.0
+
+
+def test_approach_opening_widens_only_when_clear():
+    """A 4 cm box across the fingers: with the plan's 45 mm the pads clear it by 2.5 mm, so the
+    approach opens fully (76 mm) when nothing is near; a wall of points where the wide-open
+    fingers would be keeps the plan's opening."""
+    from test_sim_standin import get_piper
+
+    from jfto_drake.sim.run import approach_opening
+
+    piper = get_piper()
+    X_WG = np.eye(4)
+    X_WG[:3, 3] = [0.3, 0.0, 0.2]
+    g = np.linspace(-0.02, 0.02, 9)
+    box_W = np.array([[0.3 + x, y, 0.2 + z] for x in g for y in (-0.02, 0.02) for z in g])
+    assert approach_opening(piper, X_WG, 0.045, box_W) == pytest.approx(2 * piper.finger_travel)
+    y_wide = piper.finger_travel + 0.5 * piper.gripper.finger_thickness   # inside the wide-open finger
+    wall = np.array([[0.3 + x, s * y_wide, 0.2 + z] for x in g for s in (-1, 1) for z in g])
+    assert approach_opening(piper, X_WG, 0.045, np.vstack([box_W, wall])) == 0.045
+    assert approach_opening(piper, X_WG, 0.076, box_W) == 0.076

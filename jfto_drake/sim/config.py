@@ -42,6 +42,8 @@ class SimCfg:
     """Proportional gains of the joint PD (implicit in SAP), N m/rad."""
     kd_arm: tuple[float, ...] = (40.0, 40.0, 40.0, 8.0, 8.0, 8.0)
     """Derivative gains, N m s/rad."""
+    couple_fingers: bool = True
+    """Couple the two finger joints (SAP coupler constraint) so they move symmetrically."""
     payload_feedforward: bool = True
     """Include the grasped object (at the planned grasp) in the inverse-dynamics feedforward
     from the start of the plan (``controller.py``)."""
@@ -64,6 +66,11 @@ class SimCfg:
     hydroelastic_modulus_Pa: float = 2e6
     resolution_hint_m: float = 0.01
     hunt_crossley_dissipation: float = 10.0
+    open_wide: bool = True
+    """Approach with the fingers fully open when that is clear of the object and the scene
+    at the grasp and along the approach (``demo_plans.gripper_penetration`` <= 1 mm), else
+    with the plan's ``opening``: a planned opening a few mm wider than the part leaves no
+    margin for the 1-2 mm the arm lags its reference during the approach."""
     pregrasp_distance_m: float = 0.06
     """Back-off of the pre-grasp pose along -z of G (the approach direction)."""
     settle_s: float = 0.3

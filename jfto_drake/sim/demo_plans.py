@@ -59,23 +59,32 @@ def gripper_penetration(prims_G: list, X_WG: np.ndarray, p_W: np.ndarray,
     return worst
 
 
-def _surface_samples_W(demos, X_WO0: np.ndarray, spacing_m: float = 0.003) -> np.ndarray:
-    """(N, 3) points every ~``spacing_m`` on the task's fixtures and on the object at X_WO0, in W."""
+def surface_samples_W(object_V_O: np.ndarray, object_F_O: np.ndarray | None, X_WO0: np.ndarray,
+                      fixtures_W: list | None = None, spacing_m: float = 0.003) -> np.ndarray:
+    """(N, 3) points every ~``spacing_m`` on the fixtures [(name, V, F) in W] and on the object
+    (mesh V, F in O; or its points when F is None) at X_WO0, in W."""
     from jfto_drake.data.mesh import sample_surface, triangle_areas
-    from jfto_drake.sim.fixtures import task_fixtures
 
     rng = np.random.default_rng(0)
-    meshes = [(V, F) for _, V, F in task_fixtures(demos) or []]
+    X = np.asarray(X_WO0, dtype=float)
+    V_W = np.asarray(object_V_O, float) @ X[:3, :3].T + X[:3, 3]
+    meshes = [(np.asarray(V, float), np.asarray(F)) for _, V, F in fixtures_W or []]
+    pts = [V_W]
+    if object_F_O is not None:
+        meshes.append((V_W, np.asarray(object_F_O)))
+    pts += [sample_surface(V, F, int(np.clip(triangle_areas(V, F).sum() / spacing_m**2, 200, 2e5)), rng)
+            for V, F in meshes]
+    return np.vstack(pts)
+
+
+def _surface_samples_W(demos, X_WO0: np.ndarray) -> np.ndarray:
+    from jfto_drake.sim.fixtures import task_fixtures
+
     if demos.object_mesh is not None:
         V, F = demos.object_mesh
-        meshes.append((np.asarray(V, float) @ X_WO0[:3, :3].T + X_WO0[:3, 3], np.asarray(F)))
     else:
-        meshes = meshes or []
-    pts = [sample_surface(V, F, int(np.clip(triangle_areas(V, F).sum() / spacing_m**2, 200, 2e5)), rng)
-           for V, F in meshes]
-    if demos.object_mesh is None:
-        pts.append(np.asarray(demos.object_points_O, float) @ X_WO0[:3, :3].T + X_WO0[:3, 3])
-    return np.vstack(pts)
+        V, F = demos.object_points_O, None
+    return surface_samples_W(V, F, X_WO0, task_fixtures(demos))
 
 
 def _quick_reachable(piper, X_WO: np.ndarray, X_OG: np.ndarray) -> bool:

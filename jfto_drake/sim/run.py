@@ -117,6 +117,21 @@ def _contact_pairs(world, plant_ctx, t: float, table: dict) -> None:
         classify(s.id_M(), s.id_N(), float(np.linalg.norm(info.F_Ac_W().translational())))
 
 
+def approach_opening(piper: Any, X_WG: np.ndarray, plan_width: float, p_W: np.ndarray,
+                     tol_m: float = 0.001) -> float:
+    """The opening (m) to approach with: the gripper's full opening when the open gripper at
+    X_WG, and backed off along the approach, stays within ``tol_m`` of every point of p_W
+    (object and scene surface samples, (N, 3) in W), else ``plan_width``."""
+    from jfto_drake.sim.demo_plans import gripper_penetration, gripper_primitives_G
+
+    wide = 2.0 * float(piper.finger_travel)
+    if plan_width >= wide - 1e-9:
+        return float(plan_width)
+    if gripper_penetration(gripper_primitives_G(piper, wide), np.asarray(X_WG, float), p_W) <= tol_m:
+        return wide
+    return float(plan_width)
+
+
 def simulate_plan(piper: Any, plan: PlanData, object_points_O: np.ndarray,
                   scene_points_W: np.ndarray | None = None, cfg: SimCfg | None = None,
                   X_WO_demos: np.ndarray | None = None, progress: Progress | None = None,
@@ -153,6 +168,12 @@ def simulate_plan(piper: Any, plan: PlanData, object_points_O: np.ndarray,
     open_width = plan.opening if plan.opening is not None else 2.0 * float(piper.finger_travel)
     open_width = float(np.clip(open_width, 0.0, 2.0 * float(piper.finger_travel)))
 
+    plan_width = open_width
+    if cfg.open_wide:
+        from jfto_drake.sim.demo_plans import surface_samples_W
+
+        p_W = surface_samples_W(object_points_O, object_faces_O, X_WO_plan[0], fixtures_W)
+        open_width = approach_opening(piper, X_WO_plan[0] @ plan.X_OG, open_width, p_W)
     world = build_world(piper, object_points_O, X_WO_plan[0], scene_points_W, cfg, object_faces_O, fixtures_W)
     from jfto_drake.sim.reference import clear_backoff
 
@@ -236,6 +257,7 @@ def simulate_plan(piper: Any, plan: PlanData, object_points_O: np.ndarray,
                 "grasp_offset_after_closing_rad": float(G.rotation_angle(grasp_err[:3, :3])),
                 "object_moved_during_approach_m": pushed,
                 "object_settled_m": float(np.linalg.norm(X_WO[i_app, :3, 3] - X_WO_plan[0, :3, 3])),
+                "approach_opening_m": open_width, "plan_opening_m": plan_width,
                 "plan_time_scale": ref.plan_path.scale, "plan_duration_s": ref.plan_path.duration,
                 "t_execute_start_s": ref.t_exec0, "peak_torque_at": peak_at, "pregrasp_backoff_m": backoff}
     unexpected = sorted(contacts.values(), key=lambda e: e["first_t"])

@@ -4,7 +4,10 @@
 
 - the Piper from ``piper.add_to_plant`` (joint damping, torque-limited PD actuators
   on the six arm joints and both fingers; the finger actuators saturate at the grip
-  force, so "close the fingers with a set force" is exact);
+  force, so "close the fingers with a set force" is exact; a coupler constraint keeps
+  the two fingers symmetric about G, as the gripper's single drive does: two
+  independent saturated fingers let the held object drift along the closing axis
+  under any force along it);
 - the object as a free body: mass ``cfg.object_mass_kg``, inertia of its closed mesh
   (else its convex hull) at uniform density; collision shape: the convex pieces of its
   mesh (``object_shape.convex_pieces``: one per convex part, wall patches of thin
@@ -206,6 +209,9 @@ def build_world(piper: Any, object_points_O: np.ndarray, X_WO0: np.ndarray,
         j.set_default_damping(cfg.arm_damping)
     for j in fingers:
         j.set_default_damping(cfg.finger_damping)
+    if cfg.couple_fingers:  # the Piper's fingers are driven together: q_a = rho q_b, symmetric about G
+        sign = [-1.0 if float(j.position_upper_limits()[0]) <= 0.0 else 1.0 for j in fingers]
+        plant.AddCouplerConstraint(fingers[0], fingers[1], sign[0] / sign[1], 0.0)
 
     existing = {plant.get_joint_actuator(a).joint().index(): plant.get_joint_actuator(a)
                 for a in plant.GetJointActuatorIndices(model)}
