@@ -62,11 +62,13 @@ def main(argv=None) -> int:
             r = extract_recording(rec)
             e = pose_errors(r.X_WO, Recording.open(rec).ground_truth()["X_WO"])
             e.update({"task": task, "record_s": round(t_rec, 2), "extract_s": round(r.timing_s["total_s"], 2),
-                      "usable_frames": int(r.usable.sum()), "loadavg": list(os.getloadavg())})
+                      "usable_frames": int(r.usable.sum()), "loadavg": list(os.getloadavg()),
+                      "extract_s_per_100_frames": round(100.0 * r.timing_s["total_s"] / max(e["frames"], 1), 2)})
             rows.append(e)
             print(f"{task:22s} pos mean {1e3 * e['mean_pos_m']:5.2f} mm max {1e3 * e['max_pos_m']:5.2f} mm | "
                   f"rot mean {e['mean_rot_deg']:5.2f} deg max {e['max_rot_deg']:5.2f} | growth {e['growth_ratio']:.2f} | "
-                  f"usable {e['usable_frames']}/{e['frames']} | extract {e['extract_s']} s", flush=True)
+                  f"usable {e['usable_frames']}/{e['frames']} | extract {e['extract_s']} s "
+                  f"({e['extract_s_per_100_frames']} s / 100 frames)", flush=True)
         timing = None
         if args.timing_frames:
             ds = DemoSet.load(resolve_task(args.timing_task))

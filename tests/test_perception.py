@@ -229,3 +229,55 @@ def test_ycb_objects_tracked_along_a_demonstration(ycb_dir, tmp_path, ycb_name):
     rec = record_demo(ds, "drill", tmp_path / ycb_name, 0, n_frames=N_FRAMES)
     r = extract_recording(rec)
     _check_accuracy(r, Recording.open(rec).ground_truth())
+
+
+@pytest.fixture(scope="module")
+def tape_tail_recording(tmp_path_factory):
+    """The last 12 frames of metertape demo 0: both cameras look nearly along the reel axis, so
+    the rotation about it is fixed only by the thin hook, lock and corner (the case that grew
+    to 1.5-1.7 deg error with a 1 px mask erosion)."""
+    from jfto_drake.perception.record import record_demo
+
+    ds = DemoSet.load(shipped_task_dir("metertape"))
+    out = tmp_path_factory.mktemp("rec") / "tape"
+    record_demo(ds, "metertape", out, 0, n_frames=12, start=ds[0].n_frames - 12, seed=3)
+    return out
+
+
+def test_thin_features_fix_the_rotation_about_the_reel_axis(tape_tail_recording):
+    """Tracking keeps the thin parts (no mask erosion): rotation error stays at the noise level
+    where the eroded masks lost the hook; the error of the eroded run is about the reel axis."""
+    from jfto_drake.perception.extract import ExtractConfig, extract_recording
+    from jfto_drake.perception.recording import Recording
+
+    gt = Recording.open(tape_tail_recording).ground_truth()["X_WO"]
+
+    def rot_err(cfg):
+        r = extract_recording(tape_tail_recording, config=cfg)
+        assert r.usable.all()
+        w = np.array([G.so3_log(gt[k, :3, :3].T @ r.X_WO[k, :3, :3]) for k in range(len(gt))])
+        return np.rad2deg(np.linalg.norm(w, axis=1)), np.rad2deg(w)
+
+    e_new, _ = rot_err(ExtractConfig())
+    e_old, w_old = rot_err(ExtractConfig(erode_px=1))
+    assert e_new.mean() < 0.6 and e_new.max() < 1.2, e_new
+    assert e_old.mean() > e_new.mean() + 0.2, (e_old, e_new)
+    # the eroded run's error is mostly about the reel axis (+y of the tape's frame O)
+    assert np.mean(np.abs(w_old[:, 1])) > 2.0 * np.mean(np.abs(w_old[:, [0, 2]])), w_old
+
+
+def test_free_space_margin_accepts_the_true_pose(tape_tail_recording):
+    """The true pose sees through no observed surface once the mask has its 1 px margin;
+    without the margin its silhouette points are counted, which favoured wrong poses."""
+    from jfto_drake.perception.extract import ExtractConfig, _frame_points
+    from jfto_drake.perception.recording import Recording
+    from jfto_drake.perception.tracking import ObjectTracker
+
+    rec = Recording.open(tape_tail_recording)
+    gt = rec.ground_truth()["X_WO"]
+    tracker = ObjectTracker(rec.object_model_O())
+    for k in (0, 6, 11):
+        v1 = _frame_points(rec, k, ExtractConfig(), rec.cameras, False)[3]
+        v0 = _frame_points(rec, k, ExtractConfig(free_space_margin_px=0), rec.cameras, False)[3]
+        assert tracker.free_space_violation(gt[k], v1) < 1e-3
+        assert tracker.free_space_violation(gt[k], v0) > tracker.free_space_violation(gt[k], v1)

@@ -43,7 +43,9 @@ class ExtractConfig:
     background_voxel_m: float = 0.012
     mask_source: str = "auto"          # "auto" | "labels" | "sam2"
     use_pointmaps: bool | None = None  # None: when the recording has them
-    erode_px: int = 1                  # mask erosion against mixed edge pixels
+    erode_px: int = 0                  # object-mask erosion (px) against mixed edge pixels; 1 px erases thin parts
+                                       # (a tape's hook, an iron's cable) and with them the rotation about the axis
+    free_space_margin_px: int = 1      # mask dilation (px) for the free-space test, see ObjectTracker.free_space_violation
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
 
 
@@ -116,7 +118,9 @@ def _frame_points(rec: Recording, k: int, cfg: ExtractConfig, cams, use_pm: bool
         bg.append(P_W[valid & ~m_obj & ~m_hand])
         X_CW = G.se3_inverse(cam.X_WC)
         z_C = np.where(valid, (P_W @ X_CW[:3, :3].T + X_CW[:3, 3])[..., 2], np.nan)
-        views.append((cam, z_C, m_obj))
+        # the free-space test treats pixels within ``free_space_margin_px`` of the mask as the object's:
+        # a correct pose's silhouette points round onto the neighbouring background pixel
+        views.append((cam, z_C, ~_erode(~m_obj, cfg.free_space_margin_px)))
     return np.concatenate(obj), np.concatenate(bg), scale, views
 
 

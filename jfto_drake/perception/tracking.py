@@ -35,6 +35,7 @@ class TrackerConfig:
     n_reinit_hypotheses: int = 60     # for a global re-initialisation during tracking
     global_reinit_every: int = 8      # at most one global re-initialisation per this many frames
     n_init_refine: int = 8
+    final_point_to_point: bool = True  # last model pass point-to-point: constrains sliding along flat/round faces
 
 
 @dataclass
@@ -81,6 +82,10 @@ class ObjectTracker:
     def _refine(self, obs, X_OW_init: np.ndarray):
         r1 = self._icp_model(obs, X_OW_init, self.config.coarse_max_corr_m)
         r2 = self._icp_model(obs, np.asarray(r1.transformation), self.config.model_max_corr_m)
+        if self.config.final_point_to_point:
+            crit = self._reg.ICPConvergenceCriteria(max_iteration=self.config.max_iterations)
+            r2 = self._reg.registration_icp(obs, self.model, self.config.model_max_corr_m, np.asarray(r2.transformation),
+                                            self._reg.TransformationEstimationPointToPoint(), crit)
         return np.asarray(r2.transformation).copy(), float(r2.fitness), float(r2.inlier_rmse)
 
     def _jump(self, X_WO: np.ndarray) -> tuple[float, float]:
@@ -98,7 +103,9 @@ class ObjectTracker:
     def free_space_violation(self, X_WO: np.ndarray, views) -> float:
         """Fraction of model points that would sit in front of an observed non-object surface.
 
-        ``views``: list of (Camera, depth (H, W) m with NaN for no return, object mask (H, W)).
+        ``views``: list of (Camera, depth (H, W) m with NaN for no return, object mask (H, W)); the
+        extractor passes the mask dilated by 1 px, so that the silhouette points of a correct pose,
+        which round onto the neighbouring background pixel, do not count as violations.
         A model point in front of the observed depth (by > 1 cm) at a pixel that is not
         the object's is free space the cameras saw through: the pose is wrong. This breaks
         the near-symmetries (a cup's handle hidden by the hand) that fitness cannot.
