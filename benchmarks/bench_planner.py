@@ -37,6 +37,8 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="small models (fast training)")
     ap.add_argument("--cache", default=None, help="model cache directory")
+    ap.add_argument("--collision-spheres", choices=("coarse", "fine"), default="coarse",
+                    help="robot spheres of the optimizer's collision cost (ProblemCfg.collision_spheres)")
     ap.add_argument("--skip-plan", action="store_true", help="skip the subprocess `jfto plan` timing")
     ap.add_argument("--log-prob-floor", type=float, default=None,
                     help="ObjectiveCfg.log_prob_floor for the SNOPT/Adam solves (default: the config's)")
@@ -73,8 +75,10 @@ def _main(args) -> int:
     mcfg = ModelCfg.quick() if args.quick else ModelCfg()
     t0 = time.perf_counter()
     ocfg = ObjectiveCfg() if args.log_prob_floor is None else replace(ObjectiveCfg(), log_prob_floor=args.log_prob_floor)
+    out["collision_spheres"] = args.collision_spheres
     out["objective_cfg"] = {"log_prob_floor": ocfg.log_prob_floor, "grasp_contact_weight": ocfg.grasp_contact_weight}
-    ctx, info = load_context(resolve_task(args.task), mcfg, ProblemCfg(n_waypoints=33, objective=ocfg), args.cache)
+    ctx, info = load_context(resolve_task(args.task), mcfg, ProblemCfg(n_waypoints=33, objective=ocfg,
+                                                                   collision_spheres=args.collision_spheres), args.cache)
     out["load_models_s"] = time.perf_counter() - t0
     out["models_trained_now"] = info["trained"]
     print(f"models: {'trained' if info['trained'] else 'loaded'} in {out['load_models_s']:.1f} s ({info['cache_dir']})")

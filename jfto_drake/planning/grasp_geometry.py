@@ -20,6 +20,16 @@ optimizer smooth stand-ins of the tests that failed, as constraint values for on
 - ``count``: ``sum_p w_p`` scaled to the full cloud (the check's ``too_few_points``:
   at least 10 points of the ~5000-point mesh cloud). Bound: ``>= min_points``.
 
+- ``antipodal_pos``, ``antipodal_neg`` (points, only with normals): per side (+y: the
+  patch at y_max, -y: at y_min), ``n_good - smax(min_contact_points, n_patch / 2)`` with soft
+  counts (scaled to the full cloud) of the contact patch (region membership times
+  ``exp(-softplus((|y - y_ext| - contact_tol) / tau)^2)``) and of its points whose outward
+  normal lies in the friction cone (patch weight times ``sigmoid((+-n.y - cos atan(mu)) /
+  tau_cos)``); the check's ``not_antipodal`` (at least ``min_contact_points`` and half of
+  the patch in the cone). ``smax`` is a log-sum-exp maximum (temperature 0.5 points).
+  Bound: ``>= antipodal_margin``. mu, contact_tol and min_contact_points are the grasp
+  module's ``GraspCriteria`` (``mu`` overridable here).
+
 The smooth extremes over-estimate |y| by up to ``tau log n`` for n points on a flat pad
 face; the two errors cancel in the centre for a face-symmetric grasp, which is why width
 (whose errors add) is not constrained here (the classifier and the start grasp hold it).
@@ -42,20 +52,35 @@ class GraspGeometryCfg:
     centre_tol_m: |centre| bound (the check's is 4 mm: 1 mm margin).
     min_points: soft count of the closing region (the check's is 10 points).
     tau_m: temperature of the soft membership and soft extremes.
-    n_points: object points used (random subset of the mesh cloud, seeded).
+    n_points: object points used (random subset of the mesh cloud, seeded); 5000 is the whole
+        mesh cloud: with 1500 the antipodal values rejected 14% of the check-valid GPG grasps
+        of solder (4% with 5000; ``tests/test_planning_antipodal.py`` measures the agreement).
+    antipodal: add the two antipodal values (needs normals).
+    mu: friction coefficient of the antipodal test (None: ``GraspCriteria().mu``).
+    tau_cos: temperature of the soft friction-cone membership (in n.y units).
+    antipodal_margin: lower bound of the antipodal values (soft points; 2: on solder's GPG pool
+        and perturbations 8% false accepts, 3% false rejects, against 12% / 2% at 0.5).
     """
 
     margin_m: float = 0.0
     centre_tol_m: float = 0.003
     min_points: float = 15.0
     tau_m: float = 0.0005
-    n_points: int = 1500
+    n_points: int = 5000
+    antipodal: bool = True
+    mu: float | None = None
+    tau_cos: float = 0.02
+    antipodal_margin: float = 2.0
 
     def __post_init__(self) -> None:
         for k in ("margin_m", "centre_tol_m", "tau_m"):
             v = getattr(self, k)
             if not (np.isfinite(v) and (v > 0 or (k == "margin_m" and v == 0))):
                 raise ValueError(f"GraspGeometryCfg.{k} must be a positive length in metres, got {v}")
+        if self.mu is not None and not (np.isfinite(self.mu) and self.mu > 0):
+            raise ValueError(f"GraspGeometryCfg.mu must be a friction coefficient > 0 (or None), got {self.mu}")
+        if not (np.isfinite(self.tau_cos) and self.tau_cos > 0):
+            raise ValueError(f"GraspGeometryCfg.tau_cos must be > 0, got {self.tau_cos}")
         if self.n_points < 1 or not self.min_points >= 0:
             raise ValueError("GraspGeometryCfg.n_points must be >= 1 and min_points >= 0")
 
@@ -67,21 +92,35 @@ class GraspGeometry:
         points_O: (M, 3) object points in O, m (the mesh cloud the verification checks).
         gripper: ``GripperDims`` (``jfto_drake.grasp.gripper_dims``): boxes in G at full opening.
         cfg: :class:`GraspGeometryCfg`.
+        normals_O: (M, 3) outward unit normals of ``points_O`` (the check's), or None (then no
+            antipodal values).
     """
 
-    names = ("penetration", "centre", "count")
+    def __init__(self, points_O: np.ndarray, gripper, cfg: GraspGeometryCfg | None = None, seed: int = 0,
+                 normals_O: np.ndarray | None = None) -> None:
+        from jfto_drake.grasp.criteria import GraspCriteria
 
-    def __init__(self, points_O: np.ndarray, gripper, cfg: GraspGeometryCfg | None = None, seed: int = 0) -> None:
         self.cfg = cfg or GraspGeometryCfg()
         P = np.asarray(points_O, float).reshape(-1, 3)
         if len(P) == 0:
             raise ValueError("GraspGeometry needs at least one object point")
+        N = None
+        if normals_O is not None and self.cfg.antipodal:
+            N = np.asarray(normals_O, float)
+            if N.shape != P.shape:
+                raise ValueError(f"GraspGeometry normals_O must match points_O {P.shape}, got {N.shape}")
         self.count_scale = 1.0
         if len(P) > self.cfg.n_points:
             idx = np.random.default_rng(seed).choice(len(P), self.cfg.n_points, replace=False)
             self.count_scale = len(P) / self.cfg.n_points
             P = P[idx]
+            N = None if N is None else N[idx]
         self.points_O = torch.as_tensor(P, dtype=torch.float64)
+        self.normals_O = None if N is None else torch.as_tensor(N, dtype=torch.float64)
+        crit = GraspCriteria() if self.cfg.mu is None else GraspCriteria(mu=self.cfg.mu)
+        self.cos_cone, self.contact_tol = float(crit.cos_cone), float(crit.contact_tol)
+        self.min_contact_points = float(crit.min_contact_points)
+        self.names = ("penetration", "centre", "count") + (("antipodal_pos", "antipodal_neg") if N is not None else ())
         self.boxes = torch.as_tensor(np.asarray(gripper.obstacle_boxes(), float))        # (F+1, 2, 3)
         self.region = torch.as_tensor(np.asarray(gripper.closing_box(), float))           # (2, 3)
 
@@ -91,7 +130,8 @@ class GraspGeometry:
         return torch.einsum("bji,bnj->bni", R, self.points_O[None] - p[:, None])
 
     def values(self, X_OG: torch.Tensor) -> torch.Tensor:
-        """(B, 3) ``[penetration m, centre m, count]`` for ``X_OG`` (B, 4, 4) float64."""
+        """(B, V) ``[penetration m, centre m, count(, antipodal_pos, antipodal_neg)]`` (``names``)
+        for ``X_OG`` (B, 4, 4) float64."""
         cfg, tau = self.cfg, self.cfg.tau_m
         Q = self.points_G(X_OG)                                                       # (B, P, 3)
         lo, hi = self.boxes[:, 0], self.boxes[:, 1]                                   # (K, 3)
@@ -110,13 +150,26 @@ class GraspGeometry:
         y_min = -tau * torch.logsumexp(-y / tau + logw, dim=-1)
         centre = 0.5 * (y_max + y_min)
         count = w.sum(-1) * self.count_scale
-        return torch.stack([pen, centre, count], dim=-1)
+        out = [pen, centre, count]
+        if self.normals_O is not None:
+            Ny = torch.einsum("bj,nj->bn", X_OG[:, :3, 1], self.normals_O)            # n . y_G, (B, P)
+            for sign, ext in ((1.0, y_max), (-1.0, y_min)):
+                gap = sign * (ext[:, None] - y)                                         # >= ~0 inside the region
+                patch = torch.exp(logw + lm(self.contact_tol - gap))
+                good = patch * torch.sigmoid((sign * Ny - self.cos_cone) / cfg.tau_cos)
+                n_patch, n_good = patch.sum(-1) * self.count_scale, good.sum(-1) * self.count_scale
+                need = 0.5 * torch.logsumexp(torch.stack([torch.full_like(n_patch, self.min_contact_points),
+                                                          0.5 * n_patch], -1) / 0.5, dim=-1)
+                out.append(n_good - need)
+        return torch.stack(out, dim=-1)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds (3,) of :meth:`values` for a valid grasp."""
+        """Lower and upper bounds (V,) of :meth:`values` for a valid grasp."""
         c = self.cfg
-        return (np.array([-np.inf, -c.centre_tol_m, c.min_points]),
-                np.array([0.0, c.centre_tol_m, np.inf]))
+        lo, hi = [-np.inf, -c.centre_tol_m, c.min_points], [0.0, c.centre_tol_m, np.inf]
+        if self.normals_O is not None:
+            lo, hi = lo + [c.antipodal_margin] * 2, hi + [np.inf] * 2
+        return np.array(lo), np.array(hi)
 
     def satisfied(self, X_OG: np.ndarray) -> np.ndarray:
         """(K,) bool: grasps ``X_OG`` (K, 4, 4) within the bounds (no gradient)."""
@@ -125,7 +178,7 @@ class GraspGeometry:
         with torch.no_grad():
             for i in range(0, len(X), 64):
                 out.append(self.values(X[i:i + 64]).numpy())
-        v = np.concatenate(out) if out else np.zeros((0, 3))
+        v = np.concatenate(out) if out else np.zeros((0, len(self.names)))
         lo, hi = self.bounds()
         return np.all((v >= lo - 1e-12) & (v <= hi + 1e-12), axis=1)
 
@@ -134,4 +187,7 @@ class GraspGeometry:
         v = self.values(X_OG)
         lo, hi = self.bounds()
         out = torch.relu(v[:, 0] - hi[0]) ** 2 + torch.relu(v[:, 1].abs() - hi[1]) ** 2
-        return out + (1e-3 * torch.relu(lo[2] - v[:, 2])) ** 2
+        out = out + (1e-3 * torch.relu(lo[2] - v[:, 2])) ** 2
+        for j in range(3, v.shape[1]):  # antipodal, in units of 1 mm per point like the count
+            out = out + (1e-3 * torch.relu(lo[j] - v[:, j])) ** 2
+        return out

@@ -184,7 +184,7 @@ def _add_grasp_on_object_constraint(tp, ctx: PlanningContext, obj, q0_start: np.
 
 
 def _add_grasp_geometry_constraint(tp, ctx: PlanningContext, obj) -> None:
-    """The smooth grasp tests at X_OG(q_0) (``grasp_geometry.py``; 3 rows over q_0, named
+    """The smooth grasp tests at X_OG(q_0) (``grasp_geometry.py``; 3 rows, 5 with the antipodal pair, over q_0, named
     ``grasp_geometry``): no object point in the open fingers or palm, pads centred, enough
     points between the pads."""
     gg = ctx.grasp_geometry()

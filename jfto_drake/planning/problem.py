@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .coarse_spheres import CoarseSphereCfg
 from .grasp_geometry import GraspGeometryCfg
 from .objective import JftoObjective, ObjectiveCfg
 
@@ -99,6 +100,14 @@ class ProblemCfg:
     grasp_geometry_constraint: bool = True
     grasp_clearance_min_m: float | None = 0.0
     grasp_geometry: GraspGeometryCfg = field(default_factory=GraspGeometryCfg)
+    #: robot spheres of the optimizer's collision cost and clearance constraints: "coarse"
+    #: (``coarse_spheres.py``, settings ``coarse_spheres``: each coarse sphere contains its
+    #: fine ones: 58 checked spheres instead of 180; the cup collision term's value and
+    #: gradient, T = 32, 2.4 -> 2.0 ms at load 4, 15 -> 6 ms at load 15) or "fine" (the Piper's
+    #: sphere set);
+    #: the verification keeps the exact Drake geometry either way
+    collision_spheres: str = "coarse"
+    coarse_spheres: CoarseSphereCfg = field(default_factory=lambda: CoarseSphereCfg(excess_m=0.02))
     objective: ObjectiveCfg = field(default_factory=ObjectiveCfg)
 
 
@@ -209,7 +218,15 @@ class PlanningContext:
             w = self.collision_windows()
             if w is not None:
                 kw["windows"] = w
-            rsc = RobotSceneCollision(self.piper, self.field, self.demos.object_points_O, self.opening,
+            piper = self.piper
+            if self.cfg.collision_spheres == "coarse":
+                from .coarse_spheres import CoarseSpherePiper, coarse_sphere_set
+
+                piper = CoarseSpherePiper(self.piper, coarse_sphere_set(self.piper.sphere_set, self.cfg.coarse_spheres)[0])
+            elif self.cfg.collision_spheres != "fine":
+                raise ValueError(f"ProblemCfg.collision_spheres must be 'coarse' or 'fine', got "
+                                 f"{self.cfg.collision_spheres!r}")
+            rsc = RobotSceneCollision(piper, self.field, self.demos.object_points_O, self.opening,
                                       CollisionConfig(margin=self.cfg.objective.collision_margin_m,
                                                       n_object_points=self.cfg.n_object_points), fk=self.fk, **kw)
             self._rsc = rsc
@@ -226,8 +243,9 @@ class PlanningContext:
             from .grasp_geometry import GraspGeometry
             from .models import grasp_gripper, object_normals_O
 
-            P_O, _ = object_normals_O(self.demos)
-            gg = self._grasp_geometry = GraspGeometry(P_O, grasp_gripper(self.piper), self.cfg.grasp_geometry)
+            P_O, N_O = object_normals_O(self.demos)
+            gg = self._grasp_geometry = GraspGeometry(P_O, grasp_gripper(self.piper), self.cfg.grasp_geometry,
+                                                      normals_O=N_O)
         return gg
 
     def collision_windows(self):
