@@ -166,7 +166,8 @@ def test_phase_metadata_contract(shipped):
     for name, ds in shipped.items():
         e = ds.metadata.extra
         assert 0.0 < e["liftoff_phase"] < 0.5, name
-        assert e["liftoff_phase"] == pytest.approx(liftoff_phase(ds), abs=1e-6), name
+        assert e["liftoff_rise_m"] == pytest.approx(0.015), name  # the clearance every demo keeps after it
+        assert e["liftoff_phase"] == pytest.approx(liftoff_phase(ds, rise_m=e["liftoff_rise_m"]), abs=1e-6), name
         cp = contact_phases(ds)
         assert cp == e["contact_phases"]
         for c in cp:
@@ -175,8 +176,10 @@ def test_phase_metadata_contract(shipped):
     want = {"hammer": "nail", "drill": "foam_block", "saw": "wood_block", "solder": "iron_holder"}
     for name, fx in want.items():
         assert fx in {c["fixture"] for c in shipped[name].metadata.extra["contact_phases"]}, name
-    for name in ("figure8", "metertape", "metertape_multimodal"):
-        assert shipped[name].metadata.extra["contact_phases"] == [], name
+    assert shipped["figure8"].metadata.extra["contact_phases"] == []
+    for name in ("metertape", "metertape_multimodal"):  # only the put-down at the end, on the table
+        cp = shipped[name].metadata.extra["contact_phases"]
+        assert [c["fixture"] for c in cp] == ["table"] and cp[0]["end"] == 1.0 and cp[0]["start"] > 0.8, name
 
 
 @pytest.mark.slow
@@ -276,3 +279,47 @@ def test_contact_phases_from_motion_planted():
     cp = contact_phases_from_motion(scene, [X], [s], P_O, ("pad", "far"))
     assert len(cp) == 1 and cp[0]["fixture"] == "pad"
     assert cp[0]["start"] == pytest.approx(0.39, abs=1e-9) and cp[0]["end"] == pytest.approx(0.61, abs=1e-9)
+
+
+@pytest.mark.slow
+def test_demonstrations_clear_the_scene_outside_windows(shipped):
+    """Every demonstration's object (every 4th of its points, moved by X_WO) keeps >= 1.5 cm from the
+    scene (exact signed field of the scene cloud) after lift-off and outside the contact phases."""
+    from jfto_drake.data.clearance import MIN_CLEARANCE_M, object_scene_clearance
+
+    for name, ds in shipped.items():
+        c, demo, k = object_scene_clearance(ds, point_stride=4).min_outside()
+        assert c >= MIN_CLEARANCE_M, f"{name}: {demo} frame {k} is {1000 * c:.1f} mm from the scene"
+
+
+def test_object_scene_clearance_planted():
+    """A 2 cm cube over a flat table cloud: clearance = height of its bottom face (exact field), the
+    windows mask lift-off and contact phases, and a planted dip below 1.5 cm is found at its frame."""
+    from types import SimpleNamespace
+
+    from jfto_drake.data.clearance import object_scene_clearance, outside_windows
+
+    g = np.linspace(-0.3, 0.3, 61)
+    P_W = np.stack(list(np.meshgrid(g, g)) + [np.zeros((61, 61))], -1).reshape(-1, 3)
+    P_O = np.stack(np.meshgrid(*[np.linspace(-0.01, 0.01, 5)] * 3), -1).reshape(-1, 3)
+    s = np.linspace(0, 1, 21)
+    X = np.tile(np.eye(4), (21, 1, 1))
+    X[:, 2, 3] = 0.01 + 0.05 * np.minimum(s / 0.2, 1.0)    # rises from rest to 5 cm
+    X[12, 2, 3] = 0.02                                      # a planted dip: bottom 1 cm above the table
+    demo = SimpleNamespace(X_WO=X, phase=s, name="d0")
+    meta = SimpleNamespace(extra={"liftoff_phase": 0.1, "contact_phases": [{"fixture": "pad", "start": 0.8,
+                                                                             "end": 0.9}]})
+
+    class _DS(list):
+        object_points_O, scene_points_W, metadata = P_O, P_W, meta
+
+    r = object_scene_clearance(_DS([demo]))
+    bottom = X[:, 2, 3] - 0.01
+    np.testing.assert_allclose(r.per_demo[0], bottom, atol=2e-3)  # field: heightmap top rounded to its quantum
+    want = (s > 0.1) & ~((s >= 0.8) & (s <= 0.9))
+    np.testing.assert_array_equal(r.outside[0], want)
+    np.testing.assert_array_equal(outside_windows(s, 0.1, meta.extra["contact_phases"]), want)
+    c, name, k = r.min_outside()
+    assert (name, k) == ("d0", 12) and c == pytest.approx(0.01, abs=2e-3)
+    with pytest.raises(ValueError, match="point_stride"):
+        object_scene_clearance(_DS([demo]), point_stride=0)

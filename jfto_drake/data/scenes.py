@@ -191,7 +191,7 @@ def _solder_fixtures(a: dict) -> list[Fixture]:
 
 
 def _tape_obstacle(a: dict) -> list[Fixture]:
-    return [Fixture("obstacle", box((0.07, 0.07, 0.22), (0.33, 0.0, 0.11)))]
+    return [Fixture("obstacle", box((0.05, 0.05, 0.22), (0.33, 0.0, 0.11)))]  # 5 cm: demos pass >= 1.5 cm clear
 
 
 _FIXTURES = {

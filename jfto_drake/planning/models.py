@@ -21,7 +21,7 @@ from jfto_drake.errors import JftoError
 
 from .problem import PlanningContext, ProblemCfg
 
-MODEL_CACHE_VERSION = 2  # 2: grasp model trained on mesh points and normals
+MODEL_CACHE_VERSION = 3  # 2: grasp model trained on mesh points and normals; 3: grasp defaults with three mining rounds and a calibrated threshold
 
 
 @dataclass
@@ -200,7 +200,7 @@ def _gpg_grasps_cached(P_O, N_O, gripper, seed: int, cache_dir: Path | None) -> 
         except Exception:  # a damaged cache file: sample again
             pass
     try:
-        base = GPGConfig()  # as sample_gpg_grasps (mu = 0.5), which takes no normals
+        base = GPGConfig()  # the defaults of sample_gpg_grasps, with mu = 0.5 stated
         gcfg = GPGConfig(**{**base.__dict__, "criteria": GraspCriteria(**{**base.criteria.__dict__, "mu": 0.5})})
         X_gpg = np.asarray(sample_gpg(P_O, gripper, gcfg, seed, normals_O=N_O).X_OG).reshape(-1, 4, 4)
     except Exception:  # GPG finding nothing is not fatal: human grasps remain

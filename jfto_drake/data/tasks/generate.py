@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
+from jfto_drake.data.clearance import MIN_CLEARANCE_M
 from jfto_drake.data.demoset import DemoSet, Demonstration, TaskMetadata
 from jfto_drake.data.objects import GRASP_WIDTHS, make_object, object_points
 from jfto_drake.data.registry import TASK_NAMES, TASKS
@@ -38,7 +39,7 @@ from jfto_drake.data.tasks.specs import SPECS, DemoSpec
 from jfto_drake.data.tasks.trajectory import add_tracking_noise
 from jfto_drake.errors import JftoError
 
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4
 N_DEMOS = 12
 N_OBJECT_POINTS = 4000
 HOLD_S = 0.3  # the object rests this long before the pick-up (frames at t <= HOLD_S are static)
@@ -46,11 +47,14 @@ HUMAN_TRIES = 80  # human grasp candidates tried by IK per demonstration before 
 HUMAN_MARGIN_RAD = 0.10  # joint-limit margin a human grasp needs at rest (tests check 0.05: noise headroom)
 HUMAN_DRAWS = 2000  # draws from the spec's family (most are dropped by a cheap approach-direction test)
 CONFLICT_STRIDE = 2  # frames between IK checks of the human grasp along the motion
-CONTACT_DIST_M = 0.01  # the object within this of a fixture = an intended contact
+CONTACT_DIST_M = MIN_CLEARANCE_M + 0.01  # within this of a contact fixture mesh = in a contact window (+1 cm: the
+# scene field is of the 1 cm heightmap solid, up to a cell wider than the mesh)
+LIFTOFF_RISE_M = MIN_CLEARANCE_M  # the lift-off window ends when the object has risen this far
 # fixtures the demonstrations mean the tool to touch or enter (not the supports it rests on)
 CONTACT_FIXTURES: dict[str, tuple[str, ...]] = {
     "hammer": ("nail", "nail_block"), "saw": ("wood_block",), "drill": ("foam_block",),
     "solder": ("iron_holder", "solder_station"), "cup": ("target_bowl",),
+    "metertape": ("table",), "metertape_multimodal": ("table",),  # the tape is put down at the end
 }
 
 
@@ -198,7 +202,8 @@ def generate_task(name: str, seed: int = 0, n_demos: int = N_DEMOS) -> DemoSet:
                                       "human grasp (pinch -> G), warm-started from the frame-0 solution; fails on "
                                       "no IK, joint-limit margin < 0.05 rad, a joint jump > 0.6 rad, or the "
                                       "gripper's spheres touching the scene cloud"},
-        "liftoff_phase": round(liftoff_phase(ds), 6),
+        "liftoff_phase": round(liftoff_phase(ds, rise_m=LIFTOFF_RISE_M), 6),
+        "liftoff_rise_m": LIFTOFF_RISE_M,
         "contact_phases": contact_phases_from_motion(scene, [m[2] for m in motions], [d.phase for d in demos],
                                                      P_O, CONTACT_FIXTURES.get(name, ())),
         "inference_obstacles": INFERENCE_OBSTACLES.get(name, []),
@@ -264,6 +269,11 @@ def contact_phases_from_motion(scene, X_WOs, phases, P_O: np.ndarray, fixtures, 
             while k < len(s):
                 if near[k]:
                     j = k
+                    if k == 0:  # the rest contact at t = 0 is the lift-off window, not a tool contact
+                        while j + 1 < len(s) and near[j + 1]:
+                            j += 1
+                        k = j + 1
+                        continue
                     while j + 1 < len(s) and near[j + 1]:
                         j += 1
                     ivals.append((float(s[max(k - 1, 0)]), float(s[min(j + 1, len(s) - 1)])))

@@ -199,7 +199,7 @@ def _hammer(rng, i, n) -> DemoSpec:
     X_OG = _axial_X_OG(STANDS["hammer"].p_OG)
     beta = rng.uniform(15, 22)                       # swing amplitude (deg of wrist pitch)
     s_p = np.array([0.26, 0.04, 0.33])               # pinch point at impact
-    keys = [GripKey(0.9, _p(rng, [0.26, -0.10, 0.28]), 35, 45), GripKey(0.7, _p(rng, s_p + [0, 0, 0.02]), 45 - beta, 0)]
+    keys = [GripKey(0.9, _p(rng, [0.26, -0.10, 0.36]), 10, 45), GripKey(0.7, _p(rng, s_p + [0, 0, 0.02]), 45 - beta, 0)]
     for _ in range(3):
         keys += [GripKey(0.35, _p(rng, s_p + [0, 0, 0.01], 0.003), 45 - beta * rng.uniform(0.9, 1.1), _j(rng, 3)),
                  GripKey(0.25, _p(rng, s_p, 0.002), 45 + _j(rng, 1), _j(rng, 1.5))]
@@ -240,7 +240,7 @@ def _saw(rng, i, n) -> DemoSpec:
     X_OG = _axial_X_OG(STANDS["saw"].p_OG)
     A = rng.uniform(0.035, 0.06)                     # stroke amplitude along the blade (m)
     c = np.array([0.20, 0.10, 0.20])
-    keys = [GripKey(0.8, _p(rng, [0.26, -0.06, 0.22]), 28, 60), GripKey(0.8, _p(rng, c + [0, 0, 0.03]), 20, 0)]
+    keys = [GripKey(0.8, _p(rng, [0.26, -0.06, 0.32]), 15, 60), GripKey(0.8, _p(rng, c + [0, 0, 0.03]), 20, 0)]
     az = np.arctan2(c[1], c[0])
     u = np.array([np.cos(D(20)) * np.cos(az), np.cos(D(20)) * np.sin(az), -np.sin(D(20))])
     depth = 0.0
@@ -289,8 +289,8 @@ def _drill(rng, i, n) -> DemoSpec:
     # approach along the bit, so drilling is a push along the approach
     X_WO0, support = stand_rest("toy_drill", STANDS["toy_drill"])
     X_OG = _axial_X_OG(STANDS["toy_drill"].p_OG)
-    c = _p(rng, [0.24, 0.0, 0.24], 0.01)             # people drill at slightly different spots
-    keys = [GripKey(0.9, _p(rng, [0.20, -0.10, 0.26]), 18, 0), GripKey(0.9, c, 18, 0)]
+    c = _p(rng, [0.24, 0.0, 0.30], 0.01)             # people drill at slightly different spots
+    keys = [GripKey(0.9, _p(rng, [0.20, -0.10, 0.35]), 18, 0), GripKey(0.9, c, 18, 0)]
     u = np.array([np.cos(D(18)), 0.0, -np.sin(D(18))])
     for _ in range(3):
         d = rng.uniform(0.04, 0.06)
@@ -312,7 +312,7 @@ def _solder(rng, i, n) -> DemoSpec:
     X_WO0, support = stand_rest("soldering_iron", STANDS["soldering_iron"])
     X_OG = _axial_X_OG(STANDS["soldering_iron"].p_OG, flip=True)  # lying on its ridge: the other way round
     r0 = SOLDER_ROLL_DEG  # the iron's switch ridge turned toward the cameras (an axial landmark for tracking)
-    keys = [GripKey(0.9, _p(rng, [0.20, -0.04, 0.24]), 30, 45 + 0.5 * r0),
+    keys = [GripKey(0.9, _p(rng, [0.20, -0.04, 0.30]), 15, 45 + 0.5 * r0),
             GripKey(0.9, _p(rng, [0.18, 0.12, 0.24]), 50, r0),
             GripKey(0.7, [0.18, 0.12, 0.24], 50, r0)]
     az = np.arctan2(0.12, 0.18)
@@ -331,15 +331,19 @@ def _tape_human(rng) -> np.ndarray:
     return _human([0.0, 0.0, 0.0], z_O=z, y_O=[0, 1.0, 0])
 
 
+TAPE_PINCH_DZ = 0.012  # the reference pinch this far above the case centre: its fingertips clear the table
+
+
 def _metertape(rng, i, n) -> DemoSpec:
     X_WO0 = _pose(Rz(_j(rng, D(10))), [0.30 + _j(rng, 0.015), -0.24 + _j(rng, 0.015), 0.034])
-    X_OG = _ref_grasp(X_WO0, [0, 0, 0.0], el=60, roll=0)
+    dz = TAPE_PINCH_DZ
+    X_OG = _ref_grasp(X_WO0, [0, 0, dz], el=60, roll=0)
     h = rng.uniform(0.10, 0.16)
     xm = 0.32 + _j(rng, 0.03)
-    keys = [GripKey(0.7, _p(rng, [0.30, -0.18, 0.034 + 0.7 * h]), 55, 0),
-            GripKey(0.8, _p(rng, [xm, 0.0, 0.034 + h]), 55, _j(rng, 15)),
-            GripKey(0.8, _p(rng, [0.30, 0.18, 0.034 + 0.7 * h]), 55, _j(rng, 20)),
-            GripKey(0.7, np.array([0.30 + _j(rng, 0.015), 0.24 + _j(rng, 0.015), 0.034]), 60, 0)]
+    keys = [GripKey(0.7, _p(rng, [0.30, -0.18, 0.034 + dz + 0.7 * h]), 55, 0),
+            GripKey(0.8, _p(rng, [xm, 0.0, 0.034 + dz + h]), 55, _j(rng, 15)),
+            GripKey(0.8, _p(rng, [0.30, 0.18, 0.034 + dz + 0.7 * h]), 55, _j(rng, 20)),
+            GripKey(0.7, np.array([0.30 + _j(rng, 0.015), 0.24 + _j(rng, 0.015), 0.034 + dz]), 60, 0)]
     return DemoSpec(X_WO0, X_OG, keys, _tape_human, 0.036, {"peak_height_m": round(float(h), 4)})
 
 
@@ -347,14 +351,15 @@ def _metertape_multimodal(rng, i, n) -> DemoSpec:
     front = i < n // 2                               # first half in front of the obstacle, second half behind
     xm = (0.21 if front else 0.45) + _j(rng, 0.015)
     X_WO0 = _pose(Rz(_j(rng, D(10))), [0.33 + _j(rng, 0.01), -0.24 + _j(rng, 0.01), 0.034])
-    X_OG = _ref_grasp(X_WO0, [0, 0, 0.0], el=60, roll=0)
-    h = rng.uniform(0.07, 0.10)
+    dz = TAPE_PINCH_DZ
+    X_OG = _ref_grasp(X_WO0, [0, 0, dz], el=60, roll=0)
+    h = rng.uniform(0.07, 0.10) + dz  # pinch height above the rest height (the case's path is unchanged)
     keys = [GripKey(0.6, _p(rng, [0.33, -0.20, 0.034 + h], 0.004), 55, 0),
             GripKey(0.7, np.array([0.5 * (xm + 0.33), -0.11, 0.034 + h]), 55, 0),
             GripKey(0.6, np.array([xm, 0.0, 0.034 + h]), 55, 0),
             GripKey(0.6, np.array([0.5 * (xm + 0.33), 0.11, 0.034 + h]), 55, 0),
             GripKey(0.7, _p(rng, [0.33, 0.20, 0.034 + h], 0.004), 55, 0),
-            GripKey(0.5, np.array([0.33 + _j(rng, 0.01), 0.24 + _j(rng, 0.01), 0.034]), 60, 0)]
+            GripKey(0.5, np.array([0.33 + _j(rng, 0.01), 0.24 + _j(rng, 0.01), 0.034 + dz]), 60, 0)]
     return DemoSpec(X_WO0, X_OG, keys, _tape_human, 0.036, {"mode": "front" if front else "behind"})
 
 
