@@ -27,10 +27,12 @@ LEARNED_TEST_TASK = "figure8"
 @pytest.mark.slow
 def test_learned_field_accuracy_on_a_benchmark_scene():
     """Issue 6's targets on a shipped scene, default config, fresh random points: within 1 cm
-    of the exact field over the workspace (met), and near surfaces (|d| < 5 cm) p99 within
-    3 mm and mean within 1 mm (met). The near-surface *max* target (3 mm) is NOT met: the
-    benchmark measures 5-6 mm, at the solid's unseen side walls below the table top (issue 6's
-    closing note); the bound below only guards against regressions."""
+    of the exact field over the workspace (met: 7.5 mm measured here), and near surfaces
+    (|d| < 5 cm) p99 within 3 mm and mean within 1 mm (met: 2.2 / 0.34 mm), with under 1 % of
+    the near points off by more than 3 mm (0.23 % measured). The near-surface *max* target
+    (3 mm) is NOT met (6.1 mm measured here; the benchmark measures 4.6-6.3 mm on the 8
+    scenes, at kinks of the exact field and inside the solid: issue 6's closing note); the
+    7 mm bound below only guards against regressions."""
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import shipped_task_dir
 
@@ -53,7 +55,9 @@ def test_learned_field_accuracy_on_a_benchmark_scene():
     err = np.abs(f.distance(near[m]) - de[m])
     assert err_ws.max() < 0.01, err_ws.max()
     assert np.quantile(err, 0.99) < 0.003 and err.mean() < 0.001, (np.quantile(err, 0.99), err.mean())
-    assert err.max() < 0.008, err.max()  # regression bound, not the 3 mm target
+    assert np.mean(err > 0.003) < 0.01, np.mean(err > 0.003)  # few near points miss 3 mm
+    assert np.quantile(err_ws, 0.99) < 0.003, np.quantile(err_ws, 0.99)
+    assert err.max() < 0.007, err.max()  # regression bound, not the 3 mm target
     # beyond the box: the clamped value plus the distance to the box (1-Lipschitz extension)
     far = np.array([[hi[0] + 0.5, 0.0, 0.2]])
     np.testing.assert_allclose(f.distance(far), f.distance(np.array([[hi[0], 0.0, 0.2]])) + 0.5, atol=1e-12)

@@ -25,7 +25,13 @@ grid field).
 
 Accuracy against the exact field: see ``benchmarks/bench_learned_field.py`` (per scene
 workspace and near-surface max / p99 / mean, where the worst errors lie) and issue 6's
-closing note for the measured numbers.
+closing note for the measured numbers. Doubling the budget (``steps=2000``, ~77 s CPU)
+did not close the max gaps (bench, seed 0, load 10-15): workspace max cup 10.67 -> 10.44,
+solder 9.51 -> 10.77, saw 10.96 -> 14.41, metertape 8.62 -> 10.07 mm (the 20000-sample max is
+a noisy tail; the worst points lie inside the solid or near kinks); near max 5.45 -> 4.62,
+5.60 -> 5.14, 5.34 -> 5.52, 5.46 -> 5.58 mm; on all 8 scenes workspace max 6.9-14.4 mm
+and near max 4.5-7.1 mm at 2000 steps vs 5.7-11.0 / 4.8-6.3 mm at 1000. So the default
+stays at 1000 steps.
 
 Save/load: ``model.safetensors`` + ``config.json`` (format version below); a wrong
 version or shape raises :class:`CheckpointError`.
