@@ -90,6 +90,7 @@ def test_antipodal_agrees_with_check_grasp_on_gpg_pool_and_perturbations(box):
     and tilts about x_G), where the closing region holds points."""
     from jfto_drake.geometry import lie_torch as GT
     from jfto_drake.grasp import check_grasp
+    from jfto_drake.grasp.criteria import GraspCriteria
 
     P, N, dims, X = box
     rng = np.random.default_rng(0)
@@ -112,4 +113,29 @@ def test_antipodal_agrees_with_check_grasp_on_gpg_pool_and_perturbations(box):
     false_accept = np.mean(smooth_ok[m] & ~ok[m])
     false_reject = np.mean(~smooth_ok[m] & ok[m])
     print(f"box: n={m.sum()}, false accept {false_accept:.3f}, false reject {false_reject:.3f}")
-    assert false_accept <= 0.10 and false_reject <= 0.10, (false_accept, false_reject)
+    assert false_accept <= 0.03 and false_reject <= 0.10, (false_accept, false_reject)
+    # the inner form's good count is (up to exp(-shift^2) tails) a lower bound of the check's, so an
+    # optimizer on the bound cannot count half-weighted points the check rejects
+    R, p = Xa[:, :3, :3], Xa[:, :3, 3]
+    Q = (P[None] - p[:, None]) @ R
+    c_lo, c_hi = dims.closing_box()
+    region = np.all((Q >= c_lo) & (Q <= c_hi), axis=-1)
+    Ny = R[:, :, 1] @ N.T
+    crit = GraspCriteria()
+    with torch.no_grad():
+        counts = gg.antipodal_counts(torch.as_tensor(Q), torch.as_tensor(Xa))
+    legacy = GraspGeometry(P, dims, GraspGeometryCfg(antipodal_form="legacy", antipodal_margin=2.0), normals_O=N)
+    with torch.no_grad():
+        v_leg = legacy.values(torch.as_tensor(Xa)).numpy()
+    for j, sign in enumerate((1.0, -1.0)):
+        y = sign * Q[..., 1]
+        ext = np.where(region, y, -np.inf).max(-1, keepdims=True)
+        ext = np.where(np.isfinite(ext), ext, 0.0)                   # empty region: no good point
+        good = region & (ext - y <= crit.contact_tol) & (sign * Ny >= crit.cos_cone)
+        n_good_hard = good.sum(-1)
+        n_good_in = counts[j][0].numpy()
+        assert np.all(n_good_in[m] <= n_good_hard[m] + 1.0), np.max(n_good_in[m] - n_good_hard[m])
+        # planted comparison: the legacy form accepts grasps with fewer check-good points than it needs
+        if j == 0:
+            assert np.any((v_leg[m, 3] >= 2.0) & (n_good_hard[m] < crit.min_contact_points) | (v_leg[m, 3] >= 2.0) & ~ok[m])
+

@@ -20,7 +20,14 @@ optimizer smooth stand-ins of the tests that failed, as constraint values for on
 - ``count``: ``sum_p w_p`` scaled to the full cloud (the check's ``too_few_points``:
   at least 10 points of the ~5000-point mesh cloud). Bound: ``>= min_points``.
 
-- ``antipodal_pos``, ``antipodal_neg`` (points, only with normals): per side (+y: the
+- ``antipodal_pos``, ``antipodal_neg`` (points, only with normals), default ``inner`` form
+  (:meth:`GraspGeometry._antipodal_inner`): per side, ``n_good_in - smax(min_contact_points,
+  n_patch / 2)`` where the good count's memberships (region faces, contact tolerance, friction
+  cone) are shifted ``antipodal_shift`` temperatures *inside* the check's hard boundaries, so a
+  point the check does not count as good weighs <= exp(-shift^2) and the optimizer cannot reach
+  the bound through half-counted boundary points (the legacy form below could: solder's plan sat at
+  ``antipodal_pos`` = 2.0 with no check-good point on +y). Bound ``>= antipodal_margin``.
+- legacy form (``antipodal_form="legacy"``): per side (+y: the
   patch at y_max, -y: at y_min), ``n_good - smax(min_contact_points, n_patch / 2)`` with soft
   counts (scaled to the full cloud) of the contact patch (region membership times
   ``exp(-softplus((|y - y_ext| - contact_tol) / tau)^2)``) and of its points whose outward
@@ -58,8 +65,19 @@ class GraspGeometryCfg:
     antipodal: add the two antipodal values (needs normals).
     mu: friction coefficient of the antipodal test (None: ``GraspCriteria().mu``).
     tau_cos: temperature of the soft friction-cone membership (in n.y units).
-    antipodal_margin: lower bound of the antipodal values (soft points; 2: on solder's GPG pool
-        and perturbations 8% false accepts, 3% false rejects, against 12% / 2% at 0.5).
+    antipodal_margin: lower bound of the antipodal values (soft points). Inner form 0.5: on
+        solder's GPG pool + 3 mm / 3 deg perturbations (1096 grasps) 0.5% false accepts, 9.4% false
+        rejects, and 0 of 16 grasps projected onto the bound rejected by the check (legacy form at
+        2.0: 9.9% / 5.7%, 2 of 17 projected grasps ``not_antipodal``); ``out/anti`` measurement.
+    antipodal_form: ``"inner"`` (default, see the module docstring) or ``"legacy"``.
+    antipodal_tau_m: temperature (m) of the inner form's region and contact-patch memberships and
+        of its soft extremes (overestimate <= tau log n: 0.5 mm for 100 points on a pad face).
+    antipodal_tau_cos: temperature (n.y units) of the inner form's friction-cone membership.
+    antipodal_shift: inward shift of the good count's memberships, in temperatures (1.5:
+        weight exp(-2.25) = 0.1 on a hard boundary, 1 - 1e-2 at 3.5 temperatures inside;
+        3 rejected 54% of solder's valid pool, the check's patches hold ~100 points near a 50% ratio).
+    antipodal_shift_out: outward shift of the patch count's memberships (0: weight 0.62 on the
+        boundary; 1.5 makes the patch an upper bound of the check's but rejects 15% of the pool).
     """
 
     margin_m: float = 0.0
@@ -70,7 +88,12 @@ class GraspGeometryCfg:
     antipodal: bool = True
     mu: float | None = None
     tau_cos: float = 0.02
-    antipodal_margin: float = 2.0
+    antipodal_margin: float = 0.5
+    antipodal_form: str = "inner"
+    antipodal_tau_m: float = 0.0001
+    antipodal_tau_cos: float = 0.003
+    antipodal_shift: float = 1.5
+    antipodal_shift_out: float = 0.0
 
     def __post_init__(self) -> None:
         for k in ("margin_m", "centre_tol_m", "tau_m"):
@@ -81,6 +104,12 @@ class GraspGeometryCfg:
             raise ValueError(f"GraspGeometryCfg.mu must be a friction coefficient > 0 (or None), got {self.mu}")
         if not (np.isfinite(self.tau_cos) and self.tau_cos > 0):
             raise ValueError(f"GraspGeometryCfg.tau_cos must be > 0, got {self.tau_cos}")
+        if self.antipodal_form not in ("inner", "legacy"):
+            raise ValueError(f"GraspGeometryCfg.antipodal_form must be 'inner' or 'legacy', got {self.antipodal_form!r}")
+        for k in ("antipodal_tau_m", "antipodal_tau_cos", "antipodal_shift", "antipodal_shift_out"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and (v > 0 or (k == "antipodal_shift_out" and v >= 0))):
+                raise ValueError(f"GraspGeometryCfg.{k} must be > 0, got {v}")
         if self.n_points < 1 or not self.min_points >= 0:
             raise ValueError("GraspGeometryCfg.n_points must be >= 1 and min_points >= 0")
 
@@ -151,7 +180,9 @@ class GraspGeometry:
         centre = 0.5 * (y_max + y_min)
         count = w.sum(-1) * self.count_scale
         out = [pen, centre, count]
-        if self.normals_O is not None:
+        if self.normals_O is not None and cfg.antipodal_form == "inner":
+            out.extend(self._antipodal_inner(Q, X_OG))
+        elif self.normals_O is not None:
             Ny = torch.einsum("bj,nj->bn", X_OG[:, :3, 1], self.normals_O)            # n . y_G, (B, P)
             for sign, ext in ((1.0, y_max), (-1.0, y_min)):
                 gap = sign * (ext[:, None] - y)                                         # >= ~0 inside the region
@@ -162,6 +193,45 @@ class GraspGeometry:
                                                           0.5 * n_patch], -1) / 0.5, dim=-1)
                 out.append(n_good - need)
         return torch.stack(out, dim=-1)
+
+    def _antipodal_inner(self, Q: torch.Tensor, X_OG: torch.Tensor) -> list[torch.Tensor]:
+        """``[antipodal_pos, antipodal_neg]`` (B,) of the inner form from :meth:`antipodal_counts`."""
+        res = []
+        for n_good, n_patch in self.antipodal_counts(Q, X_OG):
+            need = 0.5 * torch.logsumexp(torch.stack([torch.full_like(n_patch, self.min_contact_points),
+                                                      0.5 * n_patch], -1) / 0.5, dim=-1)
+            res.append(n_good - need)
+        return res
+
+    def antipodal_counts(self, Q: torch.Tensor, X_OG: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """``[(n_good_in, n_patch), ...]`` for +y then -y, (B,) each, soft points, of the inner form:
+        ``n_good_in - smax(min_contact_points, n_patch_out / 2)`` where ``n_good_in`` counts with
+        memberships shifted ``antipodal_shift`` temperatures *inside* every hard boundary (region
+        faces, contact tolerance, friction cone: weight ``exp(-shift^2)`` = 1e-4 on the boundary, so
+        ``n_good_in`` <= the check's good count up to tails) and ``n_patch_out`` with memberships
+        shifted as far *outside* (weight 0.998 on the boundary: >= the check's patch count). Then
+        ``>= 0`` implies the check's test up to the extremes' error, and an optimizer sitting on the
+        bound sits inside the check's set, not on its edge. Q (B, P, 3) points in G, m."""
+        cfg = self.cfg
+        ta, k, tc = cfg.antipodal_tau_m, cfg.antipodal_shift, cfg.antipodal_tau_cos
+        sp = torch.nn.functional.softplus
+        l_in = lambda x, t: -sp(k - x / t) ** 2    # noqa: E731  inner: 1e-4 at x = 0, ~1 at x >= (k + 3) t
+        ko = cfg.antipodal_shift_out
+        l_out = lambda x, t: -sp(-ko - x / t) ** 2  # noqa: E731  outer: 0.998 at x = 0 (shift 3)
+        lm = lambda x, t: -sp(-x / t) ** 2         # noqa: E731  unshifted (for the extremes)
+        rlo, rhi = self.region[0], self.region[1]
+        s = torch.stack([Q - rlo, rhi - Q], -1).flatten(-2)                            # (B, P, 6) face depths
+        logw_in, logw_out, logw = l_in(s, ta).sum(-1), l_out(s, ta).sum(-1), lm(s, ta).sum(-1)
+        y = Q[..., 1]
+        Ny = torch.einsum("bj,nj->bn", X_OG[:, :3, 1], self.normals_O)                 # n . y_G, (B, P)
+        res = []
+        for sign in (1.0, -1.0):
+            ext = sign * ta * torch.logsumexp(sign * y / ta + logw, dim=-1)            # soft extreme, m
+            slack = self.contact_tol - sign * (ext[:, None] - y)                        # >= 0: in the patch
+            good = torch.exp(logw_in + l_in(slack, ta) + l_in(sign * Ny - self.cos_cone, tc))
+            patch = torch.exp(logw_out + l_out(slack, ta))
+            res.append((good.sum(-1) * self.count_scale, patch.sum(-1) * self.count_scale))
+        return res
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds (V,) of :meth:`values` for a valid grasp."""
