@@ -171,3 +171,46 @@ def test_cli_writes_tables_and_keeps_going(tmp_path, monkeypatch, capsys):
     assert len(fake.calls) == n_calls  # all resumed
     assert json.loads((out / "bench.json").read_text())["runs"][0]["resumed"] is True
     capsys.readouterr()
+
+
+def test_mode_classification_on_the_demonstrations():
+    """Each demonstration of metertape_multimodal (on the planner's phase grid) is classified into
+    its own labelled mode; a blend half-way between the two strategies is in none; the
+    obstacle box is the scene's 5 cm fixture and only a path through it is flagged."""
+    from types import SimpleNamespace
+
+    from jfto_drake.data.demoset_io import load_demoset
+    from jfto_drake.data.registry import resolve_task
+
+    ds = load_demoset(resolve_task("metertape_multimodal"))
+    D = ds.resample(17)
+    ctx = SimpleNamespace(demos=ds, X_WO_demos=D)
+    labels = B.demo_mode_labels(ctx, (0, len(D) - 1))
+    assert sorted(set(labels)) == ["behind", "front"]
+    P = D[:, :, :3, 3]
+    for i in range(len(D)):
+        c = B.classify_mode(P[i], P, labels, 0.05)
+        assert c["mode"] == labels[i] and c["max_dev_m"] == 0.0
+        # without itself: still the own mode (the other demos of its strategy are within the tube)
+        others = np.delete(np.arange(len(D)), i)
+        assert B.classify_mode(P[i], P[others], [labels[j] for j in others], 0.05)["mode"] == labels[i]
+    a, b = labels.index("front"), labels.index("behind")
+    mid = 0.5 * (P[a] + P[b])
+    assert B.classify_mode(mid, P, labels, 0.05)["mode"] is None
+    box = B.obstacle_box("metertape_multimodal")
+    assert box == pytest.approx(np.array([[0.305, -0.025, 0.0], [0.355, 0.025, 0.22]]))
+    assert not any(B.path_through_box(P[i], box) for i in range(len(D)))
+    # a straight segment through the box's centre at mid height, its two waypoints outside the box
+    assert B.path_through_box(np.array([[0.33, -0.2, 0.1], [0.33, 0.2, 0.1]]), box)
+    assert not B.path_through_box(np.array([[0.33, -0.2, 0.25], [0.33, 0.2, 0.25]]), box)
+    with pytest.raises(ValueError, match="one grid"):
+        B.classify_mode(P[0][:5], P, labels, 0.05)
+
+
+def test_multimodal_summary_uses_the_mode_fields():
+    rows = [{"in_mode": True, "mode_label": "front", "follows_demonstration": False, "through_obstacle": False,
+             "in_collision": False, "success": True},
+            {"in_mode": False, "mode_label": None, "follows_demonstration": True, "through_obstacle": True,
+             "in_collision": True, "success": False}]
+    s = B.multimodal_summary(rows)
+    assert s["in_mode_share"] == 0.5 and s["through_obstacle_share"] == 0.5 and s["in_mode_by_strategy"] == {"front": 1}

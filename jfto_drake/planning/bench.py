@@ -375,19 +375,86 @@ def _demo_mode(ctx, pair) -> np.ndarray:
     return (np.linalg.norm(D[:, mid, :3, 3] - pb, axis=1) < np.linalg.norm(D[:, mid, :3, 3] - pa, axis=1)).astype(int)
 
 
+def demo_mode_labels(ctx, pair) -> list[str]:
+    """(n_demo,) strategy of each demonstration: the task's labels (``task.json`` extra
+    ``demonstrations[i].mode``, e.g. "front" / "behind") where every demo has one, else the
+    nearer of ``pair`` mid-way (``_demo_mode``, "0" / "1")."""
+    meta = getattr(getattr(ctx, "demos", None), "metadata", None)
+    ds = (getattr(meta, "extra", None) or {}).get("demonstrations") or []
+    n = len(ctx.X_WO_demos)
+    if len(ds) == n and all(isinstance(d, dict) and d.get("mode") for d in ds):
+        return [str(d["mode"]) for d in ds]
+    return [str(int(m)) for m in _demo_mode(ctx, pair)]
+
+
+def classify_mode(p_WO: np.ndarray, p_WO_demos: np.ndarray, labels, tube_m: float) -> dict:
+    """Which demonstrated mode an object path is in.
+
+    p_WO (T+1, 3) m, p_WO_demos (n, T+1, 3) m on the same phase grid, labels (n,) the
+    demos' strategies. The path is *in mode m* when it stays within ``tube_m`` (max over t of
+    the position deviation) of at least one demonstration labelled m (the demo with the
+    smallest max deviation decides). Returns ``mode`` (label or None), ``nearest_demo``,
+    ``nearest_mode`` (the nearest demo's label, also when outside every tube) and
+    ``max_dev_m`` (the smallest max deviation, m).
+    """
+    p = np.asarray(p_WO, float)
+    Dp = np.asarray(p_WO_demos, float)
+    if p.ndim != 2 or p.shape[1] != 3 or Dp.shape[1:] != p.shape:
+        raise ValueError(f"classify_mode: p_WO (T+1, 3) and p_WO_demos (n, T+1, 3) on one grid, got {p.shape} "
+                         f"and {Dp.shape}")
+    dev = np.linalg.norm(Dp - p[None], axis=-1).max(axis=1)  # (n,)
+    k = int(np.argmin(dev))
+    inside = bool(dev[k] <= tube_m)
+    return {"mode": str(labels[k]) if inside else None, "nearest_demo": k, "nearest_mode": str(labels[k]),
+            "max_dev_m": float(dev[k])}
+
+
+def obstacle_box(task: str) -> np.ndarray | None:
+    """(2, 3) axis-aligned bounds (min, max) in W of the task's fixture named "obstacle"
+    (``jfto_drake.data.scenes.make_scene``), None when the task has none."""
+    from jfto_drake.data.scenes import make_scene
+
+    try:
+        scene = make_scene(task)
+    except Exception:  # an unknown scene: no obstacle test (the dense collision check still counts)
+        return None
+    for f in scene.fixtures:
+        if f.name == "obstacle":
+            V = np.asarray(f.mesh[0] if isinstance(f.mesh, tuple) else f.mesh.vertices, float)
+            return np.stack([V.min(0), V.max(0)])
+    return None
+
+
+def path_through_box(p_WO: np.ndarray, box: np.ndarray | None, n_sub: int = 10) -> bool:
+    """True when the object's origin path (T+1, 3), linearly densified ``n_sub`` times per
+    segment, enters the box (2, 3) (a path that cuts through the obstacle)."""
+    if box is None:
+        return False
+    p = np.asarray(p_WO, float)
+    s = np.linspace(0.0, 1.0, n_sub, endpoint=False)
+    dense = np.concatenate([(p[:-1, None] * (1 - s)[:, None] + p[1:, None] * s[:, None]).reshape(-1, 3), p[-1:]])
+    return bool(np.any(np.all((dense >= box[0]) & (dense <= box[1]), axis=1)))
+
+
 def multimodal_summary(rows: list[dict]) -> dict:
-    """Shares over the finished rows: inside a demonstrated mode (``follows_demonstration``),
-    colliding (the dense check found a collision: cut through the obstacle or the table),
-    verified; per-strategy counts of the in-mode plans; errors counted apart."""
+    """Shares over the finished rows: inside a demonstrated mode (``in_mode``: the object path
+    within the tube of a demo of that mode, ``classify_mode``; rows without it fall back to
+    ``follows_demonstration``), cutting through the obstacle (``through_obstacle``: the object's
+    path enters the obstacle's box; missing -> counted as not), colliding (the dense check
+    found any collision: obstacle, table or self), verified; per-mode counts of the in-mode
+    plans; errors counted apart."""
     done = [r for r in rows if not r.get("error")]
-    share = (lambda k: float(np.mean([bool(r[k]) for r in done])) if done else float("nan"))  # noqa: E731
+    share = (lambda f: float(np.mean([bool(f(r)) for r in done])) if done else float("nan"))  # noqa: E731
+    in_mode = (lambda r: r["in_mode"] if "in_mode" in r else r["follows_demonstration"])  # noqa: E731
     modes: dict = {}
     for r in done:
-        if r["follows_demonstration"]:
-            modes[str(r["mode"])] = modes.get(str(r["mode"]), 0) + 1
-    return {"in_mode_share": share("follows_demonstration"), "collision_share": share("in_collision"),
-            "success_share": share("success"), "n": len(done), "errors": [r["error"] for r in rows if r.get("error")],
-            "in_mode_by_strategy": modes}
+        if in_mode(r):
+            m = str(r.get("mode_label", r.get("mode")))
+            modes[m] = modes.get(m, 0) + 1
+    return {"in_mode_share": share(in_mode), "through_obstacle_share": share(lambda r: r.get("through_obstacle", False)),
+            "collision_share": share(lambda r: r["in_collision"]),
+            "success_share": share(lambda r: r["success"]), "n": len(done),
+            "errors": [r["error"] for r in rows if r.get("error")], "in_mode_by_strategy": modes}
 
 
 def run_multimodality(cfg: BenchCfg, out_dir, task: str | None = None, progress=None,
@@ -414,7 +481,10 @@ def run_multimodality(cfg: BenchCfg, out_dir, task: str | None = None, progress=
     inits, meta = multimodal_inits(ctx, cfg.multimodal_inits, seed=0)
     demo_mode = _demo_mode(ctx, meta["demo_pair"])
     D = ctx.X_WO_demos
-    out = {"task": task, "demo_pair": meta["demo_pair"], "methods": {}, "X_WO_demos": D[:, :, :3, 3].tolist(),
+    labels, tube, box = demo_mode_labels(ctx, meta["demo_pair"]), PlannerCfg().verify.follow_tube_m, obstacle_box(task)
+    out = {"task": task, "demo_labels": labels, "obstacle_box_W": None if box is None else box.tolist(),
+           "demo_classified": [classify_mode(D[i, :, :3, 3], D[:, :, :3, 3], labels, tube)["mode"]
+                               for i in range(len(D))], "demo_pair": meta["demo_pair"], "methods": {}, "X_WO_demos": D[:, :, :3, 3].tolist(),
            "demo_strategy": demo_mode.tolist(), "init_ik_max_pos_err_m": meta["ik_pos_err_m"].tolist()}
     rows_dir = Path(out_dir) / "runs" / "multimodal"
     rows_dir.mkdir(parents=True, exist_ok=True)
@@ -445,6 +515,7 @@ def run_multimodality(cfg: BenchCfg, out_dir, task: str | None = None, progress=
                     row = {"w": w, "follows_demonstration": bool(r.metrics["follows_demonstration"]),
                            "closest_demonstration": int(r.metrics["closest_demonstration"]),
                            "mode": int(demo_mode[int(r.metrics["closest_demonstration"])]),
+                           **_mode_fields(r.X_WO[:, :3, 3], D[:, :, :3, 3], labels, tube, box),
                            "max_dist_diff_m": r.metrics["max_dist_diff_m"],
                            "in_collision": bool(r.best.verification.in_collision),
                            "min_clearance_m": r.metrics["min_clearance_m"], "success": bool(r.success),
@@ -461,6 +532,14 @@ def run_multimodality(cfg: BenchCfg, out_dir, task: str | None = None, progress=
     out["scene_points_W"] = ctx.demos.scene_points_W[:: max(1, len(ctx.demos.scene_points_W) // 3000)].tolist()
     out["follow_tube_m"] = PlannerCfg().verify.follow_tube_m
     return out
+
+
+def _mode_fields(p_WO, p_WO_demos, labels, tube_m, box) -> dict:
+    """A plan row's mode fields: ``in_mode``, ``mode_label``, ``nearest_mode``, ``mode_max_dev_m``,
+    ``through_obstacle`` (``classify_mode``, ``path_through_box``)."""
+    c = classify_mode(p_WO, p_WO_demos, labels, tube_m)
+    return {"in_mode": c["mode"] is not None, "mode_label": c["mode"], "nearest_mode": c["nearest_mode"],
+            "mode_max_dev_m": c["max_dev_m"], "through_obstacle": path_through_box(p_WO, box)}
 
 
 def _json_safe(x):
@@ -532,12 +611,13 @@ def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict 
     if multimodal:
         n = len(multimodal["methods"]["joint"]["plans"])
         L += [f"## Multimodality ({multimodal['task']}, {n} initialisations)", "",
-              "| objective | inside a demonstrated mode | collides (cuts through the obstacle) | verified success | "
-              "in-mode plans per strategy | finished |",
-              "| --- | --- | --- | --- | --- | --- |"]
+              "| objective | inside a demonstrated mode | object path through the obstacle | collides (dense check) | "
+              "verified success | in-mode plans per strategy | finished |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
         for m, name in (("joint", "flow (JFTO)"), ("distance", "distance-based")):
             d = multimodal["methods"][m]
-            L.append(f"| {name} | {_f(d['in_mode_share'], '.2f')} | {_f(d['collision_share'], '.2f')} | "
+            L.append(f"| {name} | {_f(d['in_mode_share'], '.2f')} | {_f(d.get('through_obstacle_share'), '.2f')} | "
+                     f"{_f(d['collision_share'], '.2f')} | "
                      f"{_f(d['success_share'], '.2f')} | {d.get('in_mode_by_strategy', {})} | "
                      f"{d.get('n', n)}/{n} |")
         L.append("")
