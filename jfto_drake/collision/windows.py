@@ -168,7 +168,10 @@ def task_windows(demos) -> CollisionWindows:  # noqa: ANN001
     else:
         lp, source = LIFTOFF_FRACTION, f"default LIFTOFF_FRACTION = {LIFTOFF_FRACTION}"
     if ph is not None and hasattr(ph, "contact_phases"):
-        spec = ph.contact_phases(demos)
+        try:
+            spec = ph.contact_phases(demos)
+        except ValueError as e:  # a malformed entry: the same error type as the checks below
+            raise SceneCloudError(str(e)) from e
     else:
         spec = extra.get("contact_phases", [])
     contacts = []
