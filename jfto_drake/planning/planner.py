@@ -127,25 +127,34 @@ def _limits(ctx: PlanningContext, cfg: PlannerCfg):
     return np.asarray(p.q_lower, float), np.asarray(p.q_upper, float), np.asarray(p.v_max, float), a
 
 
-def _add_grasp_constraint(tp, ctx: PlanningContext, obj) -> None:
-    """``logit(X_OG(q_0)) >= grasp_min_logit`` over q_0 (the first 6 flattened variables)."""
-    logit = ctx.grasp_logit()
-    if logit is None or not ctx.cfg.grasp_feasibility_constraint:
-        return
+def _add_q0_constraint(tp, f, lo, hi, name: str) -> None:
+    """``lo <= f(q_0) <= hi`` as one vector constraint over q_0 (the first n_j flattened variables).
+
+    ``f`` maps q_0 as a ``(1, 1, n_j)`` tensor to an ``(m,)`` tensor; the Jacobian comes from one
+    backward pass per row and is zero outside q_0's columns."""
     n = tp.flat_vars.shape[0]
     n_j = tp.q_vars.shape[1]
 
     def value_and_jac(x: np.ndarray):
         q0 = torch.tensor(x[:n_j].reshape(1, 1, n_j), requires_grad=True)
         with torch.enable_grad():
-            X_OG = obj.grasp_and_object(q0)[1]
-            v = logit(X_OG)[0]
-            (g,) = torch.autograd.grad(v, q0)
-        J = np.zeros((1, n))
-        J[0, :n_j] = g.reshape(-1).numpy()
-        return np.array([float(v.detach())]), J
+            v = f(q0).reshape(-1)
+            rows = [torch.autograd.grad(v[k], q0, retain_graph=k < len(v) - 1)[0].reshape(-1)
+                    for k in range(len(v))]
+        J = np.zeros((len(v), n))
+        J[:, :n_j] = torch.stack(rows).numpy()
+        return v.detach().numpy(), J
 
-    add_vector_constraint(tp, value_and_jac, 1, [ctx.cfg.grasp_min_logit], [np.inf], "grasp_feasibility")
+    add_vector_constraint(tp, value_and_jac, len(lo), lo, hi, name)
+
+
+def _add_grasp_constraint(tp, ctx: PlanningContext, obj) -> None:
+    """``logit(X_OG(q_0)) >= grasp_min_logit`` over q_0 (the first 6 flattened variables)."""
+    logit = ctx.grasp_logit()
+    if logit is None or not ctx.cfg.grasp_feasibility_constraint:
+        return
+    _add_q0_constraint(tp, lambda q0: logit(obj.grasp_and_object(q0)[1])[:1], [ctx.cfg.grasp_min_logit], [np.inf],
+                       "grasp_feasibility")
 
 
 def _add_grasp_on_object_constraint(tp, ctx: PlanningContext, obj, q0_start: np.ndarray) -> None:
@@ -164,23 +173,13 @@ def _add_grasp_on_object_constraint(tp, ctx: PlanningContext, obj, q0_start: np.
     """
     if not ctx.cfg.grasp_on_object_constraint or obj.grasp_points_O is None or len(obj.grasp_points_O) == 0:
         return
-    n = tp.flat_vars.shape[0]
     n_j = tp.q_vars.shape[1]
-
-    def value_and_jac(x: np.ndarray):
-        q0 = torch.tensor(x[:n_j].reshape(1, 1, n_j), requires_grad=True)
-        with torch.enable_grad():
-            v = obj.grasp_distance(obj.grasp_and_object(q0)[1])[0]
-            (g,) = torch.autograd.grad(v, q0)
-        J = np.zeros((1, n))
-        J[0, :n_j] = g.reshape(-1).numpy()
-        return np.array([float(v.detach())]), J
-
     with torch.no_grad():
         q0 = torch.as_tensor(np.asarray(q0_start, float).reshape(1, 1, n_j))
         d0 = float(obj.grasp_distance(obj.grasp_and_object(q0)[1])[0])
     ub = max(ctx.cfg.grasp_on_object_tol_m, d0 + ctx.cfg.grasp_on_object_slack_m)
-    add_vector_constraint(tp, value_and_jac, 1, [-np.inf], [ub], "grasp_on_object")
+    _add_q0_constraint(tp, lambda q0: obj.grasp_distance(obj.grasp_and_object(q0)[1])[:1], [-np.inf], [ub],
+                       "grasp_on_object")
 
 
 def _add_grasp_geometry_constraint(tp, ctx: PlanningContext, obj) -> None:
@@ -190,21 +189,8 @@ def _add_grasp_geometry_constraint(tp, ctx: PlanningContext, obj) -> None:
     gg = ctx.grasp_geometry()
     if gg is None:
         return
-    n = tp.flat_vars.shape[0]
-    n_j = tp.q_vars.shape[1]
     lo, hi = gg.bounds()
-
-    def value_and_jac(x: np.ndarray):
-        q0 = torch.tensor(x[:n_j].reshape(1, 1, n_j), requires_grad=True)
-        with torch.enable_grad():
-            v = gg.values(obj.grasp_and_object(q0)[1])[0]
-            rows = [torch.autograd.grad(v[k], q0, retain_graph=k < len(v) - 1)[0].reshape(-1)
-                    for k in range(len(v))]
-        J = np.zeros((len(v), n))
-        J[:, :n_j] = torch.stack(rows).numpy()
-        return v.detach().numpy(), J
-
-    add_vector_constraint(tp, value_and_jac, len(lo), lo, hi, "grasp_geometry")
+    _add_q0_constraint(tp, lambda q0: gg.values(obj.grasp_and_object(q0)[1])[0], lo, hi, "grasp_geometry")
 
 
 def _robot_clearance_q0(ctx: PlanningContext):
@@ -231,19 +217,7 @@ def _add_grasp_clearance_constraint(tp, ctx: PlanningContext) -> None:
     f = _robot_clearance_q0(ctx)
     if f is None or ctx.cfg.grasp_clearance_min_m is None:
         return
-    n = tp.flat_vars.shape[0]
-    n_j = tp.q_vars.shape[1]
-
-    def value_and_jac(x: np.ndarray):
-        q0 = torch.tensor(x[:n_j].reshape(1, n_j), requires_grad=True)
-        with torch.enable_grad():
-            v = f(q0)[0]
-            (g,) = torch.autograd.grad(v, q0)
-        J = np.zeros((1, n))
-        J[0, :n_j] = g.reshape(-1).numpy()
-        return np.array([float(v.detach())]), J
-
-    add_vector_constraint(tp, value_and_jac, 1, [ctx.cfg.grasp_clearance_min_m], [np.inf], "grasp_clearance")
+    _add_q0_constraint(tp, lambda q0: f(q0[:, 0])[:1], [ctx.cfg.grasp_clearance_min_m], [np.inf], "grasp_clearance")
 
 
 def _add_clearance_constraint(tp, ctx: PlanningContext, obj) -> None:
