@@ -106,6 +106,11 @@ class GraspGeometryCfg:
         100% (the rejected ones: 11% <= 2 deg). 4 mm did not change figure8's simulated slip
         (0.71 cm / 5.2 deg either way). Starts outside the bounds are turned into them
         (:meth:`GraspGeometry.seat_search`, ``starts.reseat_starts``).
+    cull: compute each value on the points that can change it at the grasp being evaluated
+        (:meth:`GraspGeometry.active_points`; the same values to rounding, measured in
+        ``tests/test_planning_grasp_geometry_cull.py``). False: every point, every time.
+    cull_m: distance (m) from the closing region beyond which points are left out of the region's
+        soft memberships (>= 14 of the largest temperature, ``tau_m``: weight <= exp(-50) relative).
     """
 
     margin_m: float = 0.0
@@ -127,6 +132,8 @@ class GraspGeometryCfg:
     flush_tau_m: float = 0.00025
     flush_tol_deg: float = 3.0
     opposite_tol_m: float = 0.008
+    cull: bool = True
+    cull_m: float = 0.008
 
     def __post_init__(self) -> None:
         for k in ("margin_m", "centre_tol_m", "tau_m"):
@@ -143,7 +150,7 @@ class GraspGeometryCfg:
             v = getattr(self, k)
             if not (np.isfinite(v) and (v > 0 or (k == "antipodal_shift_out" and v >= 0))):
                 raise ValueError(f"GraspGeometryCfg.{k} must be > 0, got {v}")
-        for k in ("flush_band_m", "flush_tau_m", "flush_tol_deg", "opposite_tol_m"):
+        for k in ("flush_band_m", "flush_tau_m", "flush_tol_deg", "opposite_tol_m", "cull_m"):
             v = getattr(self, k)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"GraspGeometryCfg.{k} must be > 0, got {v}")
@@ -185,6 +192,9 @@ class GraspGeometry:
             N = None if N is None else N[idx]
         self.points_O = torch.as_tensor(P, dtype=torch.float64)
         self.normals_O = None if N is None else torch.as_tensor(N, dtype=torch.float64)
+        # the clouds with one padding entry (index M): a point 1 km away, a zero normal
+        self._points_pad = torch.cat([self.points_O, torch.full((1, 3), 1e3, dtype=torch.float64)])
+        self._normals_pad = None if N is None else torch.cat([self.normals_O, torch.zeros((1, 3), dtype=torch.float64)])
         crit = GraspCriteria() if self.cfg.mu is None else GraspCriteria(mu=self.cfg.mu)
         self.cos_cone, self.contact_tol = float(crit.cos_cone), float(crit.contact_tol)
         self.min_contact_points = float(crit.min_contact_points)
@@ -195,20 +205,78 @@ class GraspGeometry:
         self.boxes = torch.as_tensor(np.asarray(gripper.obstacle_boxes(), float))        # (F+1, 2, 3)
         self.region = torch.as_tensor(np.asarray(gripper.closing_box(), float))           # (2, 3)
 
-    def points_G(self, X_OG: torch.Tensor) -> torch.Tensor:
-        """(B, P, 3) object points in G for grasps ``X_OG`` (B, 4, 4)."""
+    def points_G(self, X_OG: torch.Tensor, index: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, P, 3) object points in G for grasps ``X_OG`` (B, 4, 4); with ``index`` (B, P') the
+        points ``index[b]`` for grasp b (index ``M``, one past the cloud, is a point 1 km away)."""
         R, p = X_OG[:, :3, :3], X_OG[:, :3, 3]
-        return torch.einsum("bji,bnj->bni", R, self.points_O[None] - p[:, None])
+        P = self.points_O[None] if index is None else self._points_pad[index]
+        return torch.einsum("bji,bnj->bni", R, P - p[:, None])
 
-    def values(self, X_OG: torch.Tensor) -> torch.Tensor:
+    def _normals(self, B: int, index: torch.Tensor | None) -> torch.Tensor | None:
+        """(B, P, 3) normals in O of the points ``points_G`` gives for the same ``index``."""
+        if self.normals_O is None:
+            return None
+        return self.normals_O[None].expand(B, -1, -1) if index is None else self._normals_pad[index]
+
+    def active_points(self, X_OG: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Indices (B, P') of the points each part of :meth:`values` needs at each grasp ``X_OG``
+        (B, 4, 4): (inside a finger or palm box grown by ``margin_m``, within ``cull_m`` of the
+        closing region). Rows are padded with index ``M`` (a point 1 km away: weight 0, outside every
+        box). The region's indices are None (every point) where some grasp's region holds no point
+        (the nearest points outside it then decide the soft extremes, wherever they are).
+
+        Exact for the penetration (a point outside every box adds 0 to it and to its gradient).
+        For the region's soft memberships a point ``c`` outside a face weighs at most
+        ``exp(-(c / tau)^2)`` against the points inside, while its ``y`` can raise a soft extreme's
+        exponent by at most the region's height over ``tau``: at ``c >= cull_m`` (default 8 mm,
+        ``tau`` <= 0.5 mm) the left-out points change each value by ``exp(-50)`` relative or less.
+        The exception is a band whose region points all lie outside the friction cone (the flush
+        rows' softmax then weighs every point by ~``exp(-(2 / tau_cos)^2)``): such a grasp fails the
+        antipodal rows by whole points either way."""
+        X = X_OG.detach().numpy().reshape(-1, 4, 4)
+        D = self.points_O.numpy()[None] - X[:, None, :3, 3]                            # (B, M, 3)
+        Q = np.matmul(np.swapaxes(X[:, :3, :3], 1, 2), np.swapaxes(D, 1, 2))           # (B, 3, M) in G
+        x, y, z = Q[:, 0], Q[:, 1], Q[:, 2]
+
+        def inside(lo, hi):
+            return (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
+
+        m = self.cfg.margin_m
+        in_box = np.zeros(x.shape, bool)
+        for lo, hi in self.boxes.numpy():
+            in_box |= inside(lo - m, hi + m)
+        rlo, rhi = self.region.numpy()
+        near = inside(rlo - self.cfg.cull_m, rhi + self.cfg.cull_m)
+        held = near & inside(rlo, rhi)
+        i_box = self._padded(in_box)
+        return i_box, (self._padded(near) if held.any(axis=1).all() else None)
+
+    def _padded(self, mask: np.ndarray) -> torch.Tensor:
+        """(B, max count) indices of the True entries of each row of ``mask`` (B, M), padded with M."""
+        B, M = mask.shape
+        k = max(1, int(mask.sum(axis=1).max()))
+        out = np.full((B, k), M, np.int64)
+        for b in range(B):
+            i = np.flatnonzero(mask[b])
+            out[b, :len(i)] = i
+        return torch.from_numpy(out)
+
+    def values(self, X_OG: torch.Tensor, cull: bool | None = None) -> torch.Tensor:
         """(B, V) ``[penetration m, centre m, count(, antipodal_pos, antipodal_neg)]`` (``names``)
-        for ``X_OG`` (B, 4, 4) float64."""
+        for ``X_OG`` (B, 4, 4) float64.
+
+        With ``cull`` (default ``cfg.cull``) each value is computed on the points that can change
+        it at this ``X_OG`` (:meth:`active_points`): the same values and gradients as the whole
+        cloud's to rounding (``tests/test_planning_grasp_geometry_cull.py``), 3-10x cheaper."""
         cfg, tau = self.cfg, self.cfg.tau_m
-        Q = self.points_G(X_OG)                                                       # (B, P, 3)
+        i_box, i_reg = self.active_points(X_OG) if (cfg.cull if cull is None else cull) else (None, None)
         lo, hi = self.boxes[:, 0], self.boxes[:, 1]                                   # (K, 3)
-        d = torch.minimum(Q[:, None] - lo[None, :, None], hi[None, :, None] - Q[:, None]).amin(-1)  # (B, K, P)
+        Qb = self.points_G(X_OG, i_box)
+        d = torch.minimum(Qb[:, None] - lo[None, :, None], hi[None, :, None] - Qb[:, None]).amin(-1)  # (B, K, P)
         h = torch.relu(d + cfg.margin_m)
         pen = torch.sqrt((h * h).sum(dim=(1, 2)) + 1e-12) - 1e-6
+        Q = self.points_G(X_OG, i_reg)                                                # (B, P', 3)
+        N = self._normals(len(X_OG), i_reg)                                           # (B, P', 3) or None
         rlo, rhi = self.region[0], self.region[1]
         # log-membership: ~0 inside, -(s / tau)^2 at depth -s outside (quadratic, so points
         # outside the region cannot win the soft extremes through their larger |y|)
@@ -222,10 +290,10 @@ class GraspGeometry:
         centre = 0.5 * (y_max + y_min)
         count = w.sum(-1) * self.count_scale
         out = [pen, centre, count]
-        if self.normals_O is not None and cfg.antipodal_form == "inner":
-            out.extend(self._antipodal_inner(Q, X_OG))
-        elif self.normals_O is not None:
-            Ny = torch.einsum("bj,nj->bn", X_OG[:, :3, 1], self.normals_O)            # n . y_G, (B, P)
+        if N is not None and cfg.antipodal_form == "inner":
+            out.extend(self._antipodal_inner(Q, X_OG, N))
+        elif N is not None:
+            Ny = torch.einsum("bj,bnj->bn", X_OG[:, :3, 1], N)                         # n . y_G, (B, P)
             for sign, ext in ((1.0, y_max), (-1.0, y_min)):
                 gap = sign * (ext[:, None] - y)                                         # >= ~0 inside the region
                 patch = torch.exp(logw + lm(self.contact_tol - gap))
@@ -235,21 +303,24 @@ class GraspGeometry:
                                                           0.5 * n_patch], -1) / 0.5, dim=-1)
                 out.append(n_good - need)
         if self.has_flush:
-            out.extend(self._flush(Q, X_OG))
+            out.extend(self._flush(Q, X_OG, N))
         return torch.stack(out, dim=-1)
 
-    def flush_bands(self, Q: torch.Tensor, X_OG: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    def flush_bands(self, Q: torch.Tensor, X_OG: torch.Tensor,
+                    N: torch.Tensor | None = None) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """``[(m, c), ...]`` for +y then -y: the band's weighted mean outward normal times the side's
         sign, ``m`` (B, 3) in G (unnormalised), and its weighted centroid ``c`` (B, 2) (x_G, z_G) m.
         Weights: a softmax over the points of region membership x band membership (within
         ``flush_band_m`` of the soft extreme) x friction-cone membership, all at temperature
-        ``flush_tau_m`` (``tau_cos`` for the cone). Q (B, P, 3) points in G, m."""
+        ``flush_tau_m`` (``tau_cos`` for the cone). Q (B, P, 3) points in G, m; N (B, P, 3) their
+        normals in O (default: every point's, ``normals_O``)."""
         cfg = self.cfg
         t = cfg.flush_tau_m
         lm = lambda x, tt: -torch.nn.functional.softplus(-x / tt) ** 2  # noqa: E731
         rlo, rhi = self.region[0], self.region[1]
         logw = lm(torch.stack([Q - rlo, rhi - Q], -1).flatten(-2), t).sum(-1)          # (B, P) region
-        NG = torch.einsum("bji,nj->bni", X_OG[:, :3, :3], self.normals_O)               # normals in G
+        N = self._normals(len(X_OG), None) if N is None else N
+        NG = torch.einsum("bji,bnj->bni", X_OG[:, :3, :3], N)                           # normals in G
         y = Q[..., 1]
         res = []
         for sign in (1.0, -1.0):
@@ -262,25 +333,26 @@ class GraspGeometry:
             res.append((m, c))
         return res
 
-    def _flush(self, Q: torch.Tensor, X_OG: torch.Tensor) -> list[torch.Tensor]:
+    def _flush(self, Q: torch.Tensor, X_OG: torch.Tensor, N: torch.Tensor) -> list[torch.Tensor]:
         """``[flush_pos, flush_neg, opposite]`` (B,) each: sin^2 of each band's normal tilt and the
         distance (m) between the bands' centroids in the pad plane (see the module docstring)."""
-        (m_p, c_p), (m_n, c_n) = self.flush_bands(Q, X_OG)
+        (m_p, c_p), (m_n, c_n) = self.flush_bands(Q, X_OG, N)
         tilt = [(m[:, 0] ** 2 + m[:, 2] ** 2) / ((m * m).sum(-1) + 1e-12) for m in (m_p, m_n)]
         d = c_p - c_n
         opposite = torch.sqrt((d * d).sum(-1) + 1e-8) - 1e-4
         return tilt + [opposite]
 
-    def _antipodal_inner(self, Q: torch.Tensor, X_OG: torch.Tensor) -> list[torch.Tensor]:
+    def _antipodal_inner(self, Q: torch.Tensor, X_OG: torch.Tensor, N: torch.Tensor) -> list[torch.Tensor]:
         """``[antipodal_pos, antipodal_neg]`` (B,) of the inner form from :meth:`antipodal_counts`."""
         res = []
-        for n_good, n_patch in self.antipodal_counts(Q, X_OG):
+        for n_good, n_patch in self.antipodal_counts(Q, X_OG, N):
             need = 0.5 * torch.logsumexp(torch.stack([torch.full_like(n_patch, self.min_contact_points),
                                                       0.5 * n_patch], -1) / 0.5, dim=-1)
             res.append(n_good - need)
         return res
 
-    def antipodal_counts(self, Q: torch.Tensor, X_OG: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    def antipodal_counts(self, Q: torch.Tensor, X_OG: torch.Tensor,
+                         N: torch.Tensor | None = None) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """``[(n_good_in, n_patch), ...]`` for +y then -y, (B,) each, soft points, of the inner form:
         ``n_good_in - smax(min_contact_points, n_patch_out / 2)`` where ``n_good_in`` counts with
         memberships shifted ``antipodal_shift`` temperatures *inside* every hard boundary (region
@@ -300,7 +372,8 @@ class GraspGeometry:
         s = torch.stack([Q - rlo, rhi - Q], -1).flatten(-2)                            # (B, P, 6) face depths
         logw_in, logw_out, logw = l_in(s, ta).sum(-1), l_out(s, ta).sum(-1), lm(s, ta).sum(-1)
         y = Q[..., 1]
-        Ny = torch.einsum("bj,nj->bn", X_OG[:, :3, 1], self.normals_O)                 # n . y_G, (B, P)
+        N = self._normals(len(X_OG), None) if N is None else N
+        Ny = torch.einsum("bj,bnj->bn", X_OG[:, :3, 1], N)                             # n . y_G, (B, P)
         res = []
         for sign in (1.0, -1.0):
             ext = sign * ta * torch.logsumexp(sign * y / ta + logw, dim=-1)            # soft extreme, m
