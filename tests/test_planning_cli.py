@@ -81,3 +81,25 @@ def test_jfto_plan_bad_task_is_a_clear_error(tmp_path, capsys):
 
     assert main(["plan", "--task", str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_jfto_plan_iterations_sets_the_solver_limits_and_rejects_zero(tmp_path, capsys, monkeypatch):
+    """``--iterations N`` reaches SNOPT's major and IPOPT's iteration limits; 0 is a clear error
+    before anything is trained or written."""
+    from jfto_drake.cli.main import main
+    from jfto_drake.planning import run as R
+
+    seen = {}
+
+    def fake_run(job, progress=None, scene_writer=None):
+        seen["snopt"], seen["ipopt"] = job.planner.snopt.major_iterations_limit, job.planner.ipopt.max_iter
+        raise FileNotFoundError("stop here")
+
+    monkeypatch.setattr(R, "run_plan_job", fake_run)
+    assert main(["plan", "--task", "cup", "--out", str(tmp_path / "o"), "--iterations", "0"]) == 2
+    assert "--iterations must be a positive number" in capsys.readouterr().err
+    assert main(["plan", "--task", "cup", "--out", str(tmp_path / "o"), "--iterations", "300"]) == 2
+    assert seen == {"snopt": 300, "ipopt": 300}
+    from jfto_drake.planning.solvers import SnoptCfg
+
+    assert SnoptCfg().major_iterations_limit == 100 and not (tmp_path / "o").exists()

@@ -20,6 +20,9 @@ def register(sub) -> None:
     p.add_argument("--parameterization", choices=["waypoints", "bspline"], default="waypoints",
                    help="decision variables: the waypoints (default) or B-spline control points")
     p.add_argument("--control-points", type=int, default=10, help="B-spline control points per joint")
+    p.add_argument("--iterations", type=int, default=None, metavar="N",
+                   help="iteration limit of the solver: SNOPT major iterations (default 100), IPOPT iterations "
+                        "(default 300)")
     p.add_argument("--no-html", action="store_true", help="skip scene.html")
     p.set_defaults(func=run)
 
@@ -58,11 +61,18 @@ def _run(args) -> int:
     # in-process by default: each spawned worker loads torch, Drake and the models again
     # (seconds on a 2-core machine), and serial solves stop at the first verified plan
     workers = args.workers if args.workers is not None else 1
+    limits = {}
+    if args.iterations is not None:
+        if args.iterations < 1:
+            raise JftoError(f"--iterations must be a positive number of iterations, got {args.iterations}")
+        from jfto_drake.planning.solvers import IpoptCfg, SnoptCfg
+
+        limits = {"snopt": SnoptCfg(major_iterations_limit=args.iterations), "ipopt": IpoptCfg(max_iter=args.iterations)}
     job = PlanJob(task=args.task, out_dir=args.out, method=args.method, solver=args.solver, seed=args.seed,
                   cache_dir=args.cache,
                   planner=PlannerCfg(n_starts=args.starts, workers=workers, ray_address=args.ray,
                                      parameterization=args.parameterization,
-                                     bspline=BsplineCfg(n_control_points=args.control_points)),
+                                     bspline=BsplineCfg(n_control_points=args.control_points), **limits),
                   problem=ProblemCfg(n_waypoints=args.waypoints),
                   models=ModelCfg.quick() if args.quick else ModelCfg())
     try:

@@ -38,11 +38,23 @@ class SnoptCfg:
     planner's first start, q_0 constraints bound to q_0, flush rows off, load ~8): Major
     optimality tolerance 1e-4 / 3e-4 / 1e-3 all 179 evaluations, objective -10.490775 (no gain
     from looser); "Hessian full memory" 343 evaluations (objective -10.545, 2.4x the CPU time);
-    "Hessian updates" 30 instead of SNOPT's limited-memory 10: 232 evaluations (-10.494)."""
+    "Hessian updates" 30 instead of SNOPT's limited-memory 10: 232 evaluations (-10.494).
+
+    ``major_iterations_limit`` 100: on the benchmark problems SNOPT's optimality measure stays near
+    0.2 (it never meets any tolerance below 0.1) while the objective creeps on for hundreds of
+    major iterations. Measured (full models, T = 32, the planner's first start, the culled grasp
+    geometry on top of 5535ecb, this 2-core machine, load ~1-2), objective at 60 / 100 /
+    300 major iterations (evaluations at 100 | 300): hammer -10.9035 / -10.9203 / -10.9579 (311 |
+    917), cup -10.4886 / -10.4890 / -10.4890 (133 | 351, info 41 at 172), drill -11.3484 / -11.3492 /
+    -11.3496 (118 | 340), saw -9.9167 at all (24, info 41), solder -10.8881 / -10.9000 / -10.9181 (324
+    | 944), metertape -10.4035 / -10.4480 / -10.4541 (173 | 416), metertape_multimodal -10.6276 /
+    -10.6344 / -10.6366 (143 | 553), figure8 23527 / 5376 / 1072 (this start stays infeasible, the
+    planner's other starts decide): 100 keeps every converging task within 0.35% of the 300-major
+    objective at a third of the evaluations. ``jfto plan --iterations 300`` restores the old limit."""
 
     major_optimality_tolerance: float = 1e-4
     major_feasibility_tolerance: float = 1e-6
-    major_iterations_limit: int = 300
+    major_iterations_limit: int = 100
     iterations_limit: int = 100000
     time_limit_s: float | None = None
     major_step_limit: float | None = None
