@@ -1,4 +1,8 @@
-"""Every notebook runs top to bottom (nbclient, JFTO_NOTEBOOK_FAST=1) with outputs stripped in git."""
+"""Every notebook runs top to bottom (nbclient, JFTO_NOTEBOOK_FAST=1) with outputs stripped in git.
+
+The runs are split over two files so that ``make test``'s two workers (pytest-xdist, one file per
+worker at a time) share them: 01, 02 and 05 here (05 simulates the plan 01 wrote, 02 reuses 01's
+cup models), 03 and 04 in ``test_notebooks_more.py`` (their own tasks, their own cache entries)."""
 from __future__ import annotations
 
 import os
@@ -9,6 +13,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((REPO / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+HERE = [p for p in NOTEBOOKS if p.stem[:2] in ("01", "02", "05")]
 
 
 def test_the_five_notebooks_exist_and_are_stripped():
@@ -25,8 +30,12 @@ def test_the_five_notebooks_exist_and_are_stripped():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.parametrize("path", HERE, ids=[p.stem for p in HERE])
 def test_notebook_runs(path, monkeypatch):
+    run_notebook(path, monkeypatch)
+
+
+def run_notebook(path, monkeypatch):
     import nbformat
     from nbclient import NotebookClient
 
