@@ -206,6 +206,11 @@ def _snopt_vs_adam(ctx, start, c, AdamCfg, PlannerCfg, solve_adam_batch) -> dict
     t_own = _time_to(a.history, a.history[-1][1]) if a.history else None
     out.update({"adam_final_penalised": a.history[-1][1] if a.history else None, "adam_t_within_1pct_own_s": t_own,
                 "speedup_vs_adam_own": (t_own / t_snopt) if (t_own and t_snopt) else None})
+    # and SNOPT's time to Adam's final penalised cost (SNOPT's iterates may still be infeasible
+    # there: indicative), against Adam's time to the same
+    t_pen = _time_to(c.history, a.history[-1][1]) if a.history else None
+    out.update({"snopt_t_to_adam_penalised_within_1pct_s": t_pen,
+                "speedup_to_adam_penalised": (t_own / t_pen) if (t_own and t_pen) else None})
     return out
 
 
