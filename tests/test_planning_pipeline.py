@@ -177,6 +177,40 @@ def test_serial_plan_stops_at_the_first_verified_start(toy_ctx):
     assert res.best.verification is not None and res.best.verification.success
 
 
+def test_a_solver_returning_nan_joints_is_reported_not_verified(toy_ctx, monkeypatch):
+    """Planted: the solver hands back NaN joints (NLopt's SLSQP did on four benchmark tasks). The
+    plan does not raise; the start is kept in their place, marked, never verified, success False."""
+    from jfto_drake.planning import solvers as S
+
+    class NanResult:
+        def __init__(self, r):
+            self._r = r
+
+        def GetSolution(self, v):
+            return np.full(np.shape(self._r.GetSolution(v)), np.nan)
+
+        def __getattr__(self, name):
+            return getattr(self._r, name)
+
+    real = S.SnoptSolver
+
+    class NanSnopt(real):
+        def Solve(self, *a, **k):
+            return NanResult(super().Solve(*a, **k))
+
+    monkeypatch.setattr(S, "SnoptSolver", NanSnopt)
+    ctx, q_star, X_OG_true = toy_ctx
+    starts = _starts(q_star, X_OG_true)
+    res = plan(ctx, PlannerCfg(method="joint", n_starts=2), path_checker=floor_checker(ctx.piper), starts=starts)
+    assert not res.success and len(res.candidates) == 2
+    for c, s in zip(res.candidates, starts):
+        assert S.NONFINITE_NOTE in c.solver_status and not c.solver_success and c.objective == np.inf
+        np.testing.assert_allclose(c.q, np.clip(s.q, ctx.piper.q_lower, ctx.piper.q_upper))  # the start, finite
+        assert not c.verification.success
+        assert any("non-finite joints" in f for f in c.verification.failures)
+    assert np.all(np.isfinite(res.q)) and np.isfinite(res.metrics["avg_dist_diff_m"])
+
+
 def test_adam_solver_runs_the_same_objective(toy_ctx):
     ctx, q_star, X_OG_true = toy_ctx
     res = plan(ctx, PlannerCfg(method="joint", solver="adam", n_starts=2), path_checker=floor_checker(ctx.piper),

@@ -23,7 +23,7 @@ from .adam import AdamCfg, solve_adam
 from .bspline import BsplineCfg  # the B-spline variant (bench engineer): parameterization='bspline'
 from .problem import PlanningContext, ProblemCfg
 from .program import add_cost, add_vector_constraint, build_trajectory_program
-from .solvers import IpoptCfg, NloptCfg, SnoptCfg, solve_program
+from .solvers import NONFINITE_NOTE, IpoptCfg, NloptCfg, SnoptCfg, solve_program
 from .starts import Start, make_starts, make_starts_batched, reseat_starts
 from .verify import PathCheck, VerifyCfg, executed_object_trajectory, trajectory_errors, verify_plan
 
@@ -507,6 +507,12 @@ def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = N
     gf = lambda X: float(np.asarray(ctx.grasp_model.feasibility(np.asarray(X)[None]))[0])  # noqa: E731
 
     def verify(c: Candidate) -> bool:
+        if NONFINITE_NOTE in c.solver_status or not np.all(np.isfinite(c.q)):  # never the solver's plan
+            c.verification = verify_plan(np.full_like(np.asarray(c.q, float), np.nan), np.eye(4), lo, hi, vmax,
+                                         ctx.dt, checker, gf, cfg.verify, gcheck)
+            c.verification.failures.append("the solver returned non-finite joints; its initial guess is reported "
+                                           "in their place and is not a plan")
+            return False
         X_WG = np.asarray(ctx.piper.X_WG_batch(c.q))
         X_OG, _ = executed_object_trajectory(X_WG, ctx.X_WO_demos[c.demo, 0])
         c.verification = verify_plan(c.q, X_OG, lo, hi, vmax, ctx.dt, checker, gf, cfg.verify, gcheck)

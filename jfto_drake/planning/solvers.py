@@ -147,6 +147,10 @@ class SolveResult:
         return time_to_within(self.history, target, rel)
 
 
+#: appended to the solver status when the solver returned non-finite joints (``solve_program``)
+NONFINITE_NOTE = "non-finite solution: the initial guess is returned"
+
+
 def _status_string(solver_name: str, result) -> str:
     details = result.get_solver_details()
     if solver_name == "snopt":
@@ -178,9 +182,16 @@ def solve_program(tp: TrajectoryProgram, cfg=None) -> SolveResult:
     result = solver.Solve(tp.prog, x0, cfg.options())
     solve_s = time.perf_counter() - t0
     q = result.GetSolution(tp.q_vars).astype(float).reshape(tp.q_vars.shape)
+    status, success, objective = _status_string(cfg.name, result), bool(result.is_success()), \
+        float(result.get_optimal_cost())
+    if not np.all(np.isfinite(q)):
+        # NLopt's SLSQP can hand back NaN joints (seen on drill, hammer, metertape, figure8): keep the
+        # program's initial guess so everything downstream gets finite joints, and say so
+        q = np.asarray(tp.prog.GetInitialGuess(tp.q_vars), float).reshape(tp.q_vars.shape)
+        status, success, objective = f"{status}; {NONFINITE_NOTE}", False, float("inf")
     history = list(tp.costs[0].history) if tp.costs else []
     return SolveResult(
-        q=q, objective=float(result.get_optimal_cost()), success=bool(result.is_success()),
-        solver=cfg.name, solver_status=_status_string(cfg.name, result), solve_s=solve_s,
+        q=q, objective=objective, success=success,
+        solver=cfg.name, solver_status=status, solve_s=solve_s,
         evaluations=tp.evaluations(), history=history, cost_errors=tp.errors(),
     )
