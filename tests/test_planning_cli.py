@@ -103,3 +103,23 @@ def test_jfto_plan_iterations_sets_the_solver_limits_and_rejects_zero(tmp_path, 
     from jfto_drake.planning.solvers import SnoptCfg
 
     assert SnoptCfg().major_iterations_limit == 100 and not (tmp_path / "o").exists()
+
+
+def test_jfto_plan_summary_prints_missing_metrics_as_na(tmp_path, capsys, monkeypatch):
+    """A failed plan whose report lacks some metrics (None in report.json: no verified clearance,
+    no grasp distance) prints them as n/a instead of raising from the summary's formatting."""
+    from jfto_drake.cli.main import main
+    from jfto_drake.planning import run as R
+
+    rep = {"task": "drill", "method": "joint", "solver": "nlopt", "seed": 0, "success": False,
+           "solver_status": "nlopt status 0; non-finite solution: the initial guess is returned",
+           "verification": {"failures": ["the solver returned non-finite joints"], "grasp_valid": False},
+           "unreachable_phases": [],
+           "metrics": {"avg_dist_diff_m": 0.0004, "avg_rot_diff_rad": 0.0064, "avg_log_density": 20.9,
+                       "grasp_feasibility": 0.0, "grasp_to_object_m": None, "min_clearance_m": None},
+           "timing": {"total_s": 1.0, "solve_s": 0.5, "cost_evaluations": 3}}
+    monkeypatch.setattr(R, "run_plan_job", lambda job, progress=None, scene_writer=None: rep)
+    assert main(["plan", "--task", "drill", "--out", str(tmp_path / "o"), "--no-html"]) == 0
+    out = capsys.readouterr().out
+    assert "success False" in out and "non-finite joints" in out
+    assert "grasp-to-object n/a m" in out and "min clearance n/a m" in out and "avg dist 0.0004 m" in out

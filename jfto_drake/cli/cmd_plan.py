@@ -89,11 +89,14 @@ def _run(args) -> int:
         if rep.get("unreachable_phases"):
             ph = rep["unreachable_phases"]
             print(f"  - {len(ph)} phases unreachable by IK for every grasp tried (first {ph[:5]})")
-    print(f"  avg dist {m['avg_dist_diff_m']:.4f} m  avg rot {m['avg_rot_diff_rad']:.4f} rad  "
-          f"avg log-density {m['avg_log_density'] if m['avg_log_density'] is not None else float('nan'):.3f}")
-    g2o = m.get("grasp_to_object_m")
-    print(f"  grasp feasibility {m['grasp_feasibility']:.3f}  grasp valid {rep['verification'].get('grasp_valid')}"
-          f"  grasp-to-object {g2o if g2o is None else round(g2o, 4)} m  min clearance {m['min_clearance_m']:.4f} m")
+    def f(key, digits):  # a metric the report could not give (None) prints as n/a
+        v = m.get(key)
+        return "n/a" if v is None else f"{v:.{digits}f}"
+
+    print(f"  avg dist {f('avg_dist_diff_m', 4)} m  avg rot {f('avg_rot_diff_rad', 4)} rad  "
+          f"avg log-density {f('avg_log_density', 3)}")
+    print(f"  grasp feasibility {f('grasp_feasibility', 3)}  grasp valid {rep['verification'].get('grasp_valid')}"
+          f"  grasp-to-object {f('grasp_to_object_m', 4)} m  min clearance {f('min_clearance_m', 4)} m")
     t = rep["timing"]
     print(f"  total {t['total_s']:.2f} s (solve {t['solve_s']:.2f} s, {t['cost_evaluations']} evaluations)")
     print(f"  wrote {args.out}/report.json, plan.npz" + ("" if args.no_html else ", scene.html"))

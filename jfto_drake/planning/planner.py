@@ -510,8 +510,8 @@ def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = N
         if NONFINITE_NOTE in c.solver_status or not np.all(np.isfinite(c.q)):  # never the solver's plan
             c.verification = verify_plan(np.full_like(np.asarray(c.q, float), np.nan), np.eye(4), lo, hi, vmax,
                                          ctx.dt, checker, gf, cfg.verify, gcheck)
-            c.verification.failures.append("the solver returned non-finite joints; its initial guess is reported "
-                                           "in their place and is not a plan")
+            c.verification.failures = ["the solver returned non-finite joints; its initial guess is reported in "
+                                       "their place and is not a plan"]
             return False
         X_WG = np.asarray(ctx.piper.X_WG_batch(c.q))
         X_OG, _ = executed_object_trajectory(X_WG, ctx.X_WO_demos[c.demo, 0])
