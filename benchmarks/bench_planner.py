@@ -71,12 +71,11 @@ def main() -> int:
 
 def _main(args) -> int:
     from jfto_drake.data.registry import resolve_task
-    from jfto_drake.planning.adam import AdamCfg
     from dataclasses import replace
 
     from jfto_drake.planning.models import ModelCfg, load_context
     from jfto_drake.planning.objective import ObjectiveCfg
-    from jfto_drake.planning.planner import PlannerCfg, solve_adam_batch, solve_start
+    from jfto_drake.planning.planner import PlannerCfg, solve_start
     from jfto_drake.planning.problem import ProblemCfg
     from jfto_drake.planning.report import git_commit, machine_info, versions
 
@@ -133,7 +132,7 @@ def _main(args) -> int:
     # Adam trades objective for its constraint penalties), so the ratio there is one evaluation's
     # latency against another's; the same comparison from the start perturbed (seeded, every joint
     # of every waypoint by N(0, perturb_rad^2)) makes both climb.
-    out["snopt_vs_adam"] = _snopt_vs_adam(ctx, start, c, AdamCfg, PlannerCfg, solve_adam_batch)
+    out["snopt_vs_adam"] = _snopt_vs_adam(ctx, start, c)
     print(f"Adam from the planner's start: final {out['snopt_vs_adam']['adam_final_objective']:.4f}; SNOPT "
           f"reaches it within 1% at {out['snopt_vs_adam']['snopt_t_to_adam_within_1pct_s']} s -> speedup "
           f"{out['snopt_vs_adam']['speedup']}")
@@ -143,7 +142,7 @@ def _main(args) -> int:
         rng = np.random.default_rng(0)
         pert = replace(start, q=start.q + rng.normal(0.0, args.perturb_rad, start.q.shape))
         cp = solve_start(ctx, cfg, pert, 0)
-        out["snopt_vs_adam_perturbed"] = _snopt_vs_adam(ctx, pert, cp, AdamCfg, PlannerCfg, solve_adam_batch)
+        out["snopt_vs_adam_perturbed"] = _snopt_vs_adam(ctx, pert, cp)
         out["snopt_vs_adam_perturbed"].update({"perturb_rad": args.perturb_rad, "snopt_solve_s": cp.solve_s,
                                                "snopt_evaluations": cp.evaluations, "snopt_status": cp.solver_status,
                                                "start_objective": cp.history[0][1] if cp.history else None})
@@ -190,9 +189,12 @@ def _main(args) -> int:
     return 0
 
 
-def _snopt_vs_adam(ctx, start, c, AdamCfg, PlannerCfg, solve_adam_batch) -> dict:
+def _snopt_vs_adam(ctx, start, c) -> dict:
     """Adam (600 iterations) from ``start`` against the SNOPT candidate ``c`` solved from the same start:
     each one's time to come within 1% of Adam's final objective, and the ratio."""
+    from jfto_drake.planning.adam import AdamCfg
+    from jfto_drake.planning.planner import PlannerCfg, solve_adam_batch
+
     acfg = PlannerCfg(n_starts=1, solver="adam", adam=AdamCfg(iterations=600))
     a = solve_adam_batch(ctx, acfg, [start])[0]
     target = a.objective
