@@ -77,6 +77,25 @@ def test_outward_normals_of_a_box():
     assert np.median(agree) > 0.99       # accurate on the faces (edges blend two faces)
 
 
+def test_free_paths_match_a_point_by_point_search():
+    """The free-side test's offsets (two matrix products per chunk) equal a plain loop over
+    the points: nearest point in the 45 deg cone about +n_i and -n_i beyond min_offset."""
+    from jfto_drake.grasp.cloud import _free_paths
+
+    P, N = cylinder_cloud(n=600, seed=4)
+    P = P + np.array([0.4, -0.2, 0.9])                   # away from the origin: no cancellation issue
+    N = N * np.where(np.random.default_rng(1).random(len(N)) < 0.3, -1.0, 1.0)[:, None]
+    hp, hm = _free_paths(P, N, 1.0, 0.001, chunk=128)
+    for i in range(len(P)):
+        D = P - P[i]
+        a = D @ N[i]
+        cone = np.sum(D * D, axis=1) - a * a <= a * a
+        up, down = a[cone & (a > 0.001)], -a[cone & (a < -0.001)]
+        assert hp[i] == pytest.approx(up.min() if len(up) else np.inf, abs=1e-12)
+        assert hm[i] == pytest.approx(down.min() if len(down) else np.inf, abs=1e-12)
+    assert np.isfinite(hp).any() and np.isinf(hp).any()  # both cases occur
+
+
 def test_hand_made_grasp_and_planted_faults(dims):
     size = (0.04, 0.06, 0.15)
     P, N = box_cloud(size, n=6000)
@@ -155,6 +174,21 @@ def test_gpg_finds_nothing_on_a_20cm_cube(dims):
     P, N = box_cloud((0.2, 0.2, 0.2), n=6000)
     res = sample_gpg(P, dims, GPGConfig(max_samples=300), seed=0)  # 300 reference points, not one grasp
     assert len(res.X_OG) == 0 and res.n_candidates == 0
+
+
+def test_gpg_threads_do_not_change_the_grasps(dims):
+    """The batches run on threads and are collected in order: 1, 2 and 3 threads give the
+    same grasps, widths and counts (bit for bit); a bad thread count is a clear error."""
+    P, N = cylinder_cloud(n=3000)
+    runs = [sample_gpg(P, dims, GPGConfig(max_samples=200, threads=t), seed=3, normals_O=N) for t in (1, 2, 3)]
+    assert len(runs[0].X_OG) > 50
+    for r in runs[1:]:
+        np.testing.assert_array_equal(r.X_OG, runs[0].X_OG)
+        np.testing.assert_array_equal(r.width, runs[0].width)
+        assert r.n_candidates == runs[0].n_candidates
+    for bad in (0, 1.5):
+        with pytest.raises(ValueError, match="threads"):
+            sample_gpg(P, dims, GPGConfig(threads=bad), normals_O=N)
 
 
 def test_gpg_bad_input(dims):

@@ -72,19 +72,28 @@ def outward_normals(points_O: np.ndarray, k: int = 20, cone_tan: float = 1.0, mi
     return N * sign[:, None]
 
 
-def _free_paths(P: np.ndarray, N: np.ndarray, cone_tan: float, min_offset: float, chunk: int = 256):
-    """(h+, h-) (N,) m: offset of the nearest point in the cone about +n_i and -n_i (inf if none)."""
-    Pf, Nf = P.astype(np.float32), N.astype(np.float32)
-    h_plus = np.full(len(P), np.inf, np.float32)
-    h_minus = np.full(len(P), np.inf, np.float32)
-    t2 = np.float32(cone_tan * cone_tan)
+def _free_paths(P: np.ndarray, N: np.ndarray, cone_tan: float, min_offset: float, chunk: int = 512):
+    """(h+, h-) (N,) m: offset of the nearest point in the cone about +n_i and -n_i (inf if none).
+
+    Per chunk of rows i, with the cloud centred (|p| small, so no cancellation worth the
+    name in float64): the offsets a_ij = n_i . (p_j - p_i) and the squared distances
+    |p_j - p_i|^2 = |p_j|^2 + |p_i|^2 - 2 p_i . p_j come from two (c, 3) x (3, N) products;
+    p_j is in the cone when |p_j - p_i|^2 - a_ij^2 <= cone_tan^2 a_ij^2.
+    """
+    Pc = np.asarray(P, float) - np.mean(P, axis=0)
+    Nf = np.asarray(N, float)
+    sq = np.einsum("ij,ij->i", Pc, Pc)
+    h_plus = np.full(len(P), np.inf)
+    h_minus = np.full(len(P), np.inf)
+    t1 = 1.0 + cone_tan * cone_tan
     for s in range(0, len(P), chunk):
-        D = Pf[None] - Pf[s : s + chunk, None]                       # (c, N, 3)
-        a = np.einsum("cmj,cj->cm", D, Nf[s : s + chunk])            # offset along n_i
-        in_cone = np.einsum("cmj,cmj->cm", D, D) - a * a <= t2 * a * a
+        Pi, Ni = Pc[s : s + chunk], Nf[s : s + chunk]
+        a = Ni @ Pc.T - np.einsum("ij,ij->i", Ni, Pi)[:, None]          # (c, N) offset along n_i
+        d2 = sq[None] + sq[s : s + chunk, None] - 2.0 * (Pi @ Pc.T)      # (c, N) squared distance
+        in_cone = d2 <= t1 * (a * a)
         h_plus[s : s + chunk] = np.where(in_cone & (a > min_offset), a, np.inf).min(1)
         h_minus[s : s + chunk] = np.where(in_cone & (a < -min_offset), -a, np.inf).min(1)
-    return h_plus.astype(float), h_minus.astype(float)
+    return h_plus, h_minus
 
 
 def _smooth_signs(P, N, sign, conf, radius: float, iters: int) -> np.ndarray:

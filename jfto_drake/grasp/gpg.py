@@ -20,13 +20,17 @@ orientations are pruned before the depth sweep (too few points that can enter th
 closing region, or no normals in one of the two friction cones), and the finger/palm
 test runs only for orientations that pass the closing-region tests at some depth.
 Reference points are drawn ``n_samples`` at a time until ``target_grasps`` distinct
-grasps exist.
+grasps exist; the batches of ``batch`` reference points run on ``threads`` threads (numpy
+releases the GIL inside its array passes) and are collected in order, so the grasps do
+not depend on the thread count.
 
 Grasps are returned in the object frame as X_OG (K, 4, 4); every returned grasp has
 also passed the independent :func:`jfto_drake.grasp.check.check_grasp`.
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,6 +57,8 @@ class GPGConfig:
     dedup_pos: float = 0.003        # grasps closer than this (m) and ...
     dedup_rot: float = np.deg2rad(8.0)  # ... than this (rad) count as one
     batch: int = 16                 # reference points whose orientations are evaluated in one array pass
+    threads: int = field(default_factory=lambda: min(2, os.cpu_count() or 1))  # batches evaluated at once
+                                    # (the result does not depend on it)
 
 
 @dataclass
@@ -246,6 +252,8 @@ def sample_gpg(
     from .check import check_grasp
 
     cfg = config or GPGConfig()
+    if not (isinstance(cfg.threads, int) and cfg.threads >= 1):
+        raise ValueError(f"GPGConfig.threads must be an integer >= 1 (1: no threads), got {cfg.threads!r}")
     dims = gripper_dims(gripper)
     crit = cfg.criteria
     P0 = validate_points(object_points_O)
@@ -277,44 +285,57 @@ def sample_gpg(
     depths32 = depths.astype(np.float32)
     P32, N32 = P.astype(np.float32), N.astype(np.float32)
     out_X, out_w = [], []
-    for start in range(0, len(order), cfg.n_samples):
-        if start > 0 and len(dedup_grasps(np.array(out_X).reshape(-1, 4, 4), cfg.dedup_pos, cfg.dedup_rot)) >= cfg.target_grasps:
-            break
-        idx = order[start : start + cfg.n_samples]
-        n_ax, a_ax = _darboux_frames(P, N, idx, tree, cfg.frame_radius)
-        nbs_close = tree.query_ball_point(P[idx], r_close)
-        nbs = tree.query_ball_point(P[idx], reach)
-        for b0 in range(0, len(idx), cfg.batch):
-            sl = slice(b0, min(b0 + cfg.batch, len(idx)))
-            ib = idx[sl]
-            Rs = np.stack([_orientations(n, a, cfg.n_approach) for n, a in zip(n_ax[sl], a_ax[sl])])  # (B,O,3,3)
-            R32 = Rs.astype(np.float32)
-            B, O = Rs.shape[:2]
-            nb_idx, nb_ok = _padded(nbs_close[sl])
-            C = (P32[nb_idx] - P32[ib][:, None])[:, None] @ R32                   # R^T (p - p_i), (B,O,M,3)
-            Nc = N32[nb_idx][:, None] @ R32
-            M = C.shape[2]
-            valid = np.broadcast_to(nb_ok[:, None], (B, O, M)).reshape(B * O, M)
-            far_idx, far_ok = _padded(nbs[sl])
+    pool = ThreadPoolExecutor(cfg.threads) if cfg.threads > 1 else None
+    try:
+        for start in range(0, len(order), cfg.n_samples):
+            if start > 0 and len(dedup_grasps(np.array(out_X).reshape(-1, 4, 4), cfg.dedup_pos, cfg.dedup_rot)) >= cfg.target_grasps:
+                break
+            idx = order[start : start + cfg.n_samples]
+            n_ax, a_ax = _darboux_frames(P, N, idx, tree, cfg.frame_radius)
+            nbs_close = tree.query_ball_point(P[idx], r_close)
+            nbs = tree.query_ball_point(P[idx], reach)
 
-            def block_points(rows, ib=ib, R32=R32, far_idx=far_idx, far_ok=far_ok, O=O):
-                b, o = np.divmod(rows, O)
-                Cb = (P32[far_idx[b]] - P32[ib[b]][:, None]) @ R32[b, o]          # (A, Mb, 3)
-                return Cb, far_ok[b]
+            def run_batch(b0, idx=idx, n_ax=n_ax, a_ax=a_ax, nbs_close=nbs_close, nbs=nbs):
+                """The reference points idx[b0 : b0 + batch]: their rotations, best depths, centres, widths."""
+                sl = slice(b0, min(b0 + cfg.batch, len(idx)))
+                ib = idx[sl]
+                Rs = np.stack([_orientations(n, a, cfg.n_approach) for n, a in zip(n_ax[sl], a_ax[sl])])  # (B,O,3,3)
+                R32 = Rs.astype(np.float32)
+                B, O = Rs.shape[:2]
+                nb_idx, nb_ok = _padded(nbs_close[sl])
+                C = (P32[nb_idx] - P32[ib][:, None])[:, None] @ R32                   # R^T (p - p_i), (B,O,M,3)
+                Nc = N32[nb_idx][:, None] @ R32
+                M = C.shape[2]
+                valid = np.broadcast_to(nb_ok[:, None], (B, O, M)).reshape(B * O, M)
+                far_idx, far_ok = _padded(nbs[sl])
 
-            ok, di, yc, w = _evaluate_batch(C.reshape(B * O, M, 3), Nc.reshape(B * O, M, 3), valid, dims, crit,
-                                            depths32, bounds, block_points)
-            for f in np.flatnonzero(ok):
-                bi, o = divmod(f, O)
-                X = np.eye(4)
-                X[:3, :3] = Rs[bi, o]
-                X[:3, 3] = P[ib[bi]] + Rs[bi, o] @ np.array([0.0, float(yc[f]), depths[di[f]]])
-                out_X.append(X)
-                out_w.append(float(w[f]))
+                def block_points(rows):
+                    b, o = np.divmod(rows, O)
+                    Cb = (P32[far_idx[b]] - P32[ib[b]][:, None]) @ R32[b, o]          # (A, Mb, 3)
+                    return Cb, far_ok[b]
+
+                return ib, Rs, O, _evaluate_batch(C.reshape(B * O, M, 3), Nc.reshape(B * O, M, 3), valid, dims,
+                                                  crit, depths32, bounds, block_points)
+
+            b0s = range(0, len(idx), cfg.batch)
+            # the batches are independent and numpy releases the GIL in their array passes: with
+            # threads > 1 they run concurrently; their results are taken in order, so the grasps
+            # (and where max_grasps stops) are the same as with one thread
+            for ib, Rs, O, (ok, di, yc, w) in (pool.map(run_batch, b0s) if pool else map(run_batch, b0s)):
+                for f in np.flatnonzero(ok):
+                    bi, o = divmod(f, O)
+                    X = np.eye(4)
+                    X[:3, :3] = Rs[bi, o]
+                    X[:3, 3] = P[ib[bi]] + Rs[bi, o] @ np.array([0.0, float(yc[f]), depths[di[f]]])
+                    out_X.append(X)
+                    out_w.append(float(w[f]))
+                if len(out_X) >= cfg.max_grasps:
+                    break
             if len(out_X) >= cfg.max_grasps:
                 break
-        if len(out_X) >= cfg.max_grasps:
-            break
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
     X_all = np.array(out_X).reshape(-1, 4, 4)
     w_all = np.array(out_w, dtype=float)
     keep = dedup_grasps(X_all, cfg.dedup_pos, cfg.dedup_rot)
