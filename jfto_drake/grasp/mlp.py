@@ -19,21 +19,34 @@ def mlp_forward_backward(
     """Logits (N,) of the MLP on features H0 (N, e) and d logit / d H0 (N, e).
 
     ``weights``: [(W (out, in), b (out,)), ...]; SiLU between layers, last layer linear
-    with one output.
+    with one output. sigma(z) = (1 + tanh(z / 2)) / 2, SiLU(z) = z sigma(z), SiLU'(z) =
+    sigma(z) (1 + z (1 - sigma(z))). The element-wise passes run in place (at 1024 poses
+    and 128 units they cost about as much as the matrix products), in the same order of
+    operations as the plain expressions, so the results are the same to the last bit.
     """
-    zs, h = [], H0
+    ds, h = [], H0
     for W, b in weights[:-1]:
-        z = h @ W.T + b
-        s = _sigmoid(z)
-        zs.append((z, s))
-        h = z * s
+        z = h @ W.T
+        z += b
+        s = np.multiply(z, 0.5)
+        np.tanh(s, out=s)
+        s += 1.0
+        s *= 0.5                                    # sigma(z)
+        h = z * s                                   # SiLU(z)
+        if want_grad:
+            d = np.subtract(1.0, s)
+            d *= z
+            d += 1.0
+            d *= s                                  # SiLU'(z)
+            ds.append(d)
     W, b = weights[-1]
     logit = (h @ W.T + b)[:, 0]
     if not want_grad:
         return logit, None
-    g = np.broadcast_to(W, (len(H0), W.shape[1]))
-    for (W, _), (z, s) in zip(reversed(weights[:-1]), reversed(zs)):
-        g = (g * (s * (1.0 + z * (1.0 - s)))) @ W
+    g = W                                           # (1, units): d logit / d h of the last hidden layer
+    for (W, _), d in zip(reversed(weights[:-1]), reversed(ds)):
+        d *= g
+        g = d @ W
     return logit, g
 
 
