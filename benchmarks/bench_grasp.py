@@ -2,11 +2,13 @@
 
     .venv/bin/python benchmarks/bench_grasp.py [--objects hammer cup ...] [--no-ycb]
                                                [--accuracy cup hammer ...] [--repeats 50] [--out PATH]
+                                               [--gpg-threads N]
 
 * GPG (default config, mu = 0.5, seed 0) on every benchmark object of
   ``jfto_drake.data.objects`` (5000 surface points with the mesh's normals) and on the YCB
   meshes in ../shared/reference/ycb when present: distinct valid grasps, candidates the
-  independent check rejected, seconds (wall and CPU). Then the same objects from the
+  independent check rejected, seconds (wall and CPU; GPG's reference batches run on
+  ``GPGConfig.threads`` threads, by default min(2, cores), recorded per row). Then the same objects from the
   cloud alone (normals estimated by ``grasp.cloud.outward_normals``; "cloud" rows).
 * Feasibility + body-twist gradient (numpy fast path, ``GraspModel.feasibility_grad``)
   and the torch autograd path for 1 and 1024 poses, median of ``--repeats`` calls. The
@@ -14,7 +16,8 @@
   not depend on the weights' values.
 * ``--accuracy OBJ ...`` (``--accuracy all``: every benchmark object): fit the default
   GraspModel with 20 % of the GPG grasps held out and report the held-out table (recall,
-  balanced accuracy and AUC against hard and soft negatives), and the gradient-ascent
+  balanced accuracy and AUC against hard and soft negatives, and against the hard
+  negatives of each scale c of ``hard_scales`` alone: c = 1 is Sigma_small itself), and the gradient-ascent
   check: held-out GPG grasps perturbed by eps ~ N(0, Sigma_small) that fail the
   independent check, 100 ascent steps on the logit (``refine.ascend_feasibility``),
   share ending valid (which test the failures fail), and the same with 3 restarts (the
@@ -90,15 +93,17 @@ def bench_feasibility(repeats: int) -> dict:
     return out
 
 
-def bench_gpg(name: str, P: np.ndarray, N: np.ndarray | None, gripper) -> dict:
-    from jfto_drake.grasp import sample_gpg
+def bench_gpg(name: str, P: np.ndarray, N: np.ndarray | None, gripper, threads: int = 0) -> dict:
+    from jfto_drake.grasp import GPGConfig, sample_gpg
 
+    cfg = GPGConfig(threads=threads) if threads else GPGConfig()
     t, c = time.perf_counter(), time.process_time()
-    res = sample_gpg(P, gripper, seed=0, normals_O=N)
+    res = sample_gpg(P, gripper, cfg, seed=0, normals_O=N)
     dt, dc = time.perf_counter() - t, time.process_time() - c
     ext = np.ptp(P, axis=0)
     return {"object": name, "normals": "mesh" if N is not None else "cloud", "n_grasps": int(len(res.X_OG)),
             "n_rejected_by_check": int(res.n_rejected_by_check), "seconds": dt, "cpu_seconds": dc,
+            "threads": cfg.threads,
             "extent_m": ext.round(4).tolist(), "loadavg": os.getloadavg()}
 
 
@@ -136,6 +141,7 @@ def main() -> int:
     ap.add_argument("--no-ycb", action="store_true")
     ap.add_argument("--accuracy", nargs="*", default=[], help="objects (benchmark or YCB names) to fit and score")
     ap.add_argument("--repeats", type=int, default=50)
+    ap.add_argument("--gpg-threads", type=int, default=0, help="GPGConfig.threads (0: its default, min(2, cores))")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "bench_grasp.json"))
     args = ap.parse_args()
 
@@ -165,10 +171,10 @@ def main() -> int:
                     clouds[name] = mesh_points_normals(np.asarray(m.vertices), np.asarray(m.triangles), 5000, seed=0)
         runs = [(name, P, N) for name, (P, N) in clouds.items()] + [(name, P, None) for name, (P, _) in clouds.items()]
         for name, P, N in runs:
-            r = bench_gpg(name, P, N, dims)
+            r = bench_gpg(name, P, N, dims, args.gpg_threads)
             result["gpg"].append(r)
             print(f"GPG {name:16s} {r['normals']:5s} normals {r['n_grasps']:5d} grasps ({r['n_rejected_by_check']} rejected "
-                  f"by the check) in {r['seconds']:.2f} s (CPU {r['cpu_seconds']:.2f} s)   load {r['loadavg'][0]:.1f}", flush=True)
+                  f"by the check) in {r['seconds']:.2f} s (CPU {r['cpu_seconds']:.2f} s, {r['threads']} threads)   load {r['loadavg'][0]:.1f}", flush=True)
         result["feasibility"] = bench_feasibility(args.repeats)
         for n in (1, 1024):
             f = result["feasibility"][f"n{n}"]
@@ -188,6 +194,9 @@ def main() -> int:
                   f"AUC {row['soft_auc']:.4f}  hard bal.acc {row['hard_balanced_accuracy']:.3f} AUC {row['hard_auc']:.4f}"
                   f"  ascent {row['ascent_valid_share']:.3f} of {row['ascent_starts']}  fit {row['fit_s']:.0f} s "
                   f"(CPU {row['fit_cpu_s']:.0f} s)  load {row['loadavg'][0]:.1f}", flush=True)
+            by_c = "; ".join(f"c = {k[6:-18]}: {row[k]:.3f} of {row['n_' + k[:-18]]}" for k in row
+                             if k.startswith("hard_c") and k.endswith("_balanced_accuracy"))
+            print(f"    hard balanced accuracy by scale (hard negatives at c^2 Sigma_small): {by_c}", flush=True)
             print(f"    ascent with 3 restarts (best logit of 4): {row['ascent_restarts3_valid_share']:.3f}; "
                   f"single-ascent failures {row['ascent_failures_by_first_failed_test']}, "
                   f"{row['ascent_failed_but_classified_feasible']} of them classified feasible", flush=True)

@@ -57,6 +57,11 @@ def test_held_out_accuracy_on_toy_drill(fitted):
     assert t["soft_balanced_accuracy"] >= 0.95
     assert t["hard_balanced_accuracy"] >= 0.85
     assert t["soft_auc"] >= 0.98 and t["hard_auc"] >= 0.90
+    # the hard negatives split by their scale c (c^2 Sigma_small): the parts add up, the
+    # issue's Sigma_small set (c = 1) is met alone, and the nearer set is the harder one
+    assert t["n_hard_c1"] + t["n_hard_c0.35"] == t["n_hard"]
+    assert t["hard_c1_balanced_accuracy"] >= 0.85
+    assert t["hard_c0.35_specificity"] < t["hard_c1_specificity"]
 
 
 def test_feasibility_in_unit_interval_and_matches_torch(fitted):

@@ -135,12 +135,17 @@ def calibrate_threshold(z: np.ndarray, labels: np.ndarray, kind: np.ndarray, min
             "recall": float(np.mean(pos >= t)), "hard_specificity": float(np.mean(neg < t))}
 
 
-def _metrics(p: np.ndarray, labels: np.ndarray, kind: np.ndarray) -> dict:
-    """Balanced accuracies and AUCs of probabilities p against each negative kind."""
+def _metrics(p: np.ndarray, labels: np.ndarray, kind: np.ndarray, scale: np.ndarray | None = None) -> dict:
+    """Balanced accuracies and AUCs of probabilities p against each negative kind; with
+    ``scale`` (the c of each hard negative's c^2 Sigma_small) also against the hard
+    negatives of each scale alone (``hard_c<c>_...``)."""
     pos = (kind == KIND_POS) & (labels > 0.5)
     out = {"n_pos": int(pos.sum()), "pos_recall": float(np.mean(p[pos] >= 0.5)) if pos.any() else float("nan")}
-    for name, k in (("hard", KIND_HARD), ("soft", KIND_SOFT)):
-        neg = (kind == k) & (labels < 0.5)
+    sets = [("hard", (kind == KIND_HARD)), ("soft", (kind == KIND_SOFT))]
+    if scale is not None:
+        sets += [(f"hard_c{c:g}", (kind == KIND_HARD) & (scale == c)) for c in np.unique(scale[kind == KIND_HARD])]
+    for name, sel_kind in sets:
+        neg = sel_kind & (labels < 0.5)
         tnr = float(np.mean(p[neg] < 0.5)) if neg.any() else float("nan")
         sel = pos | neg
         out[f"n_{name}"] = int(neg.sum())
@@ -258,7 +263,7 @@ class GraspModel:
         model = cls(enc, cfg.hidden, weights, report)
         if test is not None:
             p_test = model.feasibility(ds.X_OG[test])
-            model.report["test"] = _metrics(p_test, ds.labels[test], ds.kind[test])
+            model.report["test"] = _metrics(p_test, ds.labels[test], ds.kind[test], ds.scale[test])
         model.training_data = (gres, ds, train, test)
         return model
 

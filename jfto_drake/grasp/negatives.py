@@ -34,16 +34,19 @@ _RZ_PI = np.diag([-1.0, -1.0, 1.0, 1.0])
 @dataclass
 class GraspDataset:
     """Poses X_OG (N,4,4), labels (N,) in {0,1}, kind (N,) (0 GPG, 1 hard, 2 soft),
-    group (N,) index of the GPG grasp a sample came from (-1 for soft negatives)."""
+    group (N,) index of the GPG grasp a sample came from (-1 for soft negatives), scale
+    (N,) the c of a hard negative's c^2 Sigma_small (0 for the other kinds)."""
 
     X_OG: np.ndarray
     labels: np.ndarray
     kind: np.ndarray
     group: np.ndarray
     n_relabelled: int
+    scale: np.ndarray | None = None
 
     def subset(self, mask: np.ndarray) -> "GraspDataset":
-        return GraspDataset(self.X_OG[mask], self.labels[mask], self.kind[mask], self.group[mask], self.n_relabelled)
+        return GraspDataset(self.X_OG[mask], self.labels[mask], self.kind[mask], self.group[mask], self.n_relabelled,
+                            None if self.scale is None else self.scale[mask])
 
 
 def finger_swapped(X_OG: np.ndarray) -> np.ndarray:
@@ -103,7 +106,9 @@ def build_dataset(
     labels = np.concatenate([np.ones(len(P_all)), neg_label])
     kind = np.concatenate([np.full(len(P_all), KIND_POS), np.full(len(H), KIND_HARD), np.full(len(S), KIND_SOFT)])
     group = np.concatenate([g_all, g_all[parent], np.full(len(S), -1)])
-    return GraspDataset(X, labels, kind, group, int(neg_label.sum()))
+    scale = np.concatenate([np.zeros(len(P_all)), np.repeat(np.asarray(hard_scales, float), len(P_all) * n_hard_per),
+                            np.zeros(len(S))])
+    return GraspDataset(X, labels, kind, group, int(neg_label.sum()), scale)
 
 
 def split_by_group(ds: GraspDataset, holdout: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
