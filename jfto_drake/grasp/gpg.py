@@ -100,11 +100,19 @@ def _orientations(n: np.ndarray, a: np.ndarray, n_approach: int) -> np.ndarray:
 
 
 def _segments(m: np.ndarray):
-    """Rows with a True in m (R, M), their first flat index and the flat (row, col) pairs."""
-    r_idx, c_idx = np.nonzero(m)
+    """Rows with a True in m (R, M), their first flat index, the flat (row, col) pairs and
+    their flat indices into m (row-major, as ``np.nonzero``)."""
+    flat = np.flatnonzero(m)
+    r_idx, c_idx = np.divmod(flat, m.shape[1])          # as np.nonzero(m), ~3x faster
     rows, starts = np.unique(r_idx, return_index=True)
     seg = np.searchsorted(rows, r_idx)
-    return rows, starts, seg, r_idx, c_idx
+    return rows, starts, seg, r_idx, c_idx, flat
+
+
+def _flat_xyz(C: np.ndarray, flat: np.ndarray):
+    """x, y, z (T,) of the points C (R, M, 3) at flat (row, col) indices (one row gather)."""
+    Cf = C.reshape(-1, 3)[flat]
+    return Cf[:, 0], Cf[:, 1], Cf[:, 2]
 
 
 def _closing_tests(x, y, z, ny, starts, seg, d: GripperDims, crit: GraspCriteria, depths: np.ndarray):
@@ -113,33 +121,69 @@ def _closing_tests(x, y, z, ny, starts, seg, d: GripperDims, crit: GraspCriteria
     Flat (segmented) points: x, y, z (T,) in the candidate frame (origin at the reference
     point), ny (T,) the y component of their normals there; orientation r owns the slice
     ``starts[r]:starts[r + 1]`` (``seg`` (T,) maps a point to its slice). depths (D,):
-    origin offsets along z. Every per-orientation quantity is a ``reduceat`` over the
-    slices, so no row is padded. Returns ok (D, R), the y centre yc (D, R) of the frame
-    after re-centring between the contacts, and the width (D, R).
+    origin offsets along z. Returns ok (D, R), the y centre yc (D, R) of the frame after
+    re-centring between the contacts, and the width (D, R).
+
+    Sparse in depth: only the (depth, point) pairs inside the closing region's x and z
+    extent (about half of the D x T) are tested; in row-major order they fall into
+    contiguous (depth, orientation) segments, so every per-candidate quantity is one
+    ``reduceat`` over them, no row padded. A candidate with no pair keeps the empty
+    region's values (extremes -inf / +inf, centre 0, count 0).
     """
     (cx0, _, cz0), (cx1, half_o, cz1) = d.closing_box()
     red_max, red_min, red_sum = np.maximum.reduceat, np.minimum.reduceat, np.add.reduceat
-    zz = z[None] - depths[:, None]                                              # (D,T)
-    in_xz = ((x >= cx0) & (x <= cx1))[None] & (zz >= cz0) & (zz <= cz1)
-    region0 = in_xz & (np.abs(y) <= half_o)[None]
-    ymax = red_max(np.where(region0, y, -np.inf), starts, axis=1)                # (D,R)
-    ymin = red_min(np.where(region0, y, np.inf), starts, axis=1)
-    yc = np.where(np.isfinite(ymax), 0.5 * (ymax + ymin), 0.0).astype(x.dtype)
-    yy = y[None] - yc[:, seg]                                                   # (D,T)
-    region = in_xz & (np.abs(yy) <= half_o)
-    count = red_sum(region, starts, axis=1)
-    ymax2 = red_max(np.where(region, yy, -np.inf), starts, axis=1)
-    ymin2 = red_min(np.where(region, yy, np.inf), starts, axis=1)
+    D, R, T, ft = len(depths), len(starts), len(y), y.dtype
+    in_x = (x >= cx0) & (x <= cx1)
+    ti, di = [], []
+    for k, dk in enumerate(depths):            # 1-D flatnonzero per depth: much faster than 2-D nonzero
+        zk = z - dk
+        t = np.flatnonzero(in_x & (zk >= cz0) & (zk <= cz1))
+        ti.append(t)
+        di.append(np.full(len(t), k * R, np.int64))
+    ti, key = np.concatenate(ti), np.concatenate(di)
+    key += seg[ti]                             # candidate (depth, orientation) of each pair, non-decreasing
+    if len(key) == 0:
+        return np.zeros((D, R), bool), np.zeros((D, R), ft), np.full((D, R), -np.inf, ft)
+    first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])                  # segment starts
+    keys = key[first]
+    yv, nyv = y[ti], ny[ti]
+    big = np.array(1e30, ft)
+
+    def per_candidate(values, red, fill, dtype):
+        out = np.full(D * R, fill, dtype)
+        out[keys] = red(values, first)
+        return out
+
+    def extremes(v, inside, n_inside):
+        """max and min of v over the pairs inside, per candidate (-inf / +inf when none): the
+        pairs outside are moved 1e30 away instead of replaced (cheaper than np.where; the
+        values inside are unchanged, v - 0 = v)."""
+        off = inside == 0
+        off = off * big
+        hi = per_candidate(v - off, red_max, -np.inf, ft)
+        lo = per_candidate(v + off, red_min, np.inf, ft)
+        empty = n_inside == 0
+        hi[empty], lo[empty] = -np.inf, np.inf
+        return hi, lo
+
+    region0 = np.abs(yv) <= half_o
+    ymax, ymin = extremes(yv, region0, per_candidate(region0, red_sum, 0, np.int64))
+    yc = np.where(np.isfinite(ymax), 0.5 * (ymax + ymin), 0.0).astype(ft)
+    yy = yv - yc[key]
+    region = np.abs(yy) <= half_o
+    count = per_candidate(region, red_sum, 0, np.int64)
+    ymax2, ymin2 = extremes(yy, region, count)
     width = ymax2 - ymin2
     ok = count >= crit.min_points
     ok &= (width >= crit.min_width) & (width <= d.max_opening - 2 * crit.clearance)
     ok &= np.abs(0.5 * (ymax2 + ymin2)) <= crit.center_tol
     for side, ext in ((1.0, ymax2), (-1.0, ymin2)):
-        patch = region & (np.abs(yy - ext[:, seg]) <= crit.contact_tol)
-        n_patch = red_sum(patch, starts, axis=1)
-        n_good = red_sum(patch & (side * ny >= crit.cos_cone)[None], starts, axis=1)
+        patch = region & (np.abs(yy - ext[key]) <= crit.contact_tol)
+        n_patch = per_candidate(patch, red_sum, 0, np.int64)
+        cone = nyv >= crit.cos_cone if side > 0 else nyv <= -crit.cos_cone   # -ny >= c is ny <= -c exactly
+        n_good = per_candidate(patch & cone, red_sum, 0, np.int64)
         ok &= (n_good >= crit.min_contact_points) & (2 * n_good >= n_patch)
-    return ok, yc, width
+    return ok.reshape(D, R), yc.reshape(D, R), width.reshape(D, R)
 
 
 def _blocked(x, y, z, starts, seg, yc, d: GripperDims, depths: np.ndarray):
@@ -177,14 +221,15 @@ def _evaluate_batch(C, Nc, valid, d, crit, depths, bounds, block_points=None):
     m &= (Z >= cz0 + depths.min()) & (Z <= cz1 + depths.max())
     ny = Nc[..., 1]
     enough = m.sum(1) >= crit.min_points
-    for side in (1.0, -1.0):  # the antipodal test needs contacts with normals in each friction cone
-        enough &= (m & (side * ny >= crit.cos_cone)).sum(1) >= crit.min_contact_points
+    # the antipodal test needs contacts with normals in each friction cone (-ny >= c is ny <= -c exactly)
+    for cone in (ny >= crit.cos_cone, ny <= -crit.cos_cone):
+        enough &= (m & cone).sum(1) >= crit.min_contact_points
     m &= enough[:, None]
     if not m.any():
         return ok, di, yc_out, w_out
-    rows, starts, seg, r_idx, c_idx = _segments(m)
+    rows, starts, seg, _, _, flat = _segments(m)
     with np.errstate(invalid="ignore"):  # inf - inf where a region is empty; masked by count
-        good, yc, width = _closing_tests(X[r_idx, c_idx], Y[r_idx, c_idx], Z[r_idx, c_idx], Nc[r_idx, c_idx, 1],
+        good, yc, width = _closing_tests(*_flat_xyz(C, flat), Nc.reshape(-1, 3)[flat, 1],
                                          starts, seg, d, crit, depths)
     alive = good.any(axis=0)
     if not alive.any():
@@ -195,8 +240,8 @@ def _evaluate_batch(C, Nc, valid, d, crit, depths, bounds, block_points=None):
     mb = vb & (Xb >= x0) & (Xb <= x1) & (np.abs(Yb) <= ymax) & (Zb >= z0) & (Zb <= z1)
     blocked = np.zeros(good.shape, dtype=bool)
     if mb.any():
-        sub, starts2, seg2, r2, c2 = _segments(mb)
-        blocked[:, sub] = _blocked(Xb[r2, c2], Yb[r2, c2], Zb[r2, c2], starts2, seg2, yc[:, sub], d, depths)
+        sub, starts2, seg2, _, _, flat2 = _segments(mb)
+        blocked[:, sub] = _blocked(*_flat_xyz(np.ascontiguousarray(Cb), flat2), starts2, seg2, yc[:, sub], d, depths)
     good &= ~blocked
     first = np.argmax(good, axis=0)                     # deepest valid depth per orientation
     k = np.arange(len(rows))
