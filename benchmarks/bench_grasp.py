@@ -2,13 +2,15 @@
 
     .venv/bin/python benchmarks/bench_grasp.py [--objects hammer cup ...] [--no-ycb]
                                                [--accuracy cup hammer ...] [--repeats 50] [--out PATH]
-                                               [--gpg-threads N]
+                                               [--gpg-threads N] [--gpg-target N]
 
 * GPG (default config, mu = 0.5, seed 0) on every benchmark object of
   ``jfto_drake.data.objects`` (5000 surface points with the mesh's normals) and on the YCB
   meshes in ../shared/reference/ycb when present: distinct valid grasps, candidates the
   independent check rejected, seconds (wall and CPU; GPG's reference batches run on
-  ``GPGConfig.threads`` threads, by default min(2, cores), recorded per row). Then the same objects from the
+  ``GPGConfig.threads`` threads, by default min(2, cores), recorded per row; sampling
+  stops once ``target_grasps`` distinct grasps exist, 300 by default, ``--gpg-target 200``
+  times the issue's count). Then the same objects from the
   cloud alone (normals estimated by ``grasp.cloud.outward_normals``; "cloud" rows).
 * Feasibility + body-twist gradient (numpy fast path, ``GraspModel.feasibility_grad``)
   and the torch autograd path for 1 and 1024 poses, median of ``--repeats`` calls. The
@@ -93,17 +95,18 @@ def bench_feasibility(repeats: int) -> dict:
     return out
 
 
-def bench_gpg(name: str, P: np.ndarray, N: np.ndarray | None, gripper, threads: int = 0) -> dict:
+def bench_gpg(name: str, P: np.ndarray, N: np.ndarray | None, gripper, threads: int = 0, target: int = 0) -> dict:
     from jfto_drake.grasp import GPGConfig, sample_gpg
 
-    cfg = GPGConfig(threads=threads) if threads else GPGConfig()
+    cfg = GPGConfig()
+    cfg = GPGConfig(**{**cfg.__dict__, **({"threads": threads} if threads else {}), **({"target_grasps": target} if target else {})})
     t, c = time.perf_counter(), time.process_time()
     res = sample_gpg(P, gripper, cfg, seed=0, normals_O=N)
     dt, dc = time.perf_counter() - t, time.process_time() - c
     ext = np.ptp(P, axis=0)
     return {"object": name, "normals": "mesh" if N is not None else "cloud", "n_grasps": int(len(res.X_OG)),
             "n_rejected_by_check": int(res.n_rejected_by_check), "seconds": dt, "cpu_seconds": dc,
-            "threads": cfg.threads,
+            "threads": cfg.threads, "target_grasps": cfg.target_grasps,
             "extent_m": ext.round(4).tolist(), "loadavg": os.getloadavg()}
 
 
@@ -142,6 +145,9 @@ def main() -> int:
     ap.add_argument("--accuracy", nargs="*", default=[], help="objects (benchmark or YCB names) to fit and score")
     ap.add_argument("--repeats", type=int, default=50)
     ap.add_argument("--gpg-threads", type=int, default=0, help="GPGConfig.threads (0: its default, min(2, cores))")
+    ap.add_argument("--gpg-target", type=int, default=0,
+                    help="GPGConfig.target_grasps: reference batches stop once this many distinct grasps exist "
+                         "(0: its default, 300; 200 is the issue's count)")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "bench_grasp.json"))
     args = ap.parse_args()
 
@@ -171,10 +177,10 @@ def main() -> int:
                     clouds[name] = mesh_points_normals(np.asarray(m.vertices), np.asarray(m.triangles), 5000, seed=0)
         runs = [(name, P, N) for name, (P, N) in clouds.items()] + [(name, P, None) for name, (P, _) in clouds.items()]
         for name, P, N in runs:
-            r = bench_gpg(name, P, N, dims, args.gpg_threads)
+            r = bench_gpg(name, P, N, dims, args.gpg_threads, args.gpg_target)
             result["gpg"].append(r)
             print(f"GPG {name:16s} {r['normals']:5s} normals {r['n_grasps']:5d} grasps ({r['n_rejected_by_check']} rejected "
-                  f"by the check) in {r['seconds']:.2f} s (CPU {r['cpu_seconds']:.2f} s, {r['threads']} threads)   load {r['loadavg'][0]:.1f}", flush=True)
+                  f"by the check) in {r['seconds']:.2f} s (CPU {r['cpu_seconds']:.2f} s, {r['threads']} threads, target {r['target_grasps']})   load {r['loadavg'][0]:.1f}", flush=True)
         result["feasibility"] = bench_feasibility(args.repeats)
         for n in (1, 1024):
             f = result["feasibility"][f"n{n}"]
