@@ -1,10 +1,14 @@
 """Training and caching the learned models a plan needs, and loading a planning context.
 
 The cache lives under ``~/.cache/jfto_drake`` (``$JFTO_CACHE`` or an explicit
-``cache_dir`` override it), one folder per ``<task content hash>-<model config hash>``:
-``density/`` (``FlowDensity.save``), ``grasp/`` (``GraspModel.save``) and ``key.json``
-(what the key was made of). Changing a demonstration file or a model option changes
-the key, so stale models are never reused.
+``cache_dir`` override it), one folder per ``<task content hash>-<density config hash>``
+(the density options, the distance field, the seed): ``density/`` (``FlowDensity.save``),
+``key.json`` (what its key was made of), the derived data of the scene and object
+(grid field, GPG grasps), and one ``grasp-<grasp config hash>/`` per set of grasp
+options (``GraspModel.save`` and its own ``key.json``). Changing a demonstration file
+or a model option changes the key of the models it affects, so stale models are never
+reused, and a grasp option alone retrains only the grasp model (~3-5 min, not the
+density's 4-12 min).
 """
 from __future__ import annotations
 
@@ -21,7 +25,9 @@ from jfto_drake.errors import JftoError
 
 from .problem import PlanningContext, ProblemCfg
 
-MODEL_CACHE_VERSION = 3  # 2: grasp model trained on mesh points and normals; 3: grasp defaults with three mining rounds and a calibrated threshold
+MODEL_CACHE_VERSION = 4  # 2: grasp model trained on mesh points and normals; 3: grasp defaults with three mining
+                         # rounds and a calibrated threshold; 4: density and grasp models under separate keys
+GRASP_CACHE_VERSION = 1  # bump when GraspModelConfig's defaults or GraspModel.fit change what is trained
 
 
 @dataclass
@@ -60,9 +66,26 @@ def task_content_hash(task_dir: str | Path) -> str:
     return h.hexdigest()[:16]
 
 
+def _density_key_parts(cfg: ModelCfg) -> dict:
+    return {"v": MODEL_CACHE_VERSION, "density": cfg.density, "field": cfg.field, "seed": cfg.seed}
+
+
+def _grasp_key_parts(cfg: ModelCfg) -> dict:
+    return {"v": GRASP_CACHE_VERSION, "grasp": cfg.grasp, "seed": cfg.seed}
+
+
+def _hash12(parts: dict) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:12]
+
+
 def cache_key(task_dir: str | Path, cfg: ModelCfg) -> str:
-    c = json.dumps({"v": MODEL_CACHE_VERSION, **asdict(cfg)}, sort_keys=True)
-    return f"{task_content_hash(task_dir)}-{hashlib.sha256(c.encode()).hexdigest()[:12]}"
+    """The task's cache folder: ``<task content hash>-<hash of the density options, field, seed>``."""
+    return f"{task_content_hash(task_dir)}-{_hash12(_density_key_parts(cfg))}"
+
+
+def grasp_cache_key(cfg: ModelCfg) -> str:
+    """The grasp model's sub-folder of the task's cache folder: ``grasp-<hash of the grasp options, seed>``."""
+    return f"grasp-{_hash12(_grasp_key_parts(cfg))}"
 
 
 def source_hash(*modules) -> str:
@@ -165,25 +188,34 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
 
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     d = root / cache_key(task_dir, cfg)
-    trained = False
-    try:
-        if retrain or not (d / "key.json").is_file():
-            raise FileNotFoundError
-        density = FlowDensity.load(d / "density")
-        grasp_model = GraspModel.load(d / "grasp")
-    except FileNotFoundError:
-        trained = True
+    g = d / grasp_cache_key(cfg)
+    trained = []
+    density = grasp_model = None
+    if not retrain and (d / "key.json").is_file():
+        try:
+            density = FlowDensity.load(d / "density")
+        except FileNotFoundError:
+            density = None
+    if density is None:
         density = FlowDensity.fit(demos, seed=cfg.seed, progress=progress, **cfg.density)
+        d.mkdir(parents=True, exist_ok=True)
+        density.save(d / "density")
+        (d / "key.json").write_text(json.dumps({"task_dir": str(task_dir), **_density_key_parts(cfg)}, indent=2))
+        trained.append("density")
+    if not retrain and (g / "key.json").is_file():
+        try:
+            grasp_model = GraspModel.load(g)
+        except FileNotFoundError:
+            grasp_model = None
+    if grasp_model is None:
         P_O, N_O = object_normals_O(demos)
         grasp_model = GraspModel.fit(P_O, seed=cfg.seed, gripper=grasp_gripper(piper), progress=progress,
                                      config=GraspModelConfig(**cfg.grasp), normals_O=N_O)
-        d.mkdir(parents=True, exist_ok=True)
-        density.save(d / "density")
-        grasp_model.save(d / "grasp")
-        (d / "key.json").write_text(json.dumps({"task_dir": str(task_dir), "model_cfg": asdict(cfg),
-                                                "version": MODEL_CACHE_VERSION}, indent=2))
+        grasp_model.save(g)
+        (g / "key.json").write_text(json.dumps({"task_dir": str(task_dir), **_grasp_key_parts(cfg)}, indent=2))
+        trained.append("grasp")
     return {"density": density, "grasp_model": grasp_model, "field": _make_field(demos, cfg.field, d),
-            "cache_dir": d, "trained": trained}
+            "cache_dir": d, "trained": bool(trained), "trained_models": trained}
 
 
 def _gpg_grasps_cached(P_O, N_O, gripper, seed: int, cache_dir: Path | None) -> np.ndarray:

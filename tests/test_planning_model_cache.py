@@ -1,0 +1,92 @@
+"""The model cache: density and grasp models under their own keys, so changing a grasp
+option retrains the grasp model only; the same options load instead of training."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jfto_drake.planning import models as M
+
+TASK = Path(__file__).resolve().parents[1] / "data" / "tasks" / "drill"
+
+
+class _StandInDensity:
+    """Saves and loads one number, counts fits."""
+
+    fits = 0
+
+    def __init__(self, v: float):
+        self.v = v
+
+    @classmethod
+    def fit(cls, demos, seed=0, progress=None, **kw):
+        cls.fits += 1
+        return cls(float(seed) + len(kw))
+
+    def save(self, d):
+        Path(d).mkdir(parents=True, exist_ok=True)
+        (Path(d) / "v.json").write_text(json.dumps(self.v))
+
+    @classmethod
+    def load(cls, d):
+        f = Path(d) / "v.json"
+        if not f.is_file():
+            raise FileNotFoundError(f)
+        return cls(json.loads(f.read_text()))
+
+
+@pytest.fixture
+def stand_ins(monkeypatch):
+    """FlowDensity and GraspModel.fit replaced by cheap stand-ins (a real, tiny GraspModel
+    with its real save/load), counting the fits."""
+    import jfto_drake.density as D
+    from jfto_drake.grasp import GraspModel, GraspModelConfig
+    from jfto_drake.grasp.encoding import EncodingConfig
+
+    _StandInDensity.fits = 0
+    monkeypatch.setattr(D, "FlowDensity", _StandInDensity)
+    grasp_fits = []
+
+    def fit(P, seed=0, gripper=None, progress=None, config=None, normals_O=None):
+        grasp_fits.append(config)
+        enc = EncodingConfig(half_width=0.2, rotation="axes", n_bands_pos=1, n_bands_rot=1)
+        rng = np.random.default_rng(len(grasp_fits))
+        w = [(rng.normal(size=(4, enc.dim)), np.zeros(4)), (rng.normal(size=(1, 4)), np.zeros(1))]
+        return GraspModel(enc, (4,), w, {"epochs": config.epochs})
+
+    monkeypatch.setattr(GraspModel, "fit", staticmethod(fit))
+    return grasp_fits
+
+
+@pytest.mark.skipif(not TASK.is_dir(), reason="data/tasks/drill absent")
+def test_grasp_option_retrains_only_the_grasp_model(stand_ins, tmp_path):
+    from jfto_drake.data.demoset import DemoSet
+    from jfto_drake.robot import Piper
+
+    demos, piper = DemoSet.load(TASK), Piper()
+    a = M.ModelCfg(density={"n_iters": 5}, grasp={"epochs": 3}, field="exact")
+    b = M.ModelCfg(density={"n_iters": 5}, grasp={"epochs": 4}, field="exact")
+    r1 = M.load_or_train(TASK, demos, piper, a, tmp_path)
+    assert r1["trained_models"] == ["density", "grasp"] and r1["trained"] is True
+    r2 = M.load_or_train(TASK, demos, piper, a, tmp_path)           # same options: everything loads
+    assert r2["trained_models"] == [] and r2["trained"] is False
+    assert r2["grasp_model"].report == {"epochs": 3}
+    np.testing.assert_array_equal(r2["grasp_model"].weights[0][0], r1["grasp_model"].weights[0][0])
+    r3 = M.load_or_train(TASK, demos, piper, b, tmp_path)           # a grasp option: the grasp model only
+    assert r3["trained_models"] == ["grasp"] and r3["grasp_model"].report == {"epochs": 4}
+    assert r3["cache_dir"] == r1["cache_dir"] and M.cache_key(TASK, a) == M.cache_key(TASK, b)
+    assert M.grasp_cache_key(a) != M.grasp_cache_key(b)
+    assert _StandInDensity.fits == 1 and [c.epochs for c in stand_ins] == [3, 4]
+    # a density option: a new folder, the density (and that folder's grasp model) train
+    c = M.ModelCfg(density={"n_iters": 6}, grasp={"epochs": 3}, field="exact")
+    r4 = M.load_or_train(TASK, demos, piper, c, tmp_path)
+    assert r4["trained_models"] == ["density", "grasp"] and r4["cache_dir"] != r1["cache_dir"]
+    # retrain=True trains both again; the key files say what each key was made of
+    r5 = M.load_or_train(TASK, demos, piper, a, tmp_path, retrain=True)
+    assert r5["trained_models"] == ["density", "grasp"]
+    d = r1["cache_dir"]
+    assert json.loads((d / "key.json").read_text())["density"] == {"n_iters": 5}
+    assert json.loads((d / M.grasp_cache_key(a) / "key.json").read_text())["grasp"] == {"epochs": 3}
