@@ -132,7 +132,7 @@ def _closing_tests(x, y, z, ny, starts, seg, d: GripperDims, crit: GraspCriteria
     """
     (cx0, _, cz0), (cx1, half_o, cz1) = d.closing_box()
     red_max, red_min, red_sum = np.maximum.reduceat, np.minimum.reduceat, np.add.reduceat
-    D, R, T, ft = len(depths), len(starts), len(y), y.dtype
+    D, R, ft = len(depths), len(starts), y.dtype
     in_x = (x >= cx0) & (x <= cx1)
     ti, di = [], []
     for k, dk in enumerate(depths):            # 1-D flatnonzero per depth: much faster than 2-D nonzero
@@ -158,8 +158,7 @@ def _closing_tests(x, y, z, ny, starts, seg, d: GripperDims, crit: GraspCriteria
         """max and min of v over the pairs inside, per candidate (-inf / +inf when none): the
         pairs outside are moved 1e30 away instead of replaced (cheaper than np.where; the
         values inside are unchanged, v - 0 = v)."""
-        off = inside == 0
-        off = off * big
+        off = (~inside) * big
         hi = per_candidate(v - off, red_max, -np.inf, ft)
         lo = per_candidate(v + off, red_min, np.inf, ft)
         empty = n_inside == 0
