@@ -15,7 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -195,7 +195,7 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
         try:
             density = FlowDensity.load(d / "density")
         except FileNotFoundError:
-            density = None
+            pass
     if density is None:
         density = FlowDensity.fit(demos, seed=cfg.seed, progress=progress, **cfg.density)
         d.mkdir(parents=True, exist_ok=True)
@@ -206,7 +206,7 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
         try:
             grasp_model = GraspModel.load(g)
         except FileNotFoundError:
-            grasp_model = None
+            pass
     if grasp_model is None:
         P_O, N_O = object_normals_O(demos)
         grasp_model = GraspModel.fit(P_O, seed=cfg.seed, gripper=grasp_gripper(piper), progress=progress,
