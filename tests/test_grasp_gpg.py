@@ -144,6 +144,36 @@ def test_check_friction_monotone(dims):
     assert lo.sum() < hi.sum()      # and the cone matters
 
 
+def test_check_near_points_and_threads_match_the_whole_cloud(dims):
+    """The check tests each grasp on the cloud points within its gripper's reach only, in
+    chunks on threads: criteria 1 (a point in a finger or the palm) and 2 (points in the
+    closing region) equal a loop over the whole cloud moved into G, pose by pose, and 1 or 3
+    threads, any chunk size, give the same result; a bad thread count is a clear error."""
+    P, N = cylinder_cloud(n=3000)
+    X0 = sample_gpg(P, dims, GPGConfig(max_samples=100), seed=1, normals_O=N).X_OG
+    rng = np.random.default_rng(2)
+    X = np.concatenate([X0, G.perturb(X0[rng.integers(0, len(X0), 300)],
+                                      rng.standard_normal((300, 6)) * np.array([0.01] * 3 + [0.15] * 3)),
+                        G.make_pose(G.random_rotations(100, rng), rng.uniform(-0.12, 0.12, (100, 3)))])
+    res = check_grasp(X, P, dims, normals_O=N)
+    (c_lo, c_hi), crit = dims.closing_box(), GraspCriteria()
+    hits, few = np.zeros(len(X), bool), np.zeros(len(X), bool)
+    for i, Xi in enumerate(X):
+        Q = (P - Xi[:3, 3]) @ Xi[:3, :3]                     # the whole cloud in G
+        hits[i] = any(np.all((Q >= lo) & (Q <= hi), axis=1).any() for lo, hi in dims.obstacle_boxes())
+        few[i] = np.all((Q >= c_lo) & (Q <= c_hi), axis=1).sum() < crit.min_points
+    np.testing.assert_array_equal(res.failed[:, 0], hits)
+    np.testing.assert_array_equal(res.failed[:, 1], few)
+    assert 0 < hits.sum() < len(X) and 0 < few.sum() < len(X) and 0 < res.valid.sum() < len(X)
+    for kw in ({"threads": 1}, {"threads": 3, "chunk": 37}):
+        r = check_grasp(X, P, dims, normals_O=N, **kw)
+        np.testing.assert_array_equal(r.reason, res.reason)
+        np.testing.assert_array_equal(r.failed, res.failed)
+    for bad in (0, 2.0):
+        with pytest.raises(ValueError, match="threads"):
+            check_grasp(X, P, dims, normals_O=N, threads=bad)
+
+
 def test_gpg_on_a_cylinder_closed_form(dims):
     """>= 200 distinct grasps; side grasps match the closed-form geometry of a circle
     between two pads of z span pad_z."""

@@ -10,6 +10,8 @@ with outward normals n (one plane alone misjudges probes near edges).
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,10 +57,13 @@ def check_grasp(
     inside_tol: float = 0.002,
     inside_k: int = 6,
     chunk: int = 256,
+    threads: int | None = None,
 ) -> CheckResult:
     """Test grasps X_OG (N, 4, 4) (or one (4, 4)) on the cloud (M, 3) in the object frame.
 
     ``normals_O`` (M, 3) outward unit normals (estimated with open3d when None).
+    ``threads``: chunks of ``chunk`` grasps tested at once (None: min(2, cores)); every
+    grasp is tested on its own, so the result does not depend on it.
     """
     crit = criteria or GraspCriteria()
     d = gripper_dims(gripper)
@@ -77,21 +82,34 @@ def check_grasp(
     failed = np.zeros((len(X), len(REASONS) - 1), dtype=bool)
     obstacles = d.obstacle_boxes()
     c_lo, c_hi = d.closing_box()
-    for s in range(0, len(X), chunk):
+    # only points within r of G's origin can lie in a box (r: the farthest box corner), so
+    # each grasp tests just those: the same answers as testing the whole cloud, far fewer points
+    boxes = np.concatenate([obstacles, np.stack([c_lo, c_hi])[None]])
+    corners = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
+    r_near = float(np.max(np.linalg.norm(boxes[:, corners, np.arange(3)], axis=-1))) * (1 + 1e-9) + 1e-12
+
+    def one(s: int) -> tuple[np.ndarray, np.ndarray]:
         Xc = X[s : s + chunk]
         R, p = Xc[:, :3, :3], Xc[:, :3, 3]
-        Q = (P[None] - p[:, None]) @ R                               # points in G, (K,M,3)
-        Ny = R[:, :, 1] @ N.T                                        # normal . y_G, (K,M)
+        near = tree.query_ball_point(p, r_near)
+        lens = np.array([len(v) for v in near])
+        idx = np.zeros((len(Xc), max(1, lens.max(initial=0))), dtype=np.int64)
+        there = np.arange(idx.shape[1])[None] < lens[:, None]               # (K, M) slot holds a point
+        if lens.sum():
+            idx[there] = np.concatenate([np.asarray(v, dtype=np.int64) for v in near])
+        Q = (P[idx] - p[:, None]) @ R                                # near points in G, (K,M,3)
+        Ny = (N[idx] @ R[:, :, 1:2])[..., 0]                         # normal . y_G, (K,M)
+        qx, qy, qz = Q[..., 0], Q[..., 1], Q[..., 2]
 
         def in_box(lo, hi):
-            return np.all((Q >= lo) & (Q <= hi), axis=-1)
+            return there & (qx >= lo[0]) & (qx <= hi[0]) & (qy >= lo[1]) & (qy <= hi[1]) & (qz >= lo[2]) & (qz <= hi[2])
 
         hits = np.zeros(Q.shape[:2], dtype=bool)
         for lo, hi in obstacles:
             hits |= in_box(lo, hi)
         region = in_box(c_lo, c_hi)
         cnt = region.sum(-1)
-        y = Q[..., 1]
+        y = qy
         ymax = np.where(region, y, -np.inf).max(-1)
         ymin = np.where(region, y, np.inf).min(-1)
         empty = cnt == 0
@@ -120,6 +138,19 @@ def check_grasp(
         ]
         for k in range(len(tests) - 1, -1, -1):  # first failed test wins
             r[tests[k]] = k + 1
+        return r, np.stack(tests, axis=1)
+
+    if threads is None:
+        threads = min(2, os.cpu_count() or 1)
+    if not (isinstance(threads, int) and threads >= 1):
+        raise ValueError(f"threads must be an integer >= 1 (1: no threads), got {threads!r}")
+    starts = range(0, len(X), chunk)
+    if threads > 1 and len(starts) > 1:
+        with ThreadPoolExecutor(min(threads, len(starts))) as pool:
+            parts = list(pool.map(one, starts))
+    else:
+        parts = [one(s) for s in starts]
+    for s, (r, f) in zip(starts, parts):
         reason[s : s + chunk] = r
-        failed[s : s + chunk] = np.stack(tests, axis=1)
+        failed[s : s + chunk] = f
     return CheckResult(valid=reason == 0, reason=reason, failed=failed)
