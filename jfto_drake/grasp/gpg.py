@@ -328,11 +328,27 @@ def sample_gpg(
                                     max(abs(cz0 + depths.min()), abs(cz1 + depths.max()))])) + 1e-6
     depths32 = depths.astype(np.float32)
     P32, N32 = P.astype(np.float32), N.astype(np.float32)
-    out_X, out_w = [], []
+    out_X, out_w, n_out = [], [], 0   # blocks of candidates (in the order found) and their widths
+    kept = np.zeros((0, 4, 4))          # the distinct ones among the candidates de-duplicated so far
+    kept_w = np.zeros(0)
+    n_seen = [0]                        # blocks of out_X de-duplicated into kept
+
+    def distinct() -> np.ndarray:
+        """The greedy de-duplication of all candidates so far, in their order. Incremental:
+        the kept poses are pairwise distinct and come first, so greedy on them followed by
+        the new candidates keeps them all and decides each new one as greedy on everything."""
+        nonlocal kept, kept_w
+        if n_seen[0] < len(out_X):
+            X = np.concatenate([kept] + out_X[n_seen[0]:])
+            w = np.concatenate([kept_w] + out_w[n_seen[0]:])
+            sel = dedup_grasps(X, cfg.dedup_pos, cfg.dedup_rot)
+            kept, kept_w, n_seen[0] = X[sel], w[sel], len(out_X)
+        return kept
+
     pool = ThreadPoolExecutor(cfg.threads) if cfg.threads > 1 else None
     try:
         for start in range(0, len(order), cfg.n_samples):
-            if start > 0 and len(dedup_grasps(np.array(out_X).reshape(-1, 4, 4), cfg.dedup_pos, cfg.dedup_rot)) >= cfg.target_grasps:
+            if start > 0 and len(distinct()) >= cfg.target_grasps:
                 break
             idx = order[start : start + cfg.n_samples]
             n_ax, a_ax = _darboux_frames(P, N, idx, tree, cfg.frame_radius)
@@ -366,24 +382,26 @@ def sample_gpg(
             # threads > 1 they run concurrently; their results are taken in order, so the grasps
             # (and where max_grasps stops) are the same as with one thread
             for ib, Rs, O, (ok, di, yc, w) in (pool.map(run_batch, b0s) if pool else map(run_batch, b0s)):
-                for f in np.flatnonzero(ok):
-                    bi, o = divmod(f, O)
-                    X = np.eye(4)
-                    X[:3, :3] = Rs[bi, o]
-                    X[:3, 3] = P[ib[bi]] + Rs[bi, o] @ np.array([0.0, float(yc[f]), depths[di[f]]])
-                    out_X.append(X)
-                    out_w.append(float(w[f]))
-                if len(out_X) >= cfg.max_grasps:
+                f = np.flatnonzero(ok)
+                if len(f) == 0:
+                    continue
+                R = Rs.reshape(-1, 3, 3)[f]
+                v = np.stack([np.zeros(len(f)), yc[f].astype(float), depths[di[f]]], axis=1)
+                X = np.broadcast_to(np.eye(4), (len(f), 4, 4)).copy()
+                X[:, :3, :3] = R
+                X[:, :3, 3] = P[ib[f // O]] + (R @ v[:, :, None])[:, :, 0]   # the contact centre in O
+                out_X.append(X)
+                out_w.append(w[f].astype(float))
+                n_out += len(f)
+                if n_out >= cfg.max_grasps:
                     break
-            if len(out_X) >= cfg.max_grasps:
+            if n_out >= cfg.max_grasps:
                 break
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
-    X_all = np.array(out_X).reshape(-1, 4, 4)
-    w_all = np.array(out_w, dtype=float)
-    keep = dedup_grasps(X_all, cfg.dedup_pos, cfg.dedup_rot)
-    X_all, w_all = X_all[keep], w_all[keep]
+    X_all = distinct()
+    w_all = kept_w
     n_cand = len(X_all)
     if n_cand:
         valid = check_grasp(X_all, P, dims, criteria=crit, normals_O=N).valid
