@@ -203,6 +203,35 @@ def test_hand_written_gradient_of_each_encoding(rotation):
     assert (gap < 1e-12) if rotation == "axes" else (gap > 1e-3), gap
 
 
+def test_thread_count_does_not_change_results():
+    """Large batches run as row blocks on ``model.threads`` threads: logits, gradients and
+    feasibilities equal bit for bit with 1, 2 and 3 threads (700 poses: 1, 2 or 3 blocks),
+    the same below the block size, and a bad thread count is a clear ValueError."""
+    import torch
+
+    from jfto_drake.grasp.mlp import make_torch_mlp, torch_mlp_weights
+    from jfto_drake.grasp.model import THREAD_MIN_ROWS
+
+    enc = EncodingConfig(half_width=0.15, rotation="axes")
+    torch.manual_seed(1)
+    model = GraspModel(enc, (64, 64), torch_mlp_weights(make_torch_mlp(enc.dim, (64, 64))))
+    rng = np.random.default_rng(5)
+    X = G.make_pose(G.random_rotations(700, rng), rng.normal(size=(700, 3)) * 0.05)
+    assert 700 >= 3 * THREAD_MIN_ROWS
+    out = {}
+    for k in (1, 2, 3):
+        model.threads = k
+        out[k] = (model.logit(X), *model.logit_grad(X), *model.feasibility_grad(X), model.logit(X[:100]))
+    for k in (2, 3):
+        for a, b in zip(out[1], out[k]):
+            np.testing.assert_array_equal(a, b)
+    assert out[1][2].shape == (700, 6) and np.abs(out[1][2]).max() > 1e-3
+    for bad in (0, 1.5, None):
+        model.threads = bad
+        with pytest.raises(ValueError, match="threads"):
+            model.logit(X)
+
+
 def test_encoding_dimensions_and_paper_case():
     import torch
 

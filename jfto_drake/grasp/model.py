@@ -18,11 +18,19 @@ Evaluation:
 - ``feasibility_grad(X_OG)`` -> (f (N,), g (N, 6)) with g = d f(X exp(xi)) / d xi at 0,
   xi = (rho, phi) the body twist in G (the order of ``geometry.se3_exp``);
 - ``feasibility_torch(X_OG)`` differentiable in torch (autograd through the 4x4 entries).
+
+The numpy paths split a batch of at least ``2 * THREAD_MIN_ROWS`` poses into
+``model.threads`` row blocks evaluated on as many threads (numpy and BLAS release the GIL;
+default min(2, cores), set ``model.threads = 1`` to stay on one). Every pose's numbers are
+computed row by row either way, so the results do not depend on the thread count (tested).
 """
 from __future__ import annotations
 
 import json
 import math
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -44,6 +52,26 @@ from .negatives import KIND_HARD, KIND_POS, KIND_SOFT, auc, build_dataset, split
 FORMAT = "jfto-grasp-model"
 FORMAT_VERSION = 1
 Progress = Callable[[int, int, dict], None]
+THREAD_MIN_ROWS = 128             # below 2 x this many poses one thread is faster (thread hand-off ~50 us)
+                                  # (a multiple of 64, the block alignment in GraspModel._blocks)
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
+
+
+_BLAS = []                        # a threadpoolctl controller, made on first use (~0.03 ms a limit after that)
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """One shared executor per thread count (created on first use)."""
+    with _POOLS_LOCK:
+        if threads not in _POOLS:
+            _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="jfto-grasp")
+        if not _BLAS:
+            from threadpoolctl import ThreadpoolController
+
+            _BLAS.append(ThreadpoolController())
+        return _POOLS[threads]
 
 
 @dataclass(frozen=True)
@@ -165,6 +193,7 @@ class GraspModel:
         self.report = dict(report or {})
         self._A = enc.frequency_matrix()
         self._torch_cache = None
+        self.threads = min(2, os.cpu_count() or 1)  # row blocks of large batches evaluated at once
         self.training_data = None  # (GPGResult, GraspDataset, train mask, test mask) after fit
 
     # ------------------------------------------------------------------ fitting
@@ -277,9 +306,32 @@ class GraspModel:
             raise ValueError(f"X_OG must be finite poses of shape (N, 4, 4), got {X.shape}")
         return X
 
+    def _blocks(self, fn, X: np.ndarray):
+        """fn(X) for a batch, on ``self.threads`` row blocks at once when the batch is large;
+        fn returns an array or a tuple of arrays with one row per pose."""
+        k = self.threads
+        if not (isinstance(k, int) and k >= 1):
+            raise ValueError(f"GraspModel.threads must be an integer >= 1 (1: no threads), got {k!r}")
+        n = len(X)
+        k = min(k, n // THREAD_MIN_ROWS)
+        if k <= 1:
+            return fn(X)
+        # block edges at multiples of 64 rows: BLAS then tiles every row as in the whole batch
+        # (uneven edges gave 1e-17 differences in a few rows), so results equal one thread's
+        cut = [0] + [(n * j // k) // 64 * 64 for j in range(1, k)] + [n]
+        pool = _pool(k)
+        with _BLAS[0].limit(limits=1, user_api="blas"):   # one BLAS thread per block (2 x 2 contend: 16 ms, not 9)
+            parts = list(pool.map(fn, [X[a:b] for a, b in zip(cut[:-1], cut[1:])]))
+        if isinstance(parts[0], tuple):
+            return tuple(np.concatenate(c) for c in zip(*parts))
+        return np.concatenate(parts)
+
     def logit(self, X_OG: np.ndarray) -> np.ndarray:
         """f(E(X_OG)) (N,)."""
-        return mlp_forward_backward(encode(self._poses(X_OG), self.enc, self._A), self.weights, False)[0]
+        return self._blocks(self._logit, self._poses(X_OG))
+
+    def _logit(self, X: np.ndarray) -> np.ndarray:
+        return mlp_forward_backward(encode(X, self.enc, self._A), self.weights, False)[0]
 
     def feasibility(self, X_OG: np.ndarray) -> np.ndarray:
         """sigma(f(E(X_OG))) (N,) in [0, 1] for poses (N, 4, 4) in the object frame."""
@@ -307,6 +359,9 @@ class GraspModel:
         X = self._poses(X_OG)
         if self.enc.rotation not in ("matrix", "axes"):
             return self._grad_via_torch(X)
+        return self._blocks(self._logit_grad, X)
+
+    def _logit_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         enc = self.enc
         u = pose_to_u(X, enc)
         R = X[:, :3, :3]
