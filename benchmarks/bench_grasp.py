@@ -13,7 +13,9 @@
   times the issue's count). Then the same objects from the
   cloud alone (normals estimated by ``grasp.cloud.outward_normals``; "cloud" rows).
 * Feasibility + body-twist gradient (numpy fast path, ``GraspModel.feasibility_grad``)
-  and the torch autograd path for 1 and 1024 poses, median of ``--repeats`` calls. The
+  and the torch autograd path for 1 and 1024 poses, median of ``--repeats`` calls (the
+  numpy path with the model's default ``threads``, min(2, cores), which splits batches of
+  >= 256 poses into row blocks, and with ``threads = 1``). The
   model has the default architecture and encoding with random weights: the cost does
   not depend on the weights' values.
 * ``--accuracy OBJ ...`` (``--accuracy all``: every benchmark object): fit the default
@@ -23,9 +25,10 @@
   check: held-out GPG grasps perturbed by eps ~ N(0, Sigma_small) that fail the
   independent check, 100 ascent steps on the logit (``refine.ascend_feasibility``),
   share ending valid (which test the failures fail), and the same with 3 restarts (the
-  best, by logit, of 4 ascents per start: itself and 3 jittered at 0.3 Sigma_small). Slow: about a minute per object on two shared cores.
+  best, by logit, of 4 ascents per start: itself and 3 jittered at 0.3 Sigma_small). Slow: minutes per object (fit_s is recorded per row).
 
-One thread for torch and for BLAS (threadpoolctl). Timings depend on the machine's load:
+One thread for torch and for BLAS (threadpoolctl; the model's row blocks and GPG's and
+the check's chunks run on their own threads, one BLAS thread each). Timings depend on the machine's load:
 os.getloadavg() is recorded next to every timing. Writes benchmarks/results/bench_grasp.json.
 """
 from __future__ import annotations
@@ -86,8 +89,13 @@ def bench_feasibility(repeats: int) -> dict:
             f = model.feasibility_torch(Xt @ GT.se3_exp(xi))
             torch.autograd.grad(f.sum(), xi)
 
+        model.threads = 1
+        one_thread = 1e3 * _median_time(lambda: model.feasibility_grad(X), repeats)
+        model.threads = min(2, os.cpu_count() or 1)
         out[f"n{n}"] = {
+            "threads": model.threads,
             "numpy_value_and_grad_ms": 1e3 * _median_time(lambda: model.feasibility_grad(X), repeats),
+            "numpy_value_and_grad_1_thread_ms": one_thread,
             "numpy_value_ms": 1e3 * _median_time(lambda: model.feasibility(X), repeats),
             "torch_autograd_value_and_grad_ms": 1e3 * _median_time(torch_path, max(5, repeats // 5)),
             "loadavg": os.getloadavg(),
@@ -184,7 +192,8 @@ def main() -> int:
         result["feasibility"] = bench_feasibility(args.repeats)
         for n in (1, 1024):
             f = result["feasibility"][f"n{n}"]
-            print(f"feasibility+grad {n:5d} poses: numpy {f['numpy_value_and_grad_ms']:.3f} ms, "
+            print(f"feasibility+grad {n:5d} poses: numpy {f['numpy_value_and_grad_ms']:.3f} ms ({f['threads']} threads; "
+                  f"1 thread {f['numpy_value_and_grad_1_thread_ms']:.3f} ms), "
                   f"torch autograd {f['torch_autograd_value_and_grad_ms']:.3f} ms   load {f['loadavg'][0]:.1f}")
         for name in (OBJECT_NAMES if args.accuracy == ["all"] else args.accuracy):
             if name not in clouds:
