@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .cloud import outward_normals, validate_points
+from .cloud import outward_normals, padded_index_lists, validate_points
 from .criteria import GraspCriteria
 from .gripper import GripperDims, gripper_dims
 
@@ -82,21 +82,15 @@ def check_grasp(
     failed = np.zeros((len(X), len(REASONS) - 1), dtype=bool)
     obstacles = d.obstacle_boxes()
     c_lo, c_hi = d.closing_box()
-    # only points within r of G's origin can lie in a box (r: the farthest box corner), so
-    # each grasp tests just those: the same answers as testing the whole cloud, far fewer points
-    boxes = np.concatenate([obstacles, np.stack([c_lo, c_hi])[None]])
-    corners = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
-    r_near = float(np.max(np.linalg.norm(boxes[:, corners, np.arange(3)], axis=-1))) * (1 + 1e-9) + 1e-12
+    # only points within r of G's origin can lie in a box (r: the farthest corner of the
+    # gripper's boxes and of the closing region), so each grasp tests just those: the same
+    # answers as testing the whole cloud, far fewer points
+    r_near = max(d.reach, float(np.linalg.norm(np.maximum(np.abs(c_lo), np.abs(c_hi))))) * (1 + 1e-9) + 1e-12
 
     def one(s: int) -> tuple[np.ndarray, np.ndarray]:
         Xc = X[s : s + chunk]
         R, p = Xc[:, :3, :3], Xc[:, :3, 3]
-        near = tree.query_ball_point(p, r_near)
-        lens = np.array([len(v) for v in near])
-        idx = np.zeros((len(Xc), max(1, lens.max(initial=0))), dtype=np.int64)
-        there = np.arange(idx.shape[1])[None] < lens[:, None]               # (K, M) slot holds a point
-        if lens.sum():
-            idx[there] = np.concatenate([np.asarray(v, dtype=np.int64) for v in near])
+        idx, there = padded_index_lists(tree.query_ball_point(p, r_near))   # (K, M), there: slot holds a point
         Q = (P[idx] - p[:, None]) @ R                                # near points in G, (K,M,3)
         Ny = (N[idx] @ R[:, :, 1:2])[..., 0]                         # normal . y_G, (K,M)
         qx, qy, qz = Q[..., 0], Q[..., 1], Q[..., 2]

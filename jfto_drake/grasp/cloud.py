@@ -16,6 +16,17 @@ def validate_points(points_O: np.ndarray, name: str = "object_points_O") -> np.n
     return P
 
 
+def padded_index_lists(lists) -> tuple[np.ndarray, np.ndarray]:
+    """Index lists (e.g. KD-tree ball queries) -> (B, M) int array padded with 0 and its (B, M)
+    validity mask (M >= 1)."""
+    lens = np.array([len(v) for v in lists])
+    idx = np.zeros((len(lists), max(1, lens.max())), dtype=np.int64)
+    ok = np.arange(idx.shape[1])[None] < lens[:, None]
+    if lens.sum():
+        idx[ok] = np.concatenate([np.asarray(v, dtype=np.int64) for v in lists])
+    return idx, ok
+
+
 def voxel_representatives(points_O: np.ndarray, voxel: float) -> np.ndarray:
     """Sorted indices of one original point per occupied voxel of side ``voxel`` (m).
 

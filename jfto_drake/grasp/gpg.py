@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .cloud import outward_normals, validate_points, voxel_representatives
+from .cloud import outward_normals, padded_index_lists, validate_points, voxel_representatives
 from .criteria import GraspCriteria
 from .gripper import GripperDims, gripper_dims
 
@@ -249,16 +249,6 @@ def _evaluate_batch(C, Nc, valid, d, crit, depths, bounds, block_points=None):
     return ok, di, yc_out, w_out
 
 
-def _padded(lists) -> tuple[np.ndarray, np.ndarray]:
-    """Index lists -> (B, M) int array padded with 0 and its (B, M) validity mask."""
-    lens = np.array([len(v) for v in lists])
-    idx = np.zeros((len(lists), max(1, lens.max())), dtype=np.int64)
-    ok = np.arange(idx.shape[1])[None] < lens[:, None]
-    if lens.sum():
-        idx[ok] = np.concatenate([np.asarray(v, dtype=np.int64) for v in lists])
-    return idx, ok
-
-
 def dedup_grasps(X_OG: np.ndarray, pos_tol: float, rot_tol: float) -> np.ndarray:
     """Indices of a greedy subset of poses pairwise farther than pos_tol (m) or rot_tol (rad)."""
     if len(X_OG) == 0:
@@ -331,18 +321,18 @@ def sample_gpg(
     out_X, out_w, n_out = [], [], 0   # blocks of candidates (in the order found) and their widths
     kept = np.zeros((0, 4, 4))          # the distinct ones among the candidates de-duplicated so far
     kept_w = np.zeros(0)
-    n_seen = [0]                        # blocks of out_X de-duplicated into kept
+    n_seen = 0                          # blocks of out_X de-duplicated into kept
 
     def distinct() -> np.ndarray:
         """The greedy de-duplication of all candidates so far, in their order. Incremental:
         the kept poses are pairwise distinct and come first, so greedy on them followed by
         the new candidates keeps them all and decides each new one as greedy on everything."""
-        nonlocal kept, kept_w
-        if n_seen[0] < len(out_X):
-            X = np.concatenate([kept] + out_X[n_seen[0]:])
-            w = np.concatenate([kept_w] + out_w[n_seen[0]:])
+        nonlocal kept, kept_w, n_seen
+        if n_seen < len(out_X):
+            X = np.concatenate([kept] + out_X[n_seen:])
+            w = np.concatenate([kept_w] + out_w[n_seen:])
             sel = dedup_grasps(X, cfg.dedup_pos, cfg.dedup_rot)
-            kept, kept_w, n_seen[0] = X[sel], w[sel], len(out_X)
+            kept, kept_w, n_seen = X[sel], w[sel], len(out_X)
         return kept
 
     pool = ThreadPoolExecutor(cfg.threads) if cfg.threads > 1 else None
@@ -362,12 +352,12 @@ def sample_gpg(
                 Rs = np.stack([_orientations(n, a, cfg.n_approach) for n, a in zip(n_ax[sl], a_ax[sl])])  # (B,O,3,3)
                 R32 = Rs.astype(np.float32)
                 B, O = Rs.shape[:2]
-                nb_idx, nb_ok = _padded(nbs_close[sl])
+                nb_idx, nb_ok = padded_index_lists(nbs_close[sl])
                 C = (P32[nb_idx] - P32[ib][:, None])[:, None] @ R32                   # R^T (p - p_i), (B,O,M,3)
                 Nc = N32[nb_idx][:, None] @ R32
                 M = C.shape[2]
                 valid = np.broadcast_to(nb_ok[:, None], (B, O, M)).reshape(B * O, M)
-                far_idx, far_ok = _padded(nbs[sl])
+                far_idx, far_ok = padded_index_lists(nbs[sl])
 
                 def block_points(rows):
                     b, o = np.divmod(rows, O)

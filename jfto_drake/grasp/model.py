@@ -26,6 +26,7 @@ computed row by row either way, so the results do not depend on the thread count
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -59,19 +60,20 @@ _POOLS: dict[int, ThreadPoolExecutor] = {}
 _POOLS_LOCK = threading.Lock()
 
 
-_BLAS = []                        # a threadpoolctl controller, made on first use (~0.03 ms a limit after that)
-
-
 def _pool(threads: int) -> ThreadPoolExecutor:
     """One shared executor per thread count (created on first use)."""
     with _POOLS_LOCK:
         if threads not in _POOLS:
             _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="jfto-grasp")
-        if not _BLAS:
-            from threadpoolctl import ThreadpoolController
-
-            _BLAS.append(ThreadpoolController())
         return _POOLS[threads]
+
+
+@functools.cache
+def _blas_controller():
+    """threadpoolctl's controller, made once (~0.03 ms a limit after that)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
 
 
 @dataclass(frozen=True)
@@ -320,7 +322,7 @@ class GraspModel:
         # (uneven edges gave 1e-17 differences in a few rows), so results equal one thread's
         cut = [0] + [(n * j // k) // 64 * 64 for j in range(1, k)] + [n]
         pool = _pool(k)
-        with _BLAS[0].limit(limits=1, user_api="blas"):   # one BLAS thread per block (2 x 2 contend: 16 ms, not 9)
+        with _blas_controller().limit(limits=1, user_api="blas"):   # one BLAS thread per block (2 x 2 contend: 16 ms, not 9)
             parts = list(pool.map(fn, [X[a:b] for a, b in zip(cut[:-1], cut[1:])]))
         if isinstance(parts[0], tuple):
             return tuple(np.concatenate(c) for c in zip(*parts))
