@@ -123,6 +123,39 @@ def test_gradient_ascent_returns_to_valid_grasps(fitted, dims):
     assert np.mean(fitted.feasibility(X)[ok] > 0.5) >= 0.98   # and the classifier agrees
 
 
+def test_mining_starts_per_round(fitted):
+    """Each mining round climbs from mining_ratio x the fit set's positives before mining (the
+    default, ``mining_fixed_starts``) and every climb's end is added to the training set."""
+    r, cfg = fitted.report, GraspModelConfig()
+    assert cfg.mining_fixed_starts and r["n_fit_positives_before_mining"] > 0
+    assert r["mining_starts"] == [int(cfg.mining_ratio * r["n_fit_positives_before_mining"])] * cfg.mining_rounds
+    assert r["n_mined"] == sum(r["mining_starts"])
+
+
+def test_mining_starts_grow_without_fixed_starts():
+    """With ``mining_fixed_starts=False`` a round starts mining_ratio x the positives so far,
+    the mined ones included: the first round as with fixed starts, then never fewer; the
+    fixed schedule repeats the first round's count (tiny model, a few seconds)."""
+    from jfto_drake.data.objects import make_object
+    from jfto_drake.grasp import GPGConfig
+    from jfto_drake.grasp.cloud import mesh_points_normals
+    from jfto_drake.robot import Piper
+
+    P, N = mesh_points_normals(*make_object("cup"), 2000, seed=0)
+    small = dict(hidden=(16,), epochs=2, mining_rounds=3, mining_epochs=1, mining_steps=3, mining_ratio=0.5,
+                 calibration=0.0, gpg=GPGConfig(n_samples=100, max_samples=100))
+    runs = {}
+    for fixed in (True, False):
+        m = GraspModel.fit(P, seed=0, gripper=gripper_dims(Piper().gripper), normals_O=N,
+                           config=GraspModelConfig(**small, mining_fixed_starts=fixed))
+        runs[fixed] = m.report
+    first = int(0.5 * runs[True]["n_fit_positives_before_mining"])
+    assert first > 0 and runs[True]["mining_starts"] == [first] * 3
+    grow = runs[False]["mining_starts"]
+    assert grow[0] == first and all(b >= a for a, b in zip(grow, grow[1:])) and grow[-1] > first
+    assert runs[False]["n_mined"] == sum(grow) and runs[True]["n_mined"] == 3 * first
+
+
 def test_ascent_restarts_keep_the_best_logit(fitted):
     """restarts=k climbs 1 + k starts per pose (the pose itself first) and keeps the end with
     the highest logit: never below the plain ascent's end (up to rounding), same shape,

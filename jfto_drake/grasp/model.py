@@ -98,19 +98,24 @@ class GraspModelConfig:
     sigma_t: float = 0.01             # Sigma_small = diag(sigma_t^2 I3, sigma_r^2 I3), metres
     sigma_r: float = 0.15             # radians
     hard_scales: tuple[float, ...] = (1.0, 0.35)  # hard negatives drawn at c^2 Sigma_small for each c
-    # three rounds of mining from Sigma_small perturbations of training positives, then a
-    # calibrated threshold: on toy_drill (held out) recall 0.896 -> 0.928, ascent from
-    # Sigma_small 0.83 -> 0.905 (benchmarks/bench_grasp.py --accuracy)
-    mining_rounds: int = 3            # rounds of hard-negative mining by gradient ascent
-    mining_ratio: float = 1.0         # mined poses per training positive and round
+    # mining from Sigma_small perturbations of training positives, then a calibrated
+    # threshold. Three rounds of 20 epochs (ratio 1, starts growing with the mined
+    # positives) left plain ascent from failing Sigma_small starts at 0.875 (cup) and 0.859
+    # (soldering_iron); six rounds of 10 epochs, twice the starts, each round as many as
+    # the first, and calibration_recall 0.96 give 0.929-0.973 on all seven objects with
+    # held-out recall >= 0.90 (benchmarks/bench_grasp.py --accuracy, stop 15)
+    mining_rounds: int = 6            # rounds of hard-negative mining by gradient ascent
+    mining_ratio: float = 2.0         # mining starts per training positive (before mining) and round
+    mining_fixed_starts: bool = True  # every round starts mining_ratio x the positives before mining;
+                                      # False: x the positives so far (mined ones too: ~1.4x more each round)
     mining_steps: int = 60            # ascent steps of the mining (refine.ascend_feasibility)
-    mining_epochs: int = 20           # training epochs after each round
+    mining_epochs: int = 10           # training epochs after each round
     mining_perturbed: float = 1.0     # share of mining starts drawn as X exp(eps), eps ~ N(0, Sigma_small),
                                       # of training positives (the rest: training negatives)
     calibration: float = 0.1          # share of training GPG grasps (with their negatives) kept for the threshold
-    calibration_recall: float = 0.93  # ... which keeps at least this share of them feasible (see calibrate_threshold);
-                                      # 0.95 held bowl's hard balanced accuracy at 0.83 (threshold pulled down),
-                                      # 0.93 keeps held-out recall >= 0.91 on cup, bowl, soldering_iron
+    calibration_recall: float = 0.96  # ... which keeps at least this share of them feasible (see calibrate_threshold);
+                                      # with six mining rounds 0.93 let toy_drill's held-out recall fall to 0.876;
+                                      # 0.96 keeps it >= 0.90 on all seven objects (bowl's hard accuracy 0.78)
     # more positives than the sampler's default (target 300): held-out recall on the cup
     # rose from 0.80 to 0.92 with ~1000 GPG grasps (benchmarks/bench_grasp.py --accuracy)
     gpg: GPGConfig = field(default_factory=lambda: GPGConfig(target_grasps=1000, max_samples=1500))
@@ -254,12 +259,15 @@ class GraspModel:
         loss = _train(net, encode(X_tr, enc), y_tr, cfg.epochs, cfg, gen, report_epoch)
         n_mined = 0
         rng = np.random.default_rng(seed + 2)
+        n_pos0 = int((y_tr > 0.5).sum())
+        starts = []
         for _ in range(cfg.mining_rounds):
             # hard-negative mining: climb the current classifier from training negatives,
             # label where it lands with the independent check, train on those too
             model = cls(enc, cfg.hidden, torch_mlp_weights(net))
-            n_start = int(cfg.mining_ratio * (y_tr > 0.5).sum())
+            n_start = int(cfg.mining_ratio * (n_pos0 if cfg.mining_fixed_starts else (y_tr > 0.5).sum()))
             n_pert = int(round(cfg.mining_perturbed * n_start))
+            starts.append(n_start)
             negs = np.flatnonzero(y_tr < 0.5)
             pos = X_tr[(y_tr > 0.5) & (kind_tr == KIND_POS)] if n_pert else X_tr[:0]
             parts = [X_tr[rng.choice(negs, size=min(len(negs), n_start - n_pert), replace=False)]]
@@ -279,6 +287,8 @@ class GraspModel:
             "n_gpg_rejected_by_check": int(gres.n_rejected_by_check),
             "n_train": int(len(y_tr)),
             "n_mined": int(n_mined),
+            "n_fit_positives_before_mining": n_pos0,
+            "mining_starts": starts,        # climbs started in each round
             "n_relabelled_negatives": int(ds.n_relabelled),
             "sigma_small": {"sigma_t_m": cfg.sigma_t, "sigma_r_rad": cfg.sigma_r},
             "final_train_loss": tot,

@@ -7,7 +7,7 @@ The cache lives under ``~/.cache/jfto_drake`` (``$JFTO_CACHE`` or an explicit
 (grid field, GPG grasps), and one ``grasp-<grasp config hash>/`` per set of grasp
 options (``GraspModel.save`` and its own ``key.json``). Changing a demonstration file
 or a model option changes the key of the models it affects, so stale models are never
-reused, and a grasp option alone retrains only the grasp model (~3-5 min, not the
+reused, and a grasp option alone retrains only the grasp model (~3-7 min, not the
 density's 4-12 min).
 """
 from __future__ import annotations
@@ -27,7 +27,11 @@ from .problem import PlanningContext, ProblemCfg
 
 MODEL_CACHE_VERSION = 4  # 2: grasp model trained on mesh points and normals; 3: grasp defaults with three mining
                          # rounds and a calibrated threshold; 4: density and grasp models under separate keys
-GRASP_CACHE_VERSION = 1  # bump when GraspModelConfig's defaults or GraspModel.fit change what is trained
+GRASP_CACHE_VERSION = 2  # bump when GraspModelConfig's defaults or GraspModel.fit change what is trained
+                         # (2: six mining rounds of 10 epochs from fixed starts, calibration recall 0.96)
+#: the grasp model's mining schedule in ``ModelCfg.quick()``: version 1's defaults
+QUICK_GRASP_MINING = {"mining_rounds": 3, "mining_ratio": 1.0, "mining_epochs": 20, "mining_fixed_starts": False,
+                      "calibration_recall": 0.93}
 
 
 @dataclass
@@ -46,9 +50,12 @@ class ModelCfg:
 
     @classmethod
     def quick(cls) -> "ModelCfg":
-        """Small, fast models for tests and ``--quick`` runs."""
+        """Small, fast models for tests and ``--quick`` runs. The grasp model keeps the cheaper mining
+        schedule of GRASP_CACHE_VERSION 1 (three rounds of 20 epochs, growing starts, calibration
+        recall 0.93: about 2/3 of the default's fit time; its plain ascent was under 90% on cup and
+        soldering_iron, see GraspModelConfig)."""
         return cls(density={"n_iters": 300, "fast_iters": 300, "fast_points": 1024, "hidden": 64},
-                   grasp={"epochs": 30}, field="grid")
+                   grasp={"epochs": 30, **QUICK_GRASP_MINING}, field="grid")
 
 
 def default_cache_dir() -> Path:
