@@ -132,21 +132,20 @@ def test_mining_starts_per_round(fitted):
     assert r["n_mined"] == sum(r["mining_starts"])
 
 
-def test_mining_starts_grow_without_fixed_starts():
+def test_mining_starts_grow_without_fixed_starts(dims):
     """With ``mining_fixed_starts=False`` a round starts mining_ratio x the positives so far,
     the mined ones included: the first round as with fixed starts, then never fewer; the
     fixed schedule repeats the first round's count (tiny model, a few seconds)."""
     from jfto_drake.data.objects import make_object
     from jfto_drake.grasp import GPGConfig
     from jfto_drake.grasp.cloud import mesh_points_normals
-    from jfto_drake.robot import Piper
 
     P, N = mesh_points_normals(*make_object("cup"), 2000, seed=0)
     small = dict(hidden=(16,), epochs=2, mining_rounds=3, mining_epochs=1, mining_steps=3, mining_ratio=0.5,
                  calibration=0.0, gpg=GPGConfig(n_samples=100, max_samples=100))
     runs = {}
     for fixed in (True, False):
-        m = GraspModel.fit(P, seed=0, gripper=gripper_dims(Piper().gripper), normals_O=N,
+        m = GraspModel.fit(P, seed=0, gripper=dims, normals_O=N,
                            config=GraspModelConfig(**small, mining_fixed_starts=fixed))
         runs[fixed] = m.report
     first = int(0.5 * runs[True]["n_fit_positives_before_mining"])
