@@ -259,10 +259,12 @@ def _eager_rows_jacobian(f, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v.detach().numpy(), J.numpy()
 
 
-def test_q0_constraints_fast_jacobian_equals_eager_on_a_real_context(real_cup):
+def test_q0_constraints_fast_jacobian_equals_eager_on_a_real_context(real_cup, monkeypatch):
     from jfto_drake.planning import planner as PL
     from jfto_drake.planning.adapter import TorchJacobian
 
+    # the torch route of every q_0 constraint (grasp_on_object's numpy route: test_planning_q0_terms.py)
+    monkeypatch.setattr(PL, "NUMPY_Q0_TERMS", False)
     ctx, q0 = real_cup
     obj = ctx.objective("distance")
     lo, hi = np.asarray(ctx.piper.q_lower, float), np.asarray(ctx.piper.q_upper, float)

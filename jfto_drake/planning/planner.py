@@ -139,10 +139,41 @@ def _add_q0_constraint(tp, f, lo, hi, name: str) -> None:
     add_vector_constraint(tp, TorchJacobian(f, (1, 1, n_j)), len(lo), lo, hi, name, n_vars=n_j)
 
 
+#: the feasibility and grasp-on-object constraints through numpy (``q0_terms.py``) where the context
+#: allows it (the torch FK's Jacobian, a grasp model with ``logit_grad``); False: the torch route
+#: (:func:`_add_q0_constraint`), for A/B measurements (``benchmarks/bench_planner.py --torch-q0``)
+NUMPY_Q0_TERMS = True
+
+
+def _q0_grasp(tp, ctx: PlanningContext, obj):
+    """The program's shared :class:`~jfto_drake.planning.q0_terms.Q0Grasp` (one FK evaluation per q_0 for
+    the numpy constraints), or None when the numpy route is off or the context's FK has no Jacobian."""
+    from .q0_terms import Q0Grasp, supports_numpy_q0
+
+    if not NUMPY_Q0_TERMS or not supports_numpy_q0(ctx):
+        return None
+    cached = getattr(tp, "_q0_grasp", None)
+    if cached is not None and cached[0] is obj:
+        return cached[1]
+    g = Q0Grasp(ctx.fk, obj.X_WO_ref0)
+    tp._q0_grasp = (obj, g)
+    return g
+
+
 def _add_grasp_constraint(tp, ctx: PlanningContext, obj) -> None:
     """``logit(X_OG(q_0)) >= grasp_min_logit`` over q_0 (the first 6 flattened variables)."""
     logit = ctx.grasp_logit()
     if logit is None or not ctx.cfg.grasp_feasibility_constraint:
+        return
+    model = ctx.grasp_model
+    q0g = _q0_grasp(tp, ctx, obj) if hasattr(model, "logit_grad") and logit == getattr(model, "logit_torch", None) \
+        else None
+    if q0g is not None:
+        from .q0_terms import logit_value_and_jac
+
+        n_j = tp.q_vars.shape[1]
+        add_vector_constraint(tp, logit_value_and_jac(q0g, model), 1, [ctx.cfg.grasp_min_logit], [np.inf],
+                              "grasp_feasibility", n_vars=n_j)
         return
     _add_q0_constraint(tp, lambda q0: logit(obj.grasp_and_object(q0)[1])[:1], [ctx.cfg.grasp_min_logit], [np.inf],
                        "grasp_feasibility")
@@ -169,6 +200,13 @@ def _add_grasp_on_object_constraint(tp, ctx: PlanningContext, obj, q0_start: np.
         q0 = torch.as_tensor(np.asarray(q0_start, float).reshape(1, 1, n_j))
         d0 = float(obj.grasp_distance(obj.grasp_and_object(q0)[1])[0])
     ub = max(ctx.cfg.grasp_on_object_tol_m, d0 + ctx.cfg.grasp_on_object_slack_m)
+    q0g = _q0_grasp(tp, ctx, obj)
+    if q0g is not None:
+        from .q0_terms import grasp_distance_value_and_jac
+
+        add_vector_constraint(tp, grasp_distance_value_and_jac(q0g, obj.grasp_points_O, obj.cfg.grasp_contact_softmin_m),
+                              1, [-np.inf], [ub], "grasp_on_object", n_vars=n_j)
+        return
     _add_q0_constraint(tp, lambda q0: obj.grasp_distance(obj.grasp_and_object(q0)[1])[:1], [-np.inf], [ub],
                        "grasp_on_object")
 

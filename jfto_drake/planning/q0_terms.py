@@ -1,0 +1,88 @@
+"""Numpy value and Jacobian of the grasp constraints on ``q_0`` (feasibility logit, grasp on object).
+
+Both depend on ``q_0`` only through the grasp ``X_OG(q_0) = inv(X_WO_ref0) X_WG(q_0)``. With the
+body twist ``xi = (rho, phi)`` of G (``X_OG exp(xi)``: ``dp = R drho``, ``dR = R hat(dphi)``, the
+grasp model's convention) and Drake's spatial Jacobian ``J`` of G (rows ``omega; v`` in W, the
+torch FK's :meth:`~jfto_drake.robot.PiperTorchFK.X_WG_and_jacobian`),
+``d xi / d q_0 = [R_WG^T J_v; R_WG^T J_omega]`` (``inv(X_WO_ref0)`` is constant, so X_OG and X_WG
+share their body twist). Each term then needs only its gradient in ``xi``:
+
+- the classifier's logit: :meth:`GraspModel.logit_grad` (hand-written numpy MLP and encoding);
+- the smooth minimum distance from G's origin to the object points
+  (:meth:`JftoObjective.grasp_distance`): ``d = -tau logsumexp(-d_i / tau)``, ``d_i =
+  sqrt(||p_OG - p_i||^2 + 1e-12)``, so ``dd/dp_OG = sum_i w_i (p_OG - p_i) / d_i`` with ``w =
+  softmax(-d_i / tau)``, ``dd/drho = R_OG^T dd/dp_OG``, ``dd/dphi = 0``.
+
+The torch route (FK, the term and one backward pass per constraint, through eager autograd)
+cost 2.7-3.2 ms CPU per evaluation and constraint in the cup's solve (``benchmarks/bench_planner.py``,
+stop 15); this one shares one FK evaluation between the two constraints (cached on ``q_0``).
+``tests/test_planning_q0_terms.py`` checks values and Jacobians against the torch route.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+class Q0Grasp:
+    """``q_0 (6,) -> (X_OG (4, 4), d xi / d q_0 (6, 6))`` with the torch FK (no autograd), cached on ``q_0``."""
+
+    def __init__(self, fk, X_WO_ref0) -> None:
+        self.fk = fk
+        X = np.asarray(X_WO_ref0.detach() if torch.is_tensor(X_WO_ref0) else X_WO_ref0, float)
+        R, p = X[:3, :3], X[:3, 3]
+        self.X_OW = np.eye(4)
+        self.X_OW[:3, :3] = R.T
+        self.X_OW[:3, 3] = -R.T @ p
+        self._last: tuple | None = None
+
+    def __call__(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q0 = np.asarray(q0, float).reshape(-1)
+        if self._last is not None and np.array_equal(q0, self._last[0]):
+            return self._last[1], self._last[2]
+        with torch.no_grad():
+            X_WG, J = self.fk.X_WG_and_jacobian(torch.as_tensor(q0[None]))
+        X_WG, J = X_WG[0].numpy(), J[0].numpy()
+        R_T = X_WG[:3, :3].T
+        J_xi = np.concatenate([R_T @ J[3:], R_T @ J[:3]], axis=0)
+        X_OG = self.X_OW @ X_WG
+        self._last = (q0.copy(), X_OG, J_xi)
+        return X_OG, J_xi
+
+
+def supports_numpy_q0(ctx) -> bool:
+    """The context's FK gives the grasp frame's Jacobian (the torch Piper FK does; test stand-ins may not)."""
+    return hasattr(ctx.fk, "X_WG_and_jacobian")
+
+
+def logit_value_and_jac(q0_grasp: Q0Grasp, model):
+    """``q_0 (6,) -> ([logit], (1, 6))`` of the grasp classifier at ``X_OG(q_0)``."""
+
+    def value_and_jac(q0: np.ndarray):
+        X_OG, J_xi = q0_grasp(q0)
+        z, g = model.logit_grad(X_OG[None])
+        return np.asarray(z, float).reshape(1), (np.asarray(g, float).reshape(1, 6) @ J_xi)
+
+    return value_and_jac
+
+
+def grasp_distance_value_and_jac(q0_grasp: Q0Grasp, points_O: np.ndarray, tau: float):
+    """``q_0 (6,) -> ([d], (1, 6))``: the smooth minimum distance from G's origin to ``points_O``."""
+    P = np.asarray(points_O.detach() if torch.is_tensor(points_O) else points_O, float).reshape(-1, 3)
+
+    def value_and_jac(q0: np.ndarray):
+        X_OG, J_xi = q0_grasp(q0)
+        p = X_OG[:3, 3]
+        dp = p[None] - P
+        d = np.sqrt((dp * dp).sum(-1) + 1e-12)
+        a = -d / tau
+        amax = a.max()
+        e = np.exp(a - amax)
+        s = e.sum()
+        value = -tau * (amax + np.log(s))
+        w = e / s
+        g_p = (w / d) @ dp
+        g_xi = np.concatenate([X_OG[:3, :3].T @ g_p, np.zeros(3)])
+        return np.array([value]), (g_xi @ J_xi)[None]
+
+    return value_and_jac

@@ -1,0 +1,105 @@
+"""The numpy q_0 constraints (``planning/q0_terms.py``) equal the torch route and finite differences."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from jfto_drake.planning.program import build_trajectory_program
+
+
+@pytest.fixture(scope="module")
+def cup_ctx():
+    """The cup with the real Piper and torch FK, a random-weight grasp classifier of the default
+    architecture (no training: the route, not the model, is under test) and the cup's points."""
+    from jfto_drake.data.demoset import DemoSet
+    from jfto_drake.data.registry import resolve_task
+    from jfto_drake.grasp.encoding import EncodingConfig
+    from jfto_drake.grasp.model import GraspModel, GraspModelConfig, make_torch_mlp, torch_mlp_weights
+    from jfto_drake.planning.fk_cache import SharedFK
+    from jfto_drake.planning.models import carry_opening, human_grasps_gripper_O
+    from jfto_drake.planning.problem import PlanningContext, ProblemCfg
+    from jfto_drake.robot import Piper, PiperTorchFK
+
+    torch.manual_seed(0)
+    demos = DemoSet.load(resolve_task("cup"))
+    piper = Piper()
+    opening = carry_opening(demos, piper)
+    enc, hidden = EncodingConfig(), GraspModelConfig().hidden
+    model = GraspModel(enc, hidden, torch_mlp_weights(make_torch_mlp(enc.dim, hidden)))
+    ctx = PlanningContext(demos=demos, piper=piper, fk=SharedFK(PiperTorchFK(piper), opening), density=None,
+                          grasp_model=model, field=None, X_OG_human=human_grasps_gripper_O(demos),
+                          cfg=ProblemCfg(n_waypoints=5, grasp_geometry_constraint=False), opening=opening,
+                          grasp_score_fn=lambda X: -(X[:, :3, 3] ** 2).sum(-1))
+    X_WG0 = ctx.X_WO_demos[0, 0] @ ctx.X_OG_human[0]
+    q0, _ = piper.ik(X_WG0)
+    return ctx, np.asarray(q0, float)
+
+
+def _program(ctx, q0, numpy_route: bool):
+    from jfto_drake.planning import planner as PL
+
+    obj = ctx.objective("distance")
+    lo, hi = np.asarray(ctx.piper.q_lower, float), np.asarray(ctx.piper.q_upper, float)
+    tp = build_trajectory_program(ctx.cfg.n_waypoints, lo, hi, None, ctx.dt,
+                                  q_init=np.repeat(q0[None], ctx.cfg.n_waypoints, 0))
+    old = PL.NUMPY_Q0_TERMS
+    PL.NUMPY_Q0_TERMS = numpy_route
+    try:
+        PL._add_grasp_constraint(tp, ctx, obj)
+        PL._add_grasp_on_object_constraint(tp, ctx, obj, q0)
+    finally:
+        PL.NUMPY_Q0_TERMS = old
+    return {a.name: a for a in tp.constraints}, tp
+
+
+def test_numpy_q0_constraints_equal_the_torch_route(cup_ctx):
+    from jfto_drake.planning.adapter import TorchJacobian
+
+    ctx, q0 = cup_ctx
+    fast, tp = _program(ctx, q0, True)
+    slow, _ = _program(ctx, q0, False)
+    assert set(fast) == set(slow) == {"grasp_feasibility", "grasp_on_object"}
+    for name in fast:
+        assert not isinstance(fast[name].value_and_jac, TorchJacobian)      # the numpy route was taken
+        assert isinstance(slow[name].value_and_jac, TorchJacobian)
+        assert fast[name].n == 6 and len(tp.bindings[name].variables()) == 6  # bound to q_0 only
+    rng = np.random.default_rng(0)
+    for k in range(4):
+        # near the grasp, and 3-6 cm away (the distance constraint's active side)
+        x = q0 + (0.01 if k < 2 else 0.1) * rng.standard_normal(6)
+        for name in fast:
+            v, J = fast[name].value_and_jac(x)
+            v0, J0 = slow[name].value_and_jac(x)
+            np.testing.assert_allclose(v, v0, rtol=1e-10, atol=1e-12)
+            np.testing.assert_allclose(J, J0, rtol=1e-7, atol=1e-9 * max(1.0, np.abs(J0).max()))
+            assert np.abs(J).max() > 0                                          # not a zero Jacobian
+
+
+def test_numpy_q0_jacobian_matches_central_differences(cup_ctx):
+    ctx, q0 = cup_ctx
+    fast, _ = _program(ctx, q0, True)
+    x = q0 + 0.05 * np.random.default_rng(1).standard_normal(6)
+    h = 1e-6
+    for name, a in fast.items():
+        _, J = a.value_and_jac(x)
+        Jfd = np.zeros_like(J)
+        for i in range(6):
+            e = np.zeros(6)
+            e[i] = h
+            Jfd[:, i] = (a.value_and_jac(x + e)[0] - a.value_and_jac(x - e)[0]) / (2 * h)
+        np.testing.assert_allclose(J, Jfd, rtol=1e-5, atol=1e-7 * max(1.0, np.abs(Jfd).max()))
+
+
+def test_q0_grasp_cache_follows_its_input(cup_ctx):
+    from jfto_drake.planning.q0_terms import Q0Grasp
+
+    ctx, q0 = cup_ctx
+    obj = ctx.objective("distance")
+    g = Q0Grasp(ctx.fk, obj.X_WO_ref0)
+    X1, _ = g(q0)
+    X2, _ = g(q0 + 0.1)
+    assert not np.allclose(X1, X2)
+    with torch.no_grad():
+        X_ref = obj.grasp_and_object(torch.as_tensor((q0 + 0.1).reshape(1, 1, 6)))[1][0].numpy()
+    np.testing.assert_allclose(X2, X_ref, atol=1e-12)
