@@ -102,7 +102,7 @@ def test_jfto_plan_iterations_sets_the_solver_limits_and_rejects_zero(tmp_path, 
     assert seen == {"snopt": 300, "ipopt": 300}
     from jfto_drake.planning.solvers import SnoptCfg
 
-    assert SnoptCfg().major_iterations_limit == 100 and not (tmp_path / "o").exists()
+    assert SnoptCfg().major_iterations_limit == 50 and not (tmp_path / "o").exists()
 
 
 def test_jfto_plan_summary_prints_missing_metrics_as_na(tmp_path, capsys, monkeypatch):
@@ -123,3 +123,23 @@ def test_jfto_plan_summary_prints_missing_metrics_as_na(tmp_path, capsys, monkey
     out = capsys.readouterr().out
     assert "success False" in out and "non-finite joints" in out
     assert "grasp-to-object n/a m" in out and "min clearance n/a m" in out and "avg dist 0.0004 m" in out
+
+
+def test_jfto_plan_grasp_geometry_reaches_the_planner_and_bad_values_are_refused(tmp_path, capsys, monkeypatch):
+    from jfto_drake.cli.main import main
+    from jfto_drake.planning import run as R
+
+    seen = []
+
+    def fake_run(job, progress=None, scene_writer=None):
+        seen.append(job.planner.grasp_geometry)
+        raise FileNotFoundError("stop here")
+
+    monkeypatch.setattr(R, "run_plan_job", fake_run)
+    for mode in ("never", "always"):
+        assert main(["plan", "--task", "cup", "--out", str(tmp_path / "o"), "--grasp-geometry", mode]) == 2
+    assert main(["plan", "--task", "cup", "--out", str(tmp_path / "o")]) == 2
+    assert seen == ["never", "always", "retry"]
+    with pytest.raises(SystemExit):
+        main(["plan", "--task", "cup", "--out", str(tmp_path / "o"), "--grasp-geometry", "sometimes"])
+    assert "invalid choice" in capsys.readouterr().err

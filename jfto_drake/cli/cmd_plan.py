@@ -21,8 +21,11 @@ def register(sub) -> None:
                    help="decision variables: the waypoints (default) or B-spline control points")
     p.add_argument("--control-points", type=int, default=10, help="B-spline control points per joint")
     p.add_argument("--iterations", type=int, default=None, metavar="N",
-                   help="iteration limit of the solver: SNOPT major iterations (default 100), IPOPT iterations "
+                   help="iteration limit of the solver: SNOPT major iterations (default 50), IPOPT iterations "
                         "(default 300)")
+    p.add_argument("--grasp-geometry", choices=["retry", "always", "never"], default="retry",
+                   help="the smooth grasp tests in the solves: retry (default: plan without them first, again "
+                        "with them only when the geometric grasp check rejected every plan), always, never")
     p.add_argument("--no-html", action="store_true", help="skip scene.html")
     p.set_defaults(func=run)
 
@@ -71,7 +74,7 @@ def _run(args) -> int:
     job = PlanJob(task=args.task, out_dir=args.out, method=args.method, solver=args.solver, seed=args.seed,
                   cache_dir=args.cache,
                   planner=PlannerCfg(n_starts=args.starts, workers=workers, ray_address=args.ray,
-                                     parameterization=args.parameterization,
+                                     parameterization=args.parameterization, grasp_geometry=args.grasp_geometry,
                                      bspline=BsplineCfg(n_control_points=args.control_points), **limits),
                   problem=ProblemCfg(n_waypoints=args.waypoints),
                   models=ModelCfg.quick() if args.quick else ModelCfg())
@@ -99,5 +102,9 @@ def _run(args) -> int:
           f"  grasp-to-object {f('grasp_to_object_m', 4)} m  min clearance {f('min_clearance_m', 4)} m")
     t = rep["timing"]
     print(f"  total {t['total_s']:.2f} s (solve {t['solve_s']:.2f} s, {t['cost_evaluations']} evaluations)")
+    passes = t.get("passes") or []
+    if len(passes) > 1:
+        print(f"  planned twice: without the smooth grasp tests ({passes[0]['total_s']:.1f} s, no verified plan, "
+              f"a grasp rejected by the geometric check), then with them ({passes[1]['total_s']:.1f} s)")
     print(f"  wrote {args.out}/report.json, plan.npz" + ("" if args.no_html else ", scene.html"))
     return 0

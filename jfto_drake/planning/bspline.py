@@ -246,7 +246,8 @@ def _check_supported(ctx) -> None:
                                "ProblemCfg.self_collision_constraint or use parameterization='waypoints'")
 
 
-def _add_constraints(tp: "BsplineProgram", ctx, obj, q0_start: np.ndarray | None, trajectory: bool) -> None:
+def _add_constraints(tp: "BsplineProgram", ctx, obj, q0_start: np.ndarray | None, trajectory: bool,
+                     cfg=None) -> None:
     """The planner's constraints (the same builders as the waypoint program): on q_0 = P_0 the
     grasp ones (when ``q0_start`` is given), over the waypoints B P the scene clearance."""
     from . import planner as PL
@@ -255,7 +256,7 @@ def _add_constraints(tp: "BsplineProgram", ctx, obj, q0_start: np.ndarray | None
     if q0_start is not None:
         PL._add_grasp_constraint(view, ctx, obj)
         PL._add_grasp_on_object_constraint(view, ctx, obj, q0_start)
-        PL._add_grasp_geometry_constraint(view, ctx, obj)
+        PL._add_grasp_geometry_constraint(view, ctx, obj, cfg)
         PL._add_grasp_clearance_constraint(view, ctx)
     if trajectory:
         PL._add_clearance_constraint(view, ctx, obj)
@@ -278,7 +279,7 @@ def solve_start_bspline(ctx, cfg, start, index: int):
         obj = ctx.objective(cfg.method, ref_demo=start.demo)
         tp = build_bspline_program(T1, lo, hi, vmax, ctx.dt, bcfg, a_max=amax, q_init=start.q)
         add_waypoint_cost(tp, obj.flat_cost(), f"jfto_{cfg.method}")
-        _add_constraints(tp, ctx, obj, start.q[0], trajectory=True)
+        _add_constraints(tp, ctx, obj, start.q[0], trajectory=True, cfg=cfg)
         r = solve_program(tp, scfg)
         return Candidate(tp.waypoints(r.q), r.objective, f"{tag}: {r.solver_status}", r.success, r.solve_s,
                          r.evaluations, index, start.demo, r.history, r.cost_errors)
@@ -291,7 +292,7 @@ def solve_start_bspline(ctx, cfg, start, index: int):
     add_cost(tp1, obj1.flat_cost(), "sequential_grasp")
     _add_grasp_constraint(tp1, ctx, obj1)
     _add_grasp_on_object_constraint(tp1, ctx, obj1, start.q[0])
-    PL._add_grasp_geometry_constraint(tp1, ctx, obj1)
+    PL._add_grasp_geometry_constraint(tp1, ctx, obj1, cfg)
     PL._add_grasp_clearance_constraint(tp1, ctx)
     r1 = solve_program(tp1, scfg)
     q0 = r1.q[0]

@@ -36,6 +36,8 @@ class PlannerConfigError(JftoError, ValueError):
     """An impossible planner setting (the CLI prints it without a traceback)."""
 SOLVERS = ("snopt", "ipopt", "nlopt", "adam")
 PARAMETERIZATIONS = ("waypoints", "bspline")
+#: when the smooth grasp tests (``ProblemCfg.grasp_geometry_constraint``) enter the starts and solves
+GRASP_GEOMETRY_MODES = ("retry", "always", "never")
 
 
 @dataclass
@@ -63,8 +65,20 @@ class PlannerCfg:
     #: "waypoints" (default: q_0..q_T are the variables) or "bspline" (control points, ``bspline.py``)
     parameterization: str = "waypoints"
     bspline: BsplineCfg = field(default_factory=BsplineCfg)
+    #: the smooth grasp tests (``grasp_geometry.py``, when the context has them) in the starts' ranking
+    #: and seat search and as the ``grasp_geometry`` constraint (Adam: penalty). "retry" (default, read
+    #: by :func:`plan`): a first pass of starts and solves without them; only when no plan of that
+    #: pass verifies and the verification's geometric grasp check rejected one of its grasps, a second
+    #: pass with them (the report's ``timing.passes`` lists both). Measured (stop 15, in-process, four
+    #: starts): cup 16.5 -> 9.4 s a plan, seven of eight tasks verify without them, metertape_multimodal
+    #: needs them ("off_centre"). "always": every solve holds them (one pass); "never": only the
+    #: verification's check. :func:`solve_start` and :func:`initial_guesses` called directly hold them
+    #: unless "never".
+    grasp_geometry: str = "retry"
 
     def __post_init__(self) -> None:
+        if self.grasp_geometry not in GRASP_GEOMETRY_MODES:
+            raise PlannerConfigError(f"grasp_geometry must be one of {GRASP_GEOMETRY_MODES}, got {self.grasp_geometry!r}")
         if self.parameterization not in PARAMETERIZATIONS:
             raise PlannerConfigError(f"parameterization must be one of {PARAMETERIZATIONS}, got {self.parameterization!r}")
         if self.parameterization == "bspline" and self.solver == "adam":
@@ -211,11 +225,19 @@ def _add_grasp_on_object_constraint(tp, ctx: PlanningContext, obj, q0_start: np.
                        "grasp_on_object")
 
 
-def _add_grasp_geometry_constraint(tp, ctx: PlanningContext, obj) -> None:
+def _grasp_geometry(ctx: PlanningContext, cfg: PlannerCfg | None):
+    """The context's smooth grasp tests, or None when it has none or ``cfg.grasp_geometry`` is "never"."""
+    if cfg is not None and cfg.grasp_geometry == "never":
+        return None
+    return ctx.grasp_geometry()
+
+
+def _add_grasp_geometry_constraint(tp, ctx: PlanningContext, obj, cfg: PlannerCfg | None = None) -> None:
     """The smooth grasp tests at X_OG(q_0) (``grasp_geometry.py``; 3 rows, 8 with the antipodal pair and the
     flushness rows, over q_0, named ``grasp_geometry``): no object point in the open fingers or palm, pads
-    centred, enough points between the pads, friction-cone contacts, pads flush and contacts opposite."""
-    gg = ctx.grasp_geometry()
+    centred, enough points between the pads, friction-cone contacts, pads flush and contacts opposite.
+    None with ``cfg.grasp_geometry == "never"``."""
+    gg = _grasp_geometry(ctx, cfg)
     if gg is None:
         return
     lo, hi = gg.bounds()
@@ -314,14 +336,15 @@ def _add_self_collision(tp, ctx: PlanningContext) -> None:
         tp.bindings[f"self_collision_t{k}"] = b
 
 
-def _adam_score(ctx: PlanningContext, obj, weight: float = 10.0, on_object_weight: float = 1e5):
+def _adam_score(ctx: PlanningContext, obj, weight: float = 10.0, on_object_weight: float = 1e5,
+                cfg: PlannerCfg | None = None):
     """The objective plus quadratic penalties (Adam's form of the Drake constraints): below the
     feasibility logit threshold (``weight``), beyond the grasp-on-object tolerance and outside
     the smooth grasp tests' bounds (``on_object_weight`` per m^2: 1 at 3 mm beyond)."""
     logit = ctx.grasp_logit()
     use_logit = logit is not None and ctx.cfg.grasp_feasibility_constraint
     use_on = ctx.cfg.grasp_on_object_constraint and obj.grasp_points_O is not None and len(obj.grasp_points_O) > 0
-    gg = ctx.grasp_geometry()
+    gg = _grasp_geometry(ctx, cfg)
     if not (use_logit or use_on or gg is not None):
         return obj.score
     m = ctx.cfg.grasp_min_logit
@@ -354,7 +377,7 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         add_cost(tp, obj.flat_cost(), f"jfto_{cfg.method}")
         _add_grasp_constraint(tp, ctx, obj)
         _add_grasp_on_object_constraint(tp, ctx, obj, start.q[0])
-        _add_grasp_geometry_constraint(tp, ctx, obj)
+        _add_grasp_geometry_constraint(tp, ctx, obj, cfg)
         _add_grasp_clearance_constraint(tp, ctx)
         _add_clearance_constraint(tp, ctx, obj)
         _add_self_collision(tp, ctx)
@@ -367,7 +390,7 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
     add_cost(tp1, obj1.flat_cost(), "sequential_grasp")
     _add_grasp_constraint(tp1, ctx, obj1)
     _add_grasp_on_object_constraint(tp1, ctx, obj1, start.q[0])
-    _add_grasp_geometry_constraint(tp1, ctx, obj1)
+    _add_grasp_geometry_constraint(tp1, ctx, obj1, cfg)
     _add_grasp_clearance_constraint(tp1, ctx)
     r1 = solve_program(tp1, scfg)
     q_init = start.q.copy()
@@ -394,7 +417,7 @@ def solve_adam_batch(ctx: PlanningContext, cfg: PlannerCfg, starts: list[Start])
     for demo in sorted({s.demo for s in starts}):
         idx = [i for i, s in enumerate(starts) if s.demo == demo]
         obj = ctx.objective(cfg.method, ref_demo=demo)
-        r = solve_adam(_adam_score(ctx, obj), np.stack([starts[i].q for i in idx]), lo, hi, vmax, ctx.dt, cfg.adam)
+        r = solve_adam(_adam_score(ctx, obj, cfg=cfg), np.stack([starts[i].q for i in idx]), lo, hi, vmax, ctx.dt, cfg.adam)
         objective = float(-obj.score(torch.as_tensor(r.q)[None]).detach()[0])  # the objective itself, no penalty
         out.append(Candidate(r.q, objective, r.solver_status, True, r.solve_s, r.evaluations, idx[r.best_index],
                              demo, r.history, []))
@@ -502,7 +525,7 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
             valid = np.array([bool(gcheck0(X).valid) for X in cands_O])  # the verification's own grasp check
         else:
             valid = np.asarray(valid, bool)[order]
-        gg = ctx.grasp_geometry()
+        gg = _grasp_geometry(ctx, cfg)
         if gg is not None:  # start inside the smooth grasp constraint's bounds where possible: rank 0
             # within all of them, 1 within all but flushness (cup: no reachable flush start; the
             # unflush human grasps ranked before its verified GPG grasp and none verified), 2 outside
@@ -525,6 +548,12 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
     return starts
 
 
+def _rejected_grasp_geometrically(c: Candidate) -> bool:
+    """The verification of ``c`` ran and its geometric grasp check rejected the grasp."""
+    v = c.verification
+    return v is not None and any(f.startswith("grasp rejected by the geometric check") for f in v.failures)
+
+
 def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = None,
          path_checker: Callable | None = None, progress: Callable | None = None,
          starts: list[Start] | None = None, grasp_checker: Callable | None = None) -> PlanResult:
@@ -533,7 +562,47 @@ def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = N
     ``path_checker(q, X_OG) -> PathCheck`` and ``grasp_checker(X_OG) -> GraspCheck`` replace
     the default verification checks (the collision module's Drake geometry and the grasp
     module's ``check_grasp``, :meth:`PlanningContext.grasp_checker`).
+
+    With ``cfg.grasp_geometry == "retry"`` and a context that has the smooth grasp tests, a first
+    pass plans without them; when none of its plans verifies and the geometric grasp check
+    rejected one of them, a second pass plans with them (given ``starts`` serve both passes).
+    ``timing["passes"]`` lists each pass; ``timing`` totals both; the result is the second
+    pass's unless only the first verified (it cannot: the second runs only when it did not).
     """
+    t0 = time.perf_counter()
+    if cfg.grasp_geometry != "retry" or ctx.grasp_geometry() is None:
+        r = _plan_pass(ctx, cfg, ctx_factory, path_checker, progress, starts, grasp_checker)
+        r.timing["passes"] = [_pass_summary(r, _grasp_geometry(ctx, cfg) is not None)]
+        return r
+    from dataclasses import replace
+
+    r1 = _plan_pass(ctx, replace(cfg, grasp_geometry="never"), ctx_factory, path_checker, progress, starts,
+                    grasp_checker)
+    passes = [_pass_summary(r1, False)]
+    if r1.success or not any(_rejected_grasp_geometrically(c) for c in r1.candidates):
+        r1.timing["passes"] = passes
+        return r1
+    r2 = _plan_pass(ctx, replace(cfg, grasp_geometry="always"), ctx_factory, path_checker, progress, starts,
+                    grasp_checker)
+    passes.append(_pass_summary(r2, True))
+    r2.timing["passes"] = passes
+    for k in ("starts_s", "solve_s", "verify_s", "cost_evaluations"):
+        r2.timing[k] = r1.timing[k] + r2.timing[k]
+    r2.timing["total_s"] = time.perf_counter() - t0
+    return r2
+
+
+def _pass_summary(r: PlanResult, grasp_geometry: bool) -> dict:
+    return {"grasp_geometry": bool(grasp_geometry), "success": bool(r.success),
+            "total_s": r.timing["total_s"], "starts_s": r.timing["starts_s"], "solve_s": r.timing["solve_s"],
+            "verify_s": r.timing["verify_s"], "cost_evaluations": r.timing["cost_evaluations"],
+            "candidates": len(r.candidates)}
+
+
+def _plan_pass(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None,
+               path_checker: Callable | None, progress: Callable | None,
+               starts: list[Start] | None, grasp_checker: Callable | None) -> PlanResult:
+    """One pass of :func:`plan`: starts, solves, verification, metrics (``cfg.grasp_geometry`` as given)."""
     t0 = time.perf_counter()
     torch.manual_seed(cfg.seed)
     if starts is None:

@@ -1,0 +1,78 @@
+"""``PlannerCfg.grasp_geometry``: "retry" plans without the smooth grasp tests first and again with them
+only when the geometric grasp check rejected the first pass's plans."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+
+from jfto_drake.planning import planner as PL
+from jfto_drake.planning.planner import PlannerCfg, PlannerConfigError
+from jfto_drake.planning.verify import Verification
+
+
+def _result(success: bool, failures: list[str], t: float):
+    v = Verification(success=success, joint_limit_violation_rad=0.0, max_velocity_ratio=0.5, min_clearance_m=0.01,
+                     in_collision=False, self_collision=False, collision_where="", grasp_feasibility=0.9,
+                     failures=failures)
+    c = SimpleNamespace(verification=v)
+    return SimpleNamespace(success=success, candidates=[c],
+                           timing={"total_s": t, "starts_s": t / 4, "solve_s": t / 2, "verify_s": 0.1,
+                                   "cost_evaluations": 10})
+
+
+@pytest.fixture
+def fake(monkeypatch):
+    """``plan`` with a fake pass: records each pass's ``grasp_geometry`` and returns the queued results."""
+    calls, queue = [], []
+
+    def fake_pass(ctx, cfg, *a):
+        calls.append(cfg.grasp_geometry)
+        return queue.pop(0)
+
+    monkeypatch.setattr(PL, "_plan_pass", fake_pass)
+    ctx = SimpleNamespace(grasp_geometry=lambda: object())
+    return ctx, calls, queue
+
+
+GEOM = "grasp rejected by the geometric check: failed off_centre (centre 0.0061 m)"
+
+
+def test_retry_skips_the_second_pass_when_the_first_verifies(fake):
+    ctx, calls, queue = fake
+    queue.append(_result(True, [], 2.0))
+    r = PL.plan(ctx, PlannerCfg())
+    assert calls == ["never"]
+    assert [p["grasp_geometry"] for p in r.timing["passes"]] == [False]
+
+
+def test_retry_runs_the_second_pass_only_after_a_geometric_rejection(fake):
+    ctx, calls, queue = fake
+    queue += [_result(False, ["collision: min clearance -0.01 m at link6"], 2.0)]
+    r = PL.plan(ctx, PlannerCfg())
+    assert calls == ["never"] and not r.success          # a collision is not what the grasp tests fix
+    queue += [_result(False, [GEOM], 2.0), _result(True, [], 3.0)]
+    r = PL.plan(ctx, PlannerCfg())
+    assert calls[1:] == ["never", "always"] and r.success
+    assert [(p["grasp_geometry"], p["success"]) for p in r.timing["passes"]] == [(False, False), (True, True)]
+    assert r.timing["solve_s"] == pytest.approx(1.0 + 1.5) and r.timing["cost_evaluations"] == 20
+
+
+def test_always_and_never_run_one_pass_and_bad_modes_are_refused(fake):
+    ctx, calls, queue = fake
+    queue += [_result(False, [GEOM], 1.0), _result(False, [GEOM], 1.0)]
+    PL.plan(ctx, PlannerCfg(grasp_geometry="always"))
+    PL.plan(ctx, PlannerCfg(grasp_geometry="never"))
+    assert calls == ["always", "never"]
+    with pytest.raises(PlannerConfigError, match="grasp_geometry must be one of"):
+        PlannerCfg(grasp_geometry="sometimes")
+
+
+def test_never_leaves_the_grasp_geometry_constraint_out():
+    class Ctx:
+        def grasp_geometry(self):
+            raise AssertionError("asked for the grasp tests under 'never'")
+
+    tp = SimpleNamespace(constraints=[])
+    PL._add_grasp_geometry_constraint(tp, Ctx(), None, PlannerCfg(grasp_geometry="never"))
+    assert tp.constraints == [] and PL._grasp_geometry(Ctx(), PlannerCfg(grasp_geometry="never")) is None
