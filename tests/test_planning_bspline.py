@@ -7,6 +7,7 @@ import pytest
 from jfto_drake.planning.bspline import (BsplineCfg, BsplineSpecError, add_waypoint_cost, basis_matrix,
                                          build_bspline_program, fit_control_points, sample_parameters)
 from jfto_drake.planning.planner import PlannerConfigError, PlannerCfg, plan
+from jfto_drake.planning.solvers import SnoptCfg
 
 from test_planning_pipeline import _starts, floor_checker, make_toy_context
 
@@ -145,7 +146,10 @@ def test_small_problem_solves_and_verifies(toy_ctx, method):
     the B-spline plan verifies, matches the waypoint plan's objective and tracks the demo."""
     ctx, q_star, X_OG_true = toy_ctx
     starts = _starts(q_star, X_OG_true)
-    cfg = PlannerCfg(method=method, n_starts=2, parameterization="bspline", bspline=BsplineCfg(6))
+    # both solves run to convergence: at the default 50 majors the spline's objective was still
+    # 0.0071 against the waypoints' 0.0019 (SnoptCfg: the default is tuned on the benchmark tasks)
+    snopt = SnoptCfg(major_iterations_limit=100)
+    cfg = PlannerCfg(method=method, n_starts=2, parameterization="bspline", bspline=BsplineCfg(6), snopt=snopt)
     res = plan(ctx, cfg, path_checker=floor_checker(ctx.piper), starts=starts)
     assert res.success, res.best.verification.failures
     assert res.best.solver_status.startswith("bspline N=6")
@@ -155,7 +159,7 @@ def test_small_problem_solves_and_verifies(toy_ctx, method):
     B = build_bspline_program(len(q_star), ctx.piper.q_lower, ctx.piper.q_upper, None, ctx.dt, BsplineCfg(6)).B
     np.testing.assert_allclose(B @ np.linalg.lstsq(B, res.q, rcond=None)[0], res.q, atol=1e-9)
     if method == "joint":
-        ref = plan(ctx, PlannerCfg(method=method, n_starts=2), path_checker=floor_checker(ctx.piper), starts=starts)
+        ref = plan(ctx, PlannerCfg(method=method, n_starts=2, snopt=snopt), path_checker=floor_checker(ctx.piper), starts=starts)
         assert res.best.objective == pytest.approx(ref.best.objective, abs=2e-3 * max(1.0, abs(ref.best.objective)))
         obj = ctx.objective("joint", ref_demo=res.best.demo)
         assert res.best.objective == pytest.approx(-obj.evaluate_numpy(res.q)["score"], rel=1e-9)

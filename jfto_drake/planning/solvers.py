@@ -40,7 +40,7 @@ class SnoptCfg:
     from looser); "Hessian full memory" 343 evaluations (objective -10.545, 2.4x the CPU time);
     "Hessian updates" 30 instead of SNOPT's limited-memory 10: 232 evaluations (-10.494).
 
-    ``major_iterations_limit`` 100: on the benchmark problems SNOPT's optimality measure stays near
+    ``major_iterations_limit`` 50 (was 100): on the benchmark problems SNOPT's optimality measure stays near
     0.2 (it never meets any tolerance below 0.1) while the objective creeps on for hundreds of
     major iterations. Measured (full models, T = 32, the planner's first start, the culled grasp
     geometry on top of 5535ecb, this 2-core machine, load ~1-2), objective at 60 / 100 /
@@ -50,11 +50,16 @@ class SnoptCfg:
     | 944), metertape -10.4035 / -10.4480 / -10.4541 (173 | 416), metertape_multimodal -10.6276 /
     -10.6344 / -10.6366 (143 | 553), figure8 23527 / 5376 / 1072 (this start stays infeasible, the
     planner's other starts decide): 100 keeps every converging task within 0.35% of the 300-major
-    objective at a third of the evaluations. ``jfto plan --iterations 300`` restores the old limit."""
+    objective at a third of the evaluations. Stop 16 (the grasp models of stop 15, the plan's first pass
+    without the smooth grasp tests, the planner's first start, load ~1): the best objective came within
+    0.1% of the 100-major value at evaluation 48 of 225 (cup) and 66 of 125 (hammer); at 50 majors cup
+    -10.48838 vs -10.48886 (69 evaluations, 1.57 s vs 5.46 s), hammer -11.35896 vs -11.36979 (67, 1.68 s vs
+    3.0 s); every one of the eight tasks' ``jfto plan`` verified at 50 (the figures in the README).
+    ``jfto plan --iterations 100`` (or 300) restores a longer climb."""
 
     major_optimality_tolerance: float = 1e-4
     major_feasibility_tolerance: float = 1e-6
-    major_iterations_limit: int = 100
+    major_iterations_limit: int = 50
     iterations_limit: int = 100000
     time_limit_s: float | None = None
     major_step_limit: float | None = None
