@@ -49,6 +49,12 @@ def main() -> int:
                     help="the q_0 constraints in their earlier form (bound to all variables, one backward "
                          "pass per row) for an A/B against the fast form on the same tree and load; "
                          "in-process measurements only (the `jfto plan` subprocess keeps the fast form)")
+    ap.add_argument("--solve-grasp-geometry", choices=("never", "always"), default="never",
+                    help="the smooth grasp tests in the in-process solves and Adam: never (default: what the "
+                         "plan's first pass solves, PlannerCfg.grasp_geometry='retry') or always")
+    ap.add_argument("--torch-q0", action="store_true",
+                    help="the feasibility and grasp-on-object constraints through torch autograd instead of "
+                         "numpy (planner.NUMPY_Q0_TERMS = False), for an A/B in-process")
     ap.add_argument("--perturb-rad", type=float, default=0.05,
                     help="std (rad) of the seeded perturbation of the start for the second SNOPT-vs-Adam "
                          "comparison (0: skip it)")
@@ -81,7 +87,12 @@ def _main(args) -> int:
 
     out: dict = {"machine": machine_info(), "versions": versions(), "git_commit": git_commit(REPO),
                  "task": args.task, "quick_models": args.quick, "eager_q0": args.eager_q0,
-                 "git_status_short": _git_status()}
+                 "git_status_short": _git_status(), "solve_grasp_geometry": args.solve_grasp_geometry,
+                 "torch_q0": args.torch_q0}
+    if args.torch_q0:
+        from jfto_drake.planning import planner as PL
+
+        PL.NUMPY_Q0_TERMS = False
     if args.eager_q0:
         _use_eager_q0_constraints()
     mcfg = ModelCfg.quick() if args.quick else ModelCfg()
@@ -99,7 +110,7 @@ def _main(args) -> int:
     print(f"models: {'trained' if info['trained'] else 'loaded'} in {out['load_models_s']:.1f} s ({info['cache_dir']})")
 
     # 1. one SNOPT solve at T = 32 from the best initial guess
-    cfg = PlannerCfg(n_starts=1)
+    cfg = PlannerCfg(n_starts=1, grasp_geometry=args.solve_grasp_geometry)
     start = _first_start(ctx, cfg)
     solve_start(ctx, cfg, start, 0)  # warm-up (torch kernels, caches), not timed
     times, cpus, evals, objs = [], [], [], []
@@ -132,7 +143,7 @@ def _main(args) -> int:
     # Adam trades objective for its constraint penalties), so the ratio there is one evaluation's
     # latency against another's; the same comparison from the start perturbed (seeded, every joint
     # of every waypoint by N(0, perturb_rad^2)) makes both climb.
-    out["snopt_vs_adam"] = _snopt_vs_adam(ctx, start, c)
+    out["snopt_vs_adam"] = _snopt_vs_adam(ctx, start, c, cfg.grasp_geometry)
     print(f"Adam from the planner's start: final {out['snopt_vs_adam']['adam_final_objective']:.4f}; SNOPT "
           f"reaches it within 1% at {out['snopt_vs_adam']['snopt_t_to_adam_within_1pct_s']} s -> speedup "
           f"{out['snopt_vs_adam']['speedup']}")
@@ -142,7 +153,7 @@ def _main(args) -> int:
         rng = np.random.default_rng(0)
         pert = replace(start, q=start.q + rng.normal(0.0, args.perturb_rad, start.q.shape))
         cp = solve_start(ctx, cfg, pert, 0)
-        out["snopt_vs_adam_perturbed"] = _snopt_vs_adam(ctx, pert, cp)
+        out["snopt_vs_adam_perturbed"] = _snopt_vs_adam(ctx, pert, cp, cfg.grasp_geometry)
         out["snopt_vs_adam_perturbed"].update({"perturb_rad": args.perturb_rad, "snopt_solve_s": cp.solve_s,
                                                "snopt_evaluations": cp.evaluations, "snopt_status": cp.solver_status,
                                                "start_objective": cp.history[0][1] if cp.history else None})
@@ -189,13 +200,13 @@ def _main(args) -> int:
     return 0
 
 
-def _snopt_vs_adam(ctx, start, c) -> dict:
+def _snopt_vs_adam(ctx, start, c, grasp_geometry: str = "always") -> dict:
     """Adam (600 iterations) from ``start`` against the SNOPT candidate ``c`` solved from the same start:
     each one's time to come within 1% of Adam's final objective, and the ratio."""
     from jfto_drake.planning.adam import AdamCfg
     from jfto_drake.planning.planner import PlannerCfg, solve_adam_batch
 
-    acfg = PlannerCfg(n_starts=1, solver="adam", adam=AdamCfg(iterations=600))
+    acfg = PlannerCfg(n_starts=1, solver="adam", adam=AdamCfg(iterations=600), grasp_geometry=grasp_geometry)
     a = solve_adam_batch(ctx, acfg, [start])[0]
     target = a.objective
     t_adam, t_snopt = _time_to(a.history, target), _time_to(c.history, target)
@@ -259,6 +270,8 @@ def _use_eager_q0_constraints() -> None:
 
     from jfto_drake.planning import planner as PL
     from jfto_drake.planning.program import add_vector_constraint
+
+    PL.NUMPY_Q0_TERMS = False  # every q_0 constraint through the builder replaced below
 
     def eager(tp, f, lo, hi, name):
         n, n_j = tp.flat_vars.shape[0], tp.q_vars.shape[1]
