@@ -11,12 +11,12 @@ from jfto_drake.planning.planner import PlannerCfg, PlannerConfigError
 from jfto_drake.planning.verify import Verification
 
 
-def _result(success: bool, failures: list[str], t: float):
+def _result(success: bool, failures: list[str], t: float, seat: float = 0.5, tilt: float = 1.0):
     v = Verification(success=success, joint_limit_violation_rad=0.0, max_velocity_ratio=0.5, min_clearance_m=0.01,
                      in_collision=False, self_collision=False, collision_where="", grasp_feasibility=0.9,
-                     failures=failures)
+                     failures=failures, grasp_seat_rotation_deg=seat, grasp_flush_tilt_deg=tilt)
     c = SimpleNamespace(verification=v)
-    return SimpleNamespace(success=success, candidates=[c],
+    return SimpleNamespace(success=success, candidates=[c], best=c,
                            timing={"total_s": t, "starts_s": t / 4, "solve_s": t / 2, "verify_s": 0.1,
                                    "cost_evaluations": 10})
 
@@ -76,3 +76,24 @@ def test_never_leaves_the_grasp_geometry_constraint_out():
     tp = SimpleNamespace(constraints=[])
     PL._add_grasp_geometry_constraint(tp, Ctx(), None, PlannerCfg(grasp_geometry="never"))
     assert tp.constraints == [] and PL._grasp_geometry(Ctx(), PlannerCfg(grasp_geometry="never")) is None
+
+
+def test_retry_plans_again_when_the_first_grasp_is_not_flush_and_keeps_a_verified_plan(fake):
+    ctx, calls, queue = fake
+    first = _result(True, [], 2.0, seat=10.0, tilt=90.0)         # verified, but closing turns it 10 deg
+    second = _result(True, [], 3.0)
+    queue += [first, second]
+    r = PL.plan(ctx, PlannerCfg())
+    assert calls == ["never", "always"] and r is second
+    assert "seats the object by 10.0 deg" in r.timing["passes"][0]["unflush"]
+    assert "tilts 90.0 deg" in r.timing["passes"][0]["unflush"] and r.timing["passes"][1]["kept"]
+    # the second pass does not verify: the first pass's verified plan stays
+    first, second = _result(True, [], 2.0, tilt=12.0), _result(False, [GEOM], 3.0)
+    queue += [first, second]
+    r = PL.plan(ctx, PlannerCfg())
+    assert r is first and r.success and not r.timing["passes"][1]["kept"]
+    # within the tolerances (and unmeasured: NaN) the first pass is kept
+    queue += [_result(True, [], 2.0, seat=1.9, tilt=9.9), _result(True, [], 2.0, seat=float("nan"), tilt=float("nan"))]
+    PL.plan(ctx, PlannerCfg())
+    PL.plan(ctx, PlannerCfg())
+    assert calls[4:] == ["never", "never"]

@@ -104,7 +104,8 @@ def _run(args) -> int:
     print(f"  total {t['total_s']:.2f} s (solve {t['solve_s']:.2f} s, {t['cost_evaluations']} evaluations)")
     passes = t.get("passes") or []
     if len(passes) > 1:
-        print(f"  planned twice: without the smooth grasp tests ({passes[0]['total_s']:.1f} s, no verified plan, "
-              f"a grasp rejected by the geometric check), then with them ({passes[1]['total_s']:.1f} s)")
+        why = passes[0].get("unflush") or "no verified plan, a grasp rejected by the geometric check"
+        print(f"  planned twice: without the smooth grasp tests ({passes[0]['total_s']:.1f} s; {why}), then with "
+              f"them ({passes[1]['total_s']:.1f} s; {'kept' if passes[1].get('kept', True) else 'not verified, the first kept'})")
     print(f"  wrote {args.out}/report.json, plan.npz" + ("" if args.no_html else ", scene.html"))
     return 0

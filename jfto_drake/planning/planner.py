@@ -75,6 +75,17 @@ class PlannerCfg:
     #: verification's check. :func:`solve_start` and :func:`initial_guesses` called directly hold them
     #: unless "never".
     grasp_geometry: str = "retry"
+    #: with "retry", the first pass's verified plan is kept only when its grasp is flush by the
+    #: verification's hard measure (``flushness.py``): closing the pads turns the object by at most
+    #: ``retry_seat_max_deg`` and the surfaces under the pads tilt by at most ``retry_tilt_max_deg``
+    #: (NaN, no normals: not measured, kept); otherwise the second pass plans with the smooth tests
+    #: (which hold flushness) and its plan wins if it verifies. Measured (stop 16): without the tests
+    #: figure8's grasp tilted 20.7 deg and slipped 0.86 cm / 5.8 deg in simulation (not held), solder's
+    #: seated by 10 deg, hammer's by 3.3; with them every one of the eight was <= 2.5 deg / 7.4 deg and
+    #: held. 2 deg: the hard seat rotation of 97% of the candidates within the smooth bounds
+    #: (``GraspGeometryCfg.opposite_tol_m``'s measurement).
+    retry_seat_max_deg: float = 2.0
+    retry_tilt_max_deg: float = 10.0
 
     def __post_init__(self) -> None:
         if self.grasp_geometry not in GRASP_GEOMETRY_MODES:
@@ -554,6 +565,19 @@ def _rejected_grasp_geometrically(c: Candidate) -> bool:
     return v is not None and any(f.startswith("grasp rejected by the geometric check") for f in v.failures)
 
 
+def _unflush(r: "PlanResult", cfg: PlannerCfg) -> str | None:
+    """Why the chosen grasp of ``r`` is not flush enough to keep the first pass (None: it is, or unmeasured)."""
+    v = r.best.verification
+    seat = float(getattr(v, "grasp_seat_rotation_deg", np.nan))
+    tilt = float(getattr(v, "grasp_flush_tilt_deg", np.nan))
+    out = []
+    if np.isfinite(seat) and seat > cfg.retry_seat_max_deg:
+        out.append(f"closing seats the object by {seat:.1f} deg (> {cfg.retry_seat_max_deg:g})")
+    if np.isfinite(tilt) and tilt > cfg.retry_tilt_max_deg:
+        out.append(f"the surface under a pad tilts {tilt:.1f} deg (> {cfg.retry_tilt_max_deg:g})")
+    return "; ".join(out) or None
+
+
 def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = None,
          path_checker: Callable | None = None, progress: Callable | None = None,
          starts: list[Start] | None = None, grasp_checker: Callable | None = None) -> PlanResult:
@@ -564,10 +588,11 @@ def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = N
     module's ``check_grasp``, :meth:`PlanningContext.grasp_checker`).
 
     With ``cfg.grasp_geometry == "retry"`` and a context that has the smooth grasp tests, a first
-    pass plans without them; when none of its plans verifies and the geometric grasp check
-    rejected one of them, a second pass plans with them (given ``starts`` serve both passes).
-    ``timing["passes"]`` lists each pass; ``timing`` totals both; the result is the second
-    pass's unless only the first verified (it cannot: the second runs only when it did not).
+    pass plans without them; a second pass plans with them when none of the first pass's plans
+    verifies and the geometric grasp check rejected one of them, or when its verified plan's grasp
+    is not flush (:attr:`PlannerCfg.retry_seat_max_deg`, ``retry_tilt_max_deg``). Given ``starts``
+    serve both passes. ``timing["passes"]`` lists each pass; ``timing`` totals both; the result is
+    the second pass's unless only the first verified.
     """
     t0 = time.perf_counter()
     if cfg.grasp_geometry != "retry" or ctx.grasp_geometry() is None:
@@ -579,17 +604,24 @@ def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = N
     r1 = _plan_pass(ctx, replace(cfg, grasp_geometry="never"), ctx_factory, path_checker, progress, starts,
                     grasp_checker)
     passes = [_pass_summary(r1, False)]
-    if r1.success or not any(_rejected_grasp_geometrically(c) for c in r1.candidates):
+    unflush = _unflush(r1, cfg) if r1.success else None
+    if r1.success:
+        passes[0]["unflush"] = unflush
+    if (r1.success and unflush is None) or (not r1.success and
+                                            not any(_rejected_grasp_geometrically(c) for c in r1.candidates)):
         r1.timing["passes"] = passes
         return r1
     r2 = _plan_pass(ctx, replace(cfg, grasp_geometry="always"), ctx_factory, path_checker, progress, starts,
                     grasp_checker)
     passes.append(_pass_summary(r2, True))
-    r2.timing["passes"] = passes
+    # the second pass's plan unless only the first verified (then the first's, not flush)
+    r = r1 if (r1.success and not r2.success) else r2
+    passes[-1]["kept"] = r is r2
+    r.timing["passes"] = passes
     for k in ("starts_s", "solve_s", "verify_s", "cost_evaluations"):
-        r2.timing[k] = r1.timing[k] + r2.timing[k]
-    r2.timing["total_s"] = time.perf_counter() - t0
-    return r2
+        r.timing[k] = r1.timing[k] + r2.timing[k]
+    r.timing["total_s"] = time.perf_counter() - t0
+    return r
 
 
 def _pass_summary(r: PlanResult, grasp_geometry: bool) -> dict:
