@@ -260,3 +260,42 @@ def test_constraint_on_q0_is_zero_padded_for_a_program_view():
     g, J = a.evaluate(np.arange(6.0))
     np.testing.assert_allclose(g, [1.0])
     np.testing.assert_allclose(J, [[0.0, 2.0, 0, 0, 0, 0]])
+
+
+# -- SNOPT's continuation past the major limit while the cost still falls ------------------------
+def test_still_improving_closed_form():
+    from jfto_drake.planning.solvers import _still_improving
+
+    h = [(0.1 * i, v) for i, v in enumerate([10.0, 8.0, 6.0, 5.0, 4.0, 3.9])]
+    # best at the middle of the block (index 2) 6.0, at the end 3.9: fell by 2.1 / max(1, 3.9)
+    assert _still_improving(h, 0, 0.5) and not _still_improving(h, 0, 0.6)
+    # only the entries since `start` count; fewer than 4 never continue
+    assert not _still_improving(h, 3, 0.0)
+    flat = [(0.0, -5.0)] * 6
+    assert not _still_improving(flat, 0, 0.0)
+
+
+def test_snopt_continues_in_blocks_while_improving_and_not_after():
+    """A smooth bowl from far away: 3 majors per block stop short; with the continuation the solve
+    goes on in blocks (the cost keeps counting) and ends at the optimum; without it, it stops."""
+    n_wp, n_j = 3, 2
+    target = np.array([0.7, -0.4])
+
+    def vg(x):
+        d = x.reshape(n_wp, n_j) - target
+        return float(np.sum(d ** 4) + np.sum(d ** 2)), (4 * d ** 3 + 2 * d).reshape(-1)
+
+    def solve(cfg):
+        tp = build_trajectory_program(n_wp, -np.ones(n_j) * 3, np.ones(n_j) * 3, v_max=None, dt=0.1,
+                                      q_init=np.full((n_wp, n_j), -2.5))
+        add_cost(tp, vg, "bowl")
+        return solve_program(tp, cfg)
+
+    stop = solve(SnoptCfg(major_iterations_limit=3, continue_if_improving=None))
+    go = solve(SnoptCfg(major_iterations_limit=3, continue_if_improving=0.0, max_blocks=40))
+    assert "blocks" not in stop.solver_status and stop.objective > 1.0
+    assert "blocks of 3 majors" in go.solver_status and go.objective < 1e-6
+    assert go.evaluations > stop.evaluations and len(go.history) == go.evaluations
+    np.testing.assert_allclose(go.q, np.tile(target, (n_wp, 1)), atol=1e-3)
+    with pytest.raises(ValueError, match="max_blocks"):
+        SnoptCfg(max_blocks=0)

@@ -55,7 +55,16 @@ class SnoptCfg:
     0.1% of the 100-major value at evaluation 48 of 225 (cup) and 66 of 125 (hammer); at 50 majors cup
     -10.48838 vs -10.48886 (69 evaluations, 1.57 s vs 5.46 s), hammer -11.35896 vs -11.36979 (67, 1.68 s vs
     3.0 s); every one of the eight tasks' ``jfto plan`` verified at 50 (the figures in the README).
-    ``jfto plan --iterations 100`` (or 300) restores a longer climb."""
+    ``jfto plan --iterations 100`` (or 300) restores a longer climb.
+
+    ``continue_if_improving`` (fraction) and ``max_blocks``: a solve that stops at the major limit
+    (info 32) while its best evaluated cost still fell by more than that fraction of ``max(1, |cost|)``
+    over the second half of the block's evaluations is solved again from where it stopped (the
+    learned costs keep counting evaluations and history across blocks), up to ``max_blocks`` blocks.
+    Measured (stop 16): on the eight tasks' plans the second half of the 50-major block gained 0 to
+    1.1% (cup 0.9%); from the multimodality study's blended starts (quick models, T = 16) 0.4-35%,
+    and 50 majors alone left 17 of 20 flow plans in a demonstrated mode (85%) where 100 left 19
+    (95%). 2% separates the two; None switches the continuation off."""
 
     major_optimality_tolerance: float = 1e-4
     major_feasibility_tolerance: float = 1e-6
@@ -63,8 +72,16 @@ class SnoptCfg:
     iterations_limit: int = 100000
     time_limit_s: float | None = None
     major_step_limit: float | None = None
+    continue_if_improving: float | None = 0.02
+    max_blocks: int = 3
 
     name = "snopt"
+
+    def __post_init__(self) -> None:
+        if self.max_blocks < 1:
+            raise ValueError(f"SnoptCfg.max_blocks must be >= 1, got {self.max_blocks}")
+        if self.continue_if_improving is not None and not self.continue_if_improving >= 0:
+            raise ValueError(f"SnoptCfg.continue_if_improving must be >= 0 or None, got {self.continue_if_improving}")
 
     def options(self) -> SolverOptions:
         o = SolverOptions()
@@ -167,6 +184,17 @@ def _status_string(solver_name: str, result) -> str:
     return str(result.get_solution_result())
 
 
+def _still_improving(history: list, start: int, rel: float) -> bool:
+    """The best cost evaluated since ``history[start]`` fell by more than ``rel max(1, |best|)`` over
+    the second half of those evaluations (``history``: (time, cost) pairs)."""
+    vals = np.array([v for _, v in history[start:]], float)
+    if len(vals) < 4:
+        return False
+    best = np.minimum.accumulate(vals)
+    mid, fin = best[(len(best) - 1) // 2], best[-1]
+    return bool(mid - fin > rel * max(1.0, abs(fin)))
+
+
 def solve_program(tp: TrajectoryProgram, cfg=None) -> SolveResult:
     """Solve ``tp`` with the solver that ``cfg`` names (``SnoptCfg`` by default)."""
     cfg = cfg or SnoptCfg()
@@ -184,11 +212,26 @@ def solve_program(tp: TrajectoryProgram, cfg=None) -> SolveResult:
         idx = tp.prog.FindDecisionVariableIndices(tp.flat_vars)
         x0[idx] = np.asarray(tp.q_init, float).reshape(-1)
     t0 = time.perf_counter()
-    result = solver.Solve(tp.prog, x0, cfg.options())
+    options = cfg.options()
+    blocks = 0
+    while True:
+        start = len(tp.costs[0].history) if tp.costs else 0
+        result = solver.Solve(tp.prog, x0, options)
+        blocks += 1
+        if not (cfg.name == "snopt" and cfg.continue_if_improving is not None and blocks < cfg.max_blocks
+                and result.get_solver_details().info == 32 and tp.costs
+                and _still_improving(tp.costs[0].history, start, cfg.continue_if_improving)):
+            break
+        x_next = np.asarray(result.GetSolution(tp.prog.decision_variables()), float)
+        if not np.all(np.isfinite(x_next)):
+            break
+        x0 = x_next
     solve_s = time.perf_counter() - t0
     q = result.GetSolution(tp.q_vars).astype(float).reshape(tp.q_vars.shape)
     status, success, objective = _status_string(cfg.name, result), bool(result.is_success()), \
         float(result.get_optimal_cost())
+    if blocks > 1:
+        status = f"{status} ({blocks} blocks of {cfg.major_iterations_limit} majors)"
     if not np.all(np.isfinite(q)):
         # NLopt's SLSQP can hand back NaN joints (seen on drill, hammer, metertape, figure8): keep the
         # program's initial guess so everything downstream gets finite joints, and say so
