@@ -85,7 +85,7 @@ def test_retry_plans_again_when_the_first_grasp_is_not_flush_and_keeps_a_verifie
     queue += [first, second]
     r = PL.plan(ctx, PlannerCfg())
     assert calls == ["never", "always"] and r is second
-    assert "seats the object by 10.0 deg" in r.timing["passes"][0]["unflush"]
+    assert "seats the object by 10.0 deg (> 3)" in r.timing["passes"][0]["unflush"]
     assert "tilts 90.0 deg" in r.timing["passes"][0]["unflush"] and r.timing["passes"][1]["kept"]
     # the second pass does not verify: the first pass's verified plan stays
     first, second = _result(True, [], 2.0, tilt=12.0), _result(False, [GEOM], 3.0)
@@ -93,7 +93,7 @@ def test_retry_plans_again_when_the_first_grasp_is_not_flush_and_keeps_a_verifie
     r = PL.plan(ctx, PlannerCfg())
     assert r is first and r.success and not r.timing["passes"][1]["kept"]
     # within the tolerances (and unmeasured: NaN) the first pass is kept
-    queue += [_result(True, [], 2.0, seat=1.9, tilt=9.9), _result(True, [], 2.0, seat=float("nan"), tilt=float("nan"))]
+    queue += [_result(True, [], 2.0, seat=2.9, tilt=9.9), _result(True, [], 2.0, seat=float("nan"), tilt=float("nan"))]
     PL.plan(ctx, PlannerCfg())
     PL.plan(ctx, PlannerCfg())
     assert calls[4:] == ["never", "never"]

@@ -79,12 +79,13 @@ class PlannerCfg:
     #: verification's hard measure (``flushness.py``): closing the pads turns the object by at most
     #: ``retry_seat_max_deg`` and the surfaces under the pads tilt by at most ``retry_tilt_max_deg``
     #: (NaN, no normals: not measured, kept); otherwise the second pass plans with the smooth tests
-    #: (which hold flushness) and its plan wins if it verifies. Measured (stop 16): without the tests
-    #: figure8's grasp tilted 20.7 deg and slipped 0.86 cm / 5.8 deg in simulation (not held), solder's
-    #: seated by 10 deg, hammer's by 3.3; with them every one of the eight was <= 2.5 deg / 7.4 deg and
-    #: held. 2 deg: the hard seat rotation of 97% of the candidates within the smooth bounds
-    #: (``GraspGeometryCfg.opposite_tol_m``'s measurement).
-    retry_seat_max_deg: float = 2.0
+    #: (which hold flushness) and its plan wins if it verifies. Measured (stop 16, seed 0): without
+    #: the tests figure8's grasp tilted 20.7 deg and slipped 0.86 cm / 5.8 deg in simulation (not
+    #: held); solder's seated by 10 deg (held, but closing turned it 7.9 deg off the plan); with
+    #: them all eight were held. 3 deg (0.05 rad): a seat beyond it alone moves the executed object
+    #: more than the 0.05 rad the simulation check allows between planned and executed metrics;
+    #: 10 deg: between figure8's 20.7 (not held) and the 7.4 of stop 15's held figure8 plan.
+    retry_seat_max_deg: float = 3.0
     retry_tilt_max_deg: float = 10.0
 
     def __post_init__(self) -> None:
