@@ -67,11 +67,12 @@ class PlannerCfg:
     bspline: BsplineCfg = field(default_factory=BsplineCfg)
     #: the smooth grasp tests (``grasp_geometry.py``, when the context has them) in the starts' ranking
     #: and seat search and as the ``grasp_geometry`` constraint (Adam: penalty). "retry" (default, read
-    #: by :func:`plan`): a first pass of starts and solves without them; only when no plan of that
-    #: pass verifies and the verification's geometric grasp check rejected one of its grasps, a second
-    #: pass with them (the report's ``timing.passes`` lists both). Measured (stop 15, in-process, four
-    #: starts): cup 16.5 -> 9.4 s a plan, seven of eight tasks verify without them, metertape_multimodal
-    #: needs them ("off_centre"). "always": every solve holds them (one pass); "never": only the
+    #: by :func:`plan`): a first pass of starts and solves without them; a second pass with them only
+    #: when no plan of that pass verifies and the verification's geometric grasp check rejected one of
+    #: its grasps, or when its verified grasp is not flush (``retry_seat_max_deg`` below); the report's
+    #: ``timing.passes`` lists both. Measured (stop 15, in-process, four starts): cup 16.5 -> 9.4 s a
+    #: plan, seven of eight tasks verify without them, metertape_multimodal needs them ("off_centre");
+    #: stop 16: four of eight plan twice. "always": every solve holds them (one pass); "never": only the
     #: verification's check. :func:`solve_start` and :func:`initial_guesses` called directly hold them
     #: unless "never".
     grasp_geometry: str = "retry"
