@@ -23,17 +23,15 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from jfto_drake.geometry import se3_inverse
+
 
 class Q0Grasp:
     """``q_0 (6,) -> (X_OG (4, 4), d xi / d q_0 (6, 6))`` with the torch FK (no autograd), cached on ``q_0``."""
 
     def __init__(self, fk, X_WO_ref0) -> None:
         self.fk = fk
-        X = np.asarray(X_WO_ref0.detach() if torch.is_tensor(X_WO_ref0) else X_WO_ref0, float)
-        R, p = X[:3, :3], X[:3, 3]
-        self.X_OW = np.eye(4)
-        self.X_OW[:3, :3] = R.T
-        self.X_OW[:3, 3] = -R.T @ p
+        self.X_OW = se3_inverse(X_WO_ref0.detach().numpy() if torch.is_tensor(X_WO_ref0) else X_WO_ref0)
         self._last: tuple | None = None
 
     def __call__(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
