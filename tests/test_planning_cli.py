@@ -143,3 +143,24 @@ def test_jfto_plan_grasp_geometry_reaches_the_planner_and_bad_values_are_refused
     with pytest.raises(SystemExit):
         main(["plan", "--task", "cup", "--out", str(tmp_path / "o"), "--grasp-geometry", "sometimes"])
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_jfto_plan_and_bench_pass_the_sequential_grasp_ranking(tmp_path, monkeypatch):
+    from jfto_drake.cli.main import main
+    from jfto_drake.planning import bench as B
+    from jfto_drake.planning import run as R
+
+    seen = []
+
+    def fake_run(job, progress=None, scene_writer=None):
+        seen.append(job.planner.sequential_grasp)
+        raise FileNotFoundError("stop here")
+
+    monkeypatch.setattr(R, "run_plan_job", fake_run)
+    args = ["plan", "--task", "cup", "--method", "sequential", "--out", str(tmp_path / "o")]
+    assert main(args + ["--sequential-grasp", "trajectory"]) == 2
+    assert main(args) == 2
+    assert seen == ["trajectory", "t0"]
+    job = B._job("cup", tmp_path / "j", "sequential", "snopt", 0, B.BenchCfg(sequential_grasp="trajectory"))
+    assert job.planner.sequential_grasp == "trajectory"
+    assert B._job("cup", tmp_path / "j", "sequential", "snopt", 0, B.BenchCfg()).planner.sequential_grasp == "t0"

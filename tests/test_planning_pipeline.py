@@ -316,3 +316,25 @@ def test_planner_cfg_rejects_impossible_settings():
         PlannerCfg(method="sequential", solver="adam")
     with pytest.raises(JftoError, match="method must be one of"):
         PlannerCfg(method="mean")
+
+
+@pytest.mark.parametrize("method,sequential_grasp,expected", [
+    ("sequential", "t0", "t0"), ("sequential", "trajectory", "trajectory"), ("joint", "t0", "trajectory")])
+def test_sequential_baseline_ranks_its_grasps_at_t0(toy_ctx, monkeypatch, method, sequential_grasp, expected):
+    """Only the sequential baseline (by default) ranks its grasps by what is known at t = 0."""
+    import jfto_drake.planning.planner as P
+
+    ctx, q_star, X_OG_true = toy_ctx
+    seen = []
+
+    def fake_make_starts(*args, rank_by="trajectory", **kw):
+        seen.append(rank_by)
+        return _starts(q_star, X_OG_true)
+
+    monkeypatch.setattr(P, "make_starts", fake_make_starts)
+    P.initial_guesses(ctx, PlannerCfg(method=method, sequential_grasp=sequential_grasp))
+    assert seen == [expected]
+    from jfto_drake.errors import JftoError
+
+    with pytest.raises(JftoError, match="sequential_grasp"):
+        PlannerCfg(method="sequential", sequential_grasp="reach")

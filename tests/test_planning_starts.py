@@ -224,3 +224,35 @@ def test_reseat_starts_turns_a_tilted_grasp_back_within_the_bounds(box_grasp):  
     assert out[0].source == "gpg+seated" and out[0].reach_fraction == pytest.approx(0.9) and out[1] is starts[1]
     assert reseat_starts(starts, gg, lambda X: True, lambda X, d: follow(X, d, 0.6)) == [starts[1], starts[0]]
     assert reseat_starts(starts, gg, lambda X: False, follow) == [starts[1], starts[0]]
+
+
+def test_t0_ranking_ignores_the_reach_along_the_demonstration(monkeypatch):
+    """The sequential baseline's ranking (``rank_by="t0"``) knows only the first waypoint.
+
+    A fake IK (``batched_ik``) reaches every first waypoint whose target lies at x < 1.5 m and,
+    along the path, only targets at x < 0.5 m. Grasp A (x offset 1 m, best score) is reached at
+    t = 0 only; B (no offset, worst score) all along; C (2 m, a middle score) not even at t = 0.
+    Ranked by the trajectory: B, A, C; ranked at t = 0: A, B, C.
+    """
+    import jfto_drake.planning.starts as S
+
+    def fake_ik(fk, X_target, q_init, q_lower, q_upper, iters=30, **kw):
+        x = np.asarray(X_target)[:, 0, 3]
+        err = np.where(x < (1.5 if iters == 40 else 0.5), 0.0, 1.0)
+        return np.zeros((len(x), 6)), err, err
+
+    monkeypatch.setattr(S, "batched_ik", fake_ik)
+    T1 = 5
+    X_WO = np.tile(np.eye(4), (1, T1, 1, 1))
+    X_OG = np.tile(np.eye(4), (3, 1, 1))
+    X_OG[0, 0, 3], X_OG[2, 0, 3] = 1.0, 2.0
+    score = np.array([0.0, 1.0, 0.5])  # lower first
+    lo, hi = -np.ones(6), np.ones(6)
+    args = (None, lo, hi, np.zeros(6), X_WO, X_OG, 3, score)
+    by_traj = S.make_starts_batched(*args)
+    by_t0 = S.make_starts_batched(*args, rank_by="t0")
+    assert [s.grasp_index for s in by_traj] == [1, 0, 2]
+    assert [s.grasp_index for s in by_t0] == [0, 1, 2]
+    assert by_t0[0].reached.tolist() == [True] + [False] * (T1 - 1)   # still followed (stage 2's guess)
+    with pytest.raises(ValueError, match="rank_by"):
+        S.make_starts_batched(*args, rank_by="reach")

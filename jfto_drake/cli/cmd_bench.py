@@ -26,6 +26,9 @@ def register(sub) -> None:
                    help="the planner's decision variables (default waypoints; Adam always uses waypoints)")
     p.add_argument("--control-points", type=int, default=None, help="B-spline control points per joint (10)")
     p.add_argument("--workers", type=int, default=None, help="local processes per plan for the multi-start (1)")
+    p.add_argument("--sequential-grasp", choices=["t0", "trajectory"], default=None,
+                   help="how the sequential baseline ranks its grasps: t0 (default: S_G with reachability at "
+                        "t = 0 only) or trajectory (the joint planner's ranking: reach along the demonstration)")
     p.add_argument("--quick", action="store_true",
                    help="a few-minute version: small models, T = 16, 1 seed, 1 start, 3 tasks, solvers on one, "
                         "6 inits")
@@ -70,7 +73,8 @@ def _run(args) -> int:
              "multimodal_w_range": None if args.inits_w_range is None else tuple(args.inits_w_range),
              "multimodal_noise_rad": args.inits_noise, "cache_dir": args.cache,
              "parameterization": args.parameterization, "control_points": args.control_points,
-             "workers": args.workers, "resume": False if args.no_resume else None}
+             "workers": args.workers, "resume": False if args.no_resume else None,
+             "sequential_grasp": args.sequential_grasp}
     if args.quick:
         cfg = B.BenchCfg.quick_cfg(**given)
     else:
@@ -128,7 +132,8 @@ def _run(args) -> int:
               "git status --short": doc["git_status_short"].replace("\n", "; "),
               "load average (start / end)": f"{machine.get('loadavg')} / {doc['machine']['loadavg_end']}",
               "wall time per part (s)": {k: round(v, 1) for k, v in doc["part_wall_s"].items()},
-              "resumed runs": sum(bool(r.get("resumed")) for r in doc["runs"])}
+              "resumed runs": sum(bool(r.get("resumed")) for r in doc["runs"]),
+              "sequential baseline's grasp ranking": cfg.sequential_grasp}
     md = B.tables_markdown(t1, s, mm, machine, header)
     if isinstance(doc.get("multimodal"), dict) and doc["multimodal"].get("error") and mm is None:
         md += f"\n## Multimodality\n\nnot run: {doc['multimodal']['error']}\n"

@@ -28,6 +28,9 @@ def register(sub) -> None:
                    help="the smooth grasp tests in the solves: retry (default: plan without them first, again "
                         "with them when the geometric grasp check rejected every plan or the verified grasp is "
                         "not flush), always, never")
+    p.add_argument("--sequential-grasp", choices=["t0", "trajectory"], default="t0",
+                   help="--method sequential: rank its grasps by S_G with reachability at t = 0 only (t0, "
+                        "default) or by the reach along the demonstration (trajectory, the joint planner's ranking)")
     p.add_argument("--no-html", action="store_true", help="skip scene.html")
     p.set_defaults(func=run)
 
@@ -77,6 +80,7 @@ def _run(args) -> int:
                   cache_dir=args.cache,
                   planner=PlannerCfg(n_starts=args.starts, workers=workers, ray_address=args.ray,
                                      parameterization=args.parameterization, grasp_geometry=args.grasp_geometry,
+                                     sequential_grasp=args.sequential_grasp,
                                      bspline=BsplineCfg(n_control_points=args.control_points), **limits),
                   problem=ProblemCfg(n_waypoints=args.waypoints),
                   models=ModelCfg.quick() if args.quick else ModelCfg())

@@ -64,6 +64,7 @@ class BenchCfg:
         weights U(lo, hi) and joint noise (rad) (``multimodal_inits``).
     resume: reuse finished runs under the same ``out`` whose job description (configs, task
         content and the package's source) matches.
+    sequential_grasp: how the sequential baseline ranks its grasps (``PlannerCfg.sequential_grasp``).
     """
 
     tasks: tuple = TABLE_TASKS
@@ -83,6 +84,7 @@ class BenchCfg:
     control_points: int = 10
     workers: int = 1
     resume: bool = True
+    sequential_grasp: str = "t0"
 
     def __post_init__(self) -> None:
         from jfto_drake.errors import JftoError
@@ -143,7 +145,8 @@ def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None):
     # Adam always runs on waypoints (it optimises the trajectory tensor itself)
     planner = PlannerCfg(n_starts=n_starts or cfg.n_starts, workers=cfg.workers,
                          parameterization=cfg.parameterization if solver != "adam" else "waypoints",
-                         bspline=BsplineCfg(n_control_points=cfg.control_points))
+                         bspline=BsplineCfg(n_control_points=cfg.control_points),
+                         sequential_grasp=cfg.sequential_grasp)
     return PlanJob(task=task, out_dir=str(out_dir), method=method, solver=solver, seed=seed, cache_dir=cfg.cache_dir,
                    planner=planner, problem=ProblemCfg(n_waypoints=cfg.n_waypoints),
                    models=ModelCfg.quick() if cfg.quick else ModelCfg())

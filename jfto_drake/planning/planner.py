@@ -88,6 +88,13 @@ class PlannerCfg:
     #: 10 deg: between figure8's 20.7 (not held) and the 7.4 of stop 15's held figure8 plan.
     retry_seat_max_deg: float = 3.0
     retry_tilt_max_deg: float = 10.0
+    #: how the sequential baseline ranks its grasps (its initial guesses): "t0" (default, the
+    #: issue's "S_G with reachability at t = 0"): IK reaches the first waypoint, grasp validity,
+    #: clearance at the grasp, then the grasp score S_G; the reach along the demonstration does
+    #: not enter, since the baseline chooses its grasp before its motion. "trajectory": the joint
+    #: planner's ranking (reach along the whole demonstration first), which stops 1-16 used for
+    #: the baseline too and which hands it grasps already known to suit the motion.
+    sequential_grasp: str = "t0"
 
     def __post_init__(self) -> None:
         if self.grasp_geometry not in GRASP_GEOMETRY_MODES:
@@ -106,6 +113,8 @@ class PlannerCfg:
         if self.method == "sequential" and self.solver == "adam":
             raise PlannerConfigError("the sequential baseline runs with a Drake solver; "
                                      "use --solver snopt, ipopt or nlopt")
+        if self.sequential_grasp not in ("t0", "trajectory"):
+            raise PlannerConfigError(f"sequential_grasp must be 't0' or 'trajectory', got {self.sequential_grasp!r}")
 
     def solver_cfg(self):
         return {"snopt": self.snopt, "ipopt": self.ipopt, "nlopt": self.nlopt, "adam": self.adam}[self.solver]
@@ -524,11 +533,17 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
     if cfg.seed:  # other seeds: a different order of the candidates after the first
         order[1:] = rng.permutation(order[1:])
     cands_O = cands_O[order]
+    rank_by = "t0" if (cfg.method == "sequential" and cfg.sequential_grasp == "t0") else "trajectory"
     if hasattr(ctx.fk, "X_WG_and_jacobian"):  # batched torch IK over every candidate
         from jfto_drake import geometry as G
 
-        hd = G.pose_distance(cands_O[:, None], ctx.X_OG_human[None], 0.5).min(1) \
-            if len(ctx.X_OG_human) else None
+        score = ctx.objective("sequential", stage=1).grasp_score if rank_by == "t0" else None
+        if score is not None:  # the sequential grasp: the best grasp score first (minus S_G, lower first)
+            with torch.no_grad():
+                hd = -np.asarray(score(torch.as_tensor(cands_O, dtype=torch.float64)), float)
+        else:
+            hd = G.pose_distance(cands_O[:, None], ctx.X_OG_human[None], 0.5).min(1) \
+                if len(ctx.X_OG_human) else None
         p = ctx.piper
         src = ctx.X_OG_candidate_sources
         src = None if src is None or len(src) != len(order) else np.asarray(src)[order]
@@ -544,7 +559,7 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
             # unflush human grasps ranked before its verified GPG grasp and none verified), 2 outside
             valid = np.where(valid, gg.rank(cands_O), 2.0)
         kw = dict(seed=cfg.seed, pos_tol=cfg.reach_pos_tol_m, rot_tol=cfg.reach_rot_tol_rad,
-                  v_max=np.asarray(p.v_max, float), dt=ctx.dt, clearance_q0=_robot_clearance_q0(ctx))
+                  v_max=np.asarray(p.v_max, float), dt=ctx.dt, clearance_q0=_robot_clearance_q0(ctx), rank_by=rank_by)
         starts = make_starts_batched(ctx.fk, p.q_lower, p.q_upper, p.q_home, ctx.X_WO_demos, cands_O,
                                      cfg.n_starts, hd, valid=valid, sources=src, **kw)
         if gg is not None:  # grasps outside the smooth bounds: the nearest one within them (turned)
@@ -555,9 +570,10 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
                                         demos_to_use=[demo], **kw)
                 return r[0] if r else None
 
-            starts = reseat_starts(starts, gg, lambda X: bool(gcheck1(X).valid), follow)
+            reach = (lambda s: float(s.reached[0])) if rank_by == "t0" else None
+            starts = reseat_starts(starts, gg, lambda X: bool(gcheck1(X).valid), follow, reach=reach)
     else:  # the robot's own IK, waypoint by waypoint
-        starts = make_starts(ctx.piper, ctx.X_WO_demos, cands_O, cfg.n_starts, progress=progress)
+        starts = make_starts(ctx.piper, ctx.X_WO_demos, cands_O, cfg.n_starts, progress=progress, rank_by=rank_by)
     return starts
 
 

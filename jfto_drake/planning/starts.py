@@ -68,13 +68,17 @@ def ik_along(piper, X_WG_targets: np.ndarray, q_seed: np.ndarray | None = None,
 
 
 def make_starts(piper, X_WO_demos: np.ndarray, X_OG_candidates: np.ndarray, n_starts: int,
-                demos_to_use: list[int] | None = None, progress=None) -> list[Start]:
+                demos_to_use: list[int] | None = None, progress=None, rank_by: str = "trajectory") -> list[Start]:
     """Up to ``n_starts`` guesses from grasp candidates (K,4,4) and demos (n, T+1, 4, 4).
 
     Each candidate is first checked by IK at t = 0 (cheap); reachable ones are followed
     along their demonstration. Candidates cycle over ``demos_to_use`` (all by default)
-    so multimodal tasks get guesses along each strategy. Sorted by reach fraction.
+    so multimodal tasks get guesses along each strategy. Sorted by reach fraction, or with
+    ``rank_by="t0"`` by whether the first waypoint is reached, then the candidates' order
+    (the sequential baseline; see :func:`make_starts_batched`).
     """
+    if rank_by not in ("trajectory", "t0"):
+        raise ValueError(f"rank_by must be 'trajectory' or 't0', got {rank_by!r}")
     demos_to_use = list(range(len(X_WO_demos))) if demos_to_use is None else demos_to_use
     starts: list[Start] = []
     tried = 0
@@ -91,9 +95,11 @@ def make_starts(piper, X_WO_demos: np.ndarray, X_OG_candidates: np.ndarray, n_st
         starts.append(Start(q=q, X_OG=X_OG, demo=k, grasp_index=i, reached=ok))
         if progress is not None:
             progress(len(starts), n_starts, {"stage": "initial guesses"})
+        if rank_by == "t0" and sum(bool(s.reached[0]) for s in starts) >= n_starts:
+            break
         if len(starts) >= n_starts and sum(s.reach_fraction == 1.0 for s in starts) >= n_starts:
             break
-    starts.sort(key=lambda s: -s.reach_fraction)
+    starts.sort(key=(lambda s: -float(s.reached[0])) if rank_by == "t0" else (lambda s: -s.reach_fraction))
     return starts[:n_starts]
 
 
@@ -137,7 +143,7 @@ def make_starts_batched(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np
                         demos_to_use: list[int] | None = None, max_pairs: int = 1024, max_follow: int = 128,
                         valid: np.ndarray | None = None, sources: np.ndarray | None = None,
                         v_max: np.ndarray | None = None, dt: float | None = None,
-                        follow_iters: int = 8, clearance_q0=None) -> list[Start]:
+                        follow_iters: int = 8, clearance_q0=None, rank_by: str = "trajectory") -> list[Start]:
     """Initial guesses for (grasp, demonstration) pairs at once (batched torch IK), best ``n_starts`` kept.
 
     Every grasp candidate (K, 4, 4) is paired with up to ``max_pairs // K`` (at least one)
@@ -152,7 +158,15 @@ def make_starts_batched(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np
     limits (``v_max`` (6,) rad/s with ``dt`` s, when given), the robot clearing the scene at
     the grasp (``clearance_q0(q0 (F, 6) tensor) -> (F,)`` m >= 0, when given), then
     ``human_distance`` (K,) (closer first). The best pair of each distinct grasp comes first; other pairs fill up.
+
+    ``rank_by="t0"`` ranks by what is known at t = 0 alone (the sequential baseline, whose grasp
+    is chosen before its motion): the first waypoint reached, grasp validity, clearance at the
+    grasp, then ``human_distance`` (there: minus the grasp score); the reach along the
+    demonstration and the velocity limits do not enter. The guesses are followed all the same
+    (they are the second stage's initial trajectory).
     """
+    if rank_by not in ("trajectory", "t0"):
+        raise ValueError(f"rank_by must be 'trajectory' or 't0', got {rank_by!r}")
     K, T1 = len(X_OG_candidates), X_WO_demos.shape[1]
     if K == 0 or n_starts < 1:
         return []
@@ -203,7 +217,10 @@ def make_starts_batched(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np
 
         with torch.no_grad():
             hits = (np.asarray(clearance_q0(torch.as_tensor(q[:, 0]))) < 0).astype(float)
-    order = np.lexsort((hd[g], hits, too_fast, bad_grasp, -frac))
+    if rank_by == "t0":
+        order = np.lexsort((hd[g], hits, bad_grasp, -reached[:, 0].astype(float)))
+    else:
+        order = np.lexsort((hd[g], hits, too_fast, bad_grasp, -frac))
     first, rest, seen = [], [], set()
     for i in order:
         (rest if int(g[i]) in seen else first).append(i)
@@ -214,8 +231,8 @@ def make_starts_batched(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np
                   source=src(i)) for i in chosen]
 
 
-def reseat_starts(starts: list[Start], grasp_geometry, grasp_valid, follow, min_reach_ratio: float = 0.85
-                  ) -> list[Start]:
+def reseat_starts(starts: list[Start], grasp_geometry, grasp_valid, follow, min_reach_ratio: float = 0.85,
+                  reach=None) -> list[Start]:
     """Starts whose grasp is outside the smooth grasp bounds get the nearest grasp within them.
 
     For each start with ``grasp_geometry.satisfied(X_OG)`` False, the grasp is turned and
@@ -228,23 +245,25 @@ def reseat_starts(starts: list[Start], grasp_geometry, grasp_valid, follow, min_
     Then (stable) the starts within the bounds that reach at least ``min_reach_ratio`` times the
     best reach come first: figure8's seated human grasp reaches 29 of 33 waypoints, and from the
     unseated one (all 33) SNOPT dragged the grasp flush and left a jerky path (accelerations
-    ~20 rad/s^2, a wrist joint saturated in simulation).
+    ~20 rad/s^2, a wrist joint saturated in simulation). ``reach(start) -> float`` replaces the
+    reach fraction in both comparisons (the sequential baseline: whether the first waypoint is reached).
     """
+    reach = reach or (lambda s: s.reach_fraction)
     out = []
     bad = [i for i, s in enumerate(starts) if not bool(grasp_geometry.satisfied(s.X_OG[None])[0])]
     seated = dict(zip(bad, zip(*grasp_geometry.seat_search(np.stack([starts[i].X_OG for i in bad]))))) if bad else {}
     for i, s in enumerate(starts):
         if i in seated and seated[i][1] and grasp_valid(seated[i][0]):
             new = follow(seated[i][0], s.demo)
-            if new is not None and new.reach_fraction >= min_reach_ratio * s.reach_fraction:
+            if new is not None and reach(new) >= min_reach_ratio * reach(s):
                 new.grasp_index, new.source = s.grasp_index, f"{s.source}+seated"
                 out.append(new)
                 continue
         out.append(s)
     if not out:
         return out
-    best = max(s.reach_fraction for s in out)
-    first = [bool(grasp_geometry.satisfied(s.X_OG[None])[0]) and s.reach_fraction >= min_reach_ratio * best
+    best = max(reach(s) for s in out)
+    first = [bool(grasp_geometry.satisfied(s.X_OG[None])[0]) and reach(s) >= min_reach_ratio * best
              for s in out]
     return [s for s, f in zip(out, first) if f] + [s for s, f in zip(out, first) if not f]
 
