@@ -62,20 +62,26 @@ def test_table1_summary_in_closed_form():
 def test_solver_summary_times_and_speedup():
     # SNOPT reaches Adam's final objective (-10) within 1% at 0.2 s; Adam itself at 1.0 s -> 5x
     runs = [_rep("cup", "joint", "snopt", 0, 0, 0, 0, objective=-10.5,
-                 history=[(0.1, -5.0), (0.2, -9.95), (0.5, -10.5)], solve_s=0.6),
+                 history=[(0.1, -5.0), (0.2, -9.95), (0.5, -10.5)], solve_s=0.6, evals=3),
             _rep("cup", "joint", "adam", 0, 0, 0, 0, objective=-10.0,
-                 history=[(0.5, -8.0), (1.0, -9.92), (2.0, -10.0)], solve_s=2.0),
+                 history=[(0.5, -8.0), (1.0, -9.92), (2.0, -10.0)], solve_s=2.0, evals=6),
             _rep("cup", "joint", "ipopt", 0, 0, 0, 0, success=False, objective=40.0, history=[(1.0, 40.0)]),
             {"task": "cup", "method": "joint", "solver": "nlopt", "seed": 0, "success": False,
              "error": "RuntimeError: planted", "metrics": {}, "timing": {}}]
     s = B.solver_summary(runs)
     assert s["snopt_vs_adam_speedup"]["median"] == pytest.approx(5.0) and s["snopt_vs_adam_speedup"]["n"] == 1
+    # its factors: SNOPT's 2nd of 3 evaluations against Adam's 2nd of 3 stored entries of 6 iterations
+    # (every other one kept: 4 iterations): 2x fewer; 500/3 ms per SNOPT evaluation, 2000/6 per Adam iteration
+    assert s["snopt_vs_adam_speedup"]["evaluations_ratio"] == pytest.approx(2.0)
+    assert s["snopt_vs_adam_speedup"]["cost_per_evaluation_ratio"] == pytest.approx(0.5)
     # time to within 1% of the best objective any solver reached (-10.5): SNOPT at 0.5 s, Adam never
     assert s["snopt"]["t_within_1pct_s"][0] == pytest.approx(0.5) and s["snopt"]["reached_within_1pct"] == 1
     assert s["adam"]["reached_within_1pct"] == 0 and s["ipopt"]["success_rate"] == 0.0
     assert s["nlopt"]["errors"] == 1 and s["nlopt"]["n"] == 1
     md = B.tables_markdown(None, s, None, {})
     assert "5.00x sooner" in md and "| nlopt | 0.00 |" in md
+    assert "2.00x fewer evaluations" in md and "costs 0.50 Adam iterations" in md
+    assert B._evaluations_to({"history": [(0.1, -1.0)], "timing": {"cost_evaluations": 1}}, -10.0) == (None, 100.0)
 
 
 def test_runs_survive_failures_and_resume(tmp_path, monkeypatch):

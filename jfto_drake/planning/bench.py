@@ -298,16 +298,37 @@ def _time_to(rep: dict, target) -> float | None:
     return time_to_within(hist, target, 0.01)
 
 
+def _evaluations_to(rep: dict, target) -> tuple[float | None, float | None]:
+    """(evaluations until the cost first came within 1% of ``target``, ms per evaluation) of a run.
+
+    The report's history holds one entry per evaluation (SNOPT: distinct cost evaluations; Adam:
+    iterations, one start in the solver comparison), thinned to at most ~2000 entries for long
+    runs: the entry's index is scaled back by ``timing.cost_evaluations / len(history)``.
+    """
+    hist = [(t, v) for t, v in (rep.get("history") or []) if v is not None]
+    n = (rep.get("timing") or {}).get("cost_evaluations")
+    if not hist or not n or target is None:
+        return None, None
+    stride = n / len(hist)
+    tol = 0.01 * max(abs(target), 1e-12)
+    k = next((i for i, (_, v) in enumerate(hist) if v <= target + tol), None)
+    ms = 1e3 * hist[-1][0] / n
+    return (None if k is None else (k + 1) * stride), ms
+
+
 def solver_summary(runs: list[dict]) -> dict:
     """solver -> success rate, objective, solve time, evaluations, time to within 1% of the best
     objective any solver reached on that (task, seed), errors; and SNOPT's speed-up to Adam's
     final objective (``snopt_vs_adam_speedup``: Adam's time to within 1% of its own final
-    objective over SNOPT's time to within 1% of it; median over the pairs where both got there)."""
+    objective over SNOPT's time to within 1% of it; median over the pairs where both got there),
+    split into its two factors: how many times fewer evaluations SNOPT needs than Adam needs
+    iterations to get there (``evaluations_ratio``) and what one SNOPT evaluation costs in Adam
+    iterations (``cost_per_evaluation_ratio``, ms per evaluation over the whole run)."""
     by: dict = {}
     for r in runs:
         by.setdefault((r["task"], r["seed"]), []).append(r)
     rows: dict = {}
-    speedups, snopt_missed = [], 0
+    speedups, snopt_missed, eval_ratios, cost_ratios = [], 0, [], []
     for (task, seed), rs in by.items():
         objs = [r["objective"] for r in rs if r.get("objective") is not None and not r.get("error")]
         best = min(objs) if objs else None
@@ -330,6 +351,10 @@ def solver_summary(runs: list[dict]) -> dict:
                 snopt_missed += 1
             elif t_a is not None and t_s > 0:
                 speedups.append(t_a / t_s)
+                (n_s, ms_s), (n_a, ms_a) = _evaluations_to(snopt, adam["objective"]), _evaluations_to(adam, adam["objective"])
+                if n_s and n_a and ms_s and ms_a:
+                    eval_ratios.append(n_a / n_s)
+                    cost_ratios.append(ms_s / ms_a)
     out: dict = {}
     for s, d in rows.items():
         out[s] = {"success_rate": float(np.mean(d["success"])), "objective": _mean_std(d["objective"]),
@@ -338,7 +363,9 @@ def solver_summary(runs: list[dict]) -> dict:
                   "reached_within_1pct": int(sum(t is not None for t in d["t_within_1pct_s"])),
                   "n": len(d["success"]), "errors": d["errors"]}
     out["snopt_vs_adam_speedup"] = {"median": float(np.median(speedups)) if speedups else None,
-                                    "n": len(speedups), "snopt_never_reached_adam": snopt_missed}
+                                    "n": len(speedups), "snopt_never_reached_adam": snopt_missed,
+                                    "evaluations_ratio": float(np.median(eval_ratios)) if eval_ratios else None,
+                                    "cost_per_evaluation_ratio": float(np.median(cost_ratios)) if cost_ratios else None}
     return out
 
 
@@ -698,6 +725,14 @@ def _f(x, fmt=".4f") -> str:
     return "nan" if x is None or not np.isfinite(x) else format(x, fmt)
 
 
+def _speedup_factors(sp: dict) -> str:
+    er, cr = sp.get("evaluations_ratio"), sp.get("cost_per_evaluation_ratio")
+    if er is None or cr is None:
+        return ""
+    return (f": it needs {er:.2f}x fewer evaluations than Adam needs iterations to get there, and one "
+            f"SNOPT evaluation costs {cr:.2f} Adam iterations (medians)")
+
+
 def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict | None, machine: dict,
                     header: dict | None = None) -> str:
     """``tables.md``: the three tables, with the paper's Table I beside ours."""
@@ -752,7 +787,7 @@ def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict 
         else:
             L += ["", f"SNOPT reaches Adam's final objective (within 1%) {sp['median']:.2f}x sooner (median over "
                       f"{sp['n']} task/seed pairs where both reached it; on {sp.get('snopt_never_reached_adam', 0)} "
-                      "more SNOPT never did).", ""]
+                      "more SNOPT never did)" + _speedup_factors(sp) + ".", ""]
     if multimodal:
         n = len(multimodal["methods"]["joint"]["plans"])
         L += [f"## Multimodality ({multimodal['task']}, {n} initialisations)", "",
