@@ -22,12 +22,13 @@ class FakeRunner:
     """Stands in for run_plan_job: writes report.json like it; raises for ``fail_tasks``."""
 
     def __init__(self, fail_tasks=()):
-        self.calls, self.fail_tasks = [], set(fail_tasks)
+        self.calls, self.fail_tasks, self.jobs = [], set(fail_tasks), []
 
     def __call__(self, job, context_cache=None):
         from pathlib import Path
 
         self.calls.append((job.task, job.method, job.solver, job.seed))
+        self.jobs.append(job)
         if job.task in self.fail_tasks:
             raise RuntimeError(f"planted failure on {job.task}")
         k = len(self.calls)
@@ -81,7 +82,12 @@ def test_solver_summary_times_and_speedup():
     md = B.tables_markdown(None, s, None, {})
     assert "5.00x sooner" in md and "| nlopt | 0.00 |" in md
     assert "2.00x fewer evaluations" in md and "costs 0.50 Adam iterations" in md
+    assert s["snopt_vs_adam_speedup"]["start_within_1pct"] == 0 and "On 0 of those pairs the start" in md
     assert B._evaluations_to({"history": [(0.1, -1.0)], "timing": {"cost_evaluations": 1}}, -10.0) == (None, 100.0)
+    # two passes: the chosen candidate's own evaluations (10), not both passes' (30)
+    two = {"history": [(0.1, -1.0), (0.2, -10.0)], "timing": {"cost_evaluations": 30, "best_solve_s": 0.25},
+           "candidates": [{"solve_s": 0.25, "evaluations": 10}]}
+    assert B._evaluations_to(two, -10.0) == (pytest.approx(10.0), pytest.approx(20.0))
 
 
 def test_runs_survive_failures_and_resume(tmp_path, monkeypatch):
@@ -301,3 +307,16 @@ def test_multimodal_study_settings_and_their_validation(tmp_path, monkeypatch):
                  "--inits-noise", "0", "--out", str(tmp_path / "b")]) == 0
     c = seen["cfg"]
     assert c.multimodal_inits == 3 and c.multimodal_w_range == (0.4, 0.6) and c.multimodal_noise_rad == 0.0
+
+
+def test_solver_comparison_solves_one_problem_for_every_solver(tmp_path):
+    """One pass (no retry) in the solver comparison; Table I keeps the planner's default."""
+    from jfto_drake.errors import JftoError
+
+    cfg = B.BenchCfg(tasks=("cup",), solvers=("snopt", "adam"), seeds=1)
+    runner = FakeRunner()
+    B.run_solver_comparison(cfg, tmp_path, runner=runner)
+    assert [j.planner.grasp_geometry for j in runner.jobs] == ["never", "never"]
+    assert B._job("cup", tmp_path, "joint", "snopt", 0, cfg).planner.grasp_geometry == "retry"
+    with pytest.raises(JftoError, match="solver_grasp_geometry"):
+        B.BenchCfg(solver_grasp_geometry="retry")

@@ -26,6 +26,9 @@ def register(sub) -> None:
                    help="the planner's decision variables (default waypoints; Adam always uses waypoints)")
     p.add_argument("--control-points", type=int, default=None, help="B-spline control points per joint (10)")
     p.add_argument("--workers", type=int, default=None, help="local processes per plan for the multi-start (1)")
+    p.add_argument("--solver-grasp-geometry", choices=["never", "always"], default=None,
+                   help="the solver comparison's smooth grasp tests, one pass so every solver solves the same "
+                        "problem: never (default, the plan's first pass) or always")
     p.add_argument("--sequential-grasp", choices=["t0", "trajectory"], default=None,
                    help="how the sequential baseline ranks its grasps: t0 (default: S_G with reachability at "
                         "t = 0 only) or trajectory (the joint planner's ranking: reach along the demonstration)")
@@ -74,7 +77,7 @@ def _run(args) -> int:
              "multimodal_noise_rad": args.inits_noise, "cache_dir": args.cache,
              "parameterization": args.parameterization, "control_points": args.control_points,
              "workers": args.workers, "resume": False if args.no_resume else None,
-             "sequential_grasp": args.sequential_grasp}
+             "sequential_grasp": args.sequential_grasp, "solver_grasp_geometry": args.solver_grasp_geometry}
     if args.quick:
         cfg = B.BenchCfg.quick_cfg(**given)
     else:
@@ -133,7 +136,8 @@ def _run(args) -> int:
               "load average (start / end)": f"{machine.get('loadavg')} / {doc['machine']['loadavg_end']}",
               "wall time per part (s)": {k: round(v, 1) for k, v in doc["part_wall_s"].items()},
               "resumed runs": sum(bool(r.get("resumed")) for r in doc["runs"]),
-              "sequential baseline's grasp ranking": cfg.sequential_grasp}
+              "sequential baseline's grasp ranking": cfg.sequential_grasp,
+              "solver comparison's smooth grasp tests": cfg.solver_grasp_geometry}
     md = B.tables_markdown(t1, s, mm, machine, header)
     if isinstance(doc.get("multimodal"), dict) and doc["multimodal"].get("error") and mm is None:
         md += f"\n## Multimodality\n\nnot run: {doc['multimodal']['error']}\n"

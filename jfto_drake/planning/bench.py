@@ -65,6 +65,11 @@ class BenchCfg:
     resume: reuse finished runs under the same ``out`` whose job description (configs, task
         content and the package's source) matches.
     sequential_grasp: how the sequential baseline ranks its grasps (``PlannerCfg.sequential_grasp``).
+    solver_grasp_geometry: ``PlannerCfg.grasp_geometry`` of the solver comparison: one pass, so that
+        every solver solves the same problem ("never": the plan's first pass, as
+        ``benchmarks/bench_planner.py``; "always": with the smooth grasp tests). With "retry" a
+        solver's second pass depended on its first result, and SNOPT's and Adam's kept plans came
+        from different problems (metertape, stop 17).
     """
 
     tasks: tuple = TABLE_TASKS
@@ -85,6 +90,7 @@ class BenchCfg:
     workers: int = 1
     resume: bool = True
     sequential_grasp: str = "t0"
+    solver_grasp_geometry: str = "never"
 
     def __post_init__(self) -> None:
         from jfto_drake.errors import JftoError
@@ -101,6 +107,9 @@ class BenchCfg:
             raise JftoError(f"BenchCfg.multimodal_noise_rad must be >= 0, got {self.multimodal_noise_rad}")
         if self.n_waypoints < 3:
             raise JftoError(f"BenchCfg.n_waypoints must be >= 3, got {self.n_waypoints}")
+        if self.solver_grasp_geometry not in ("never", "always"):
+            raise JftoError(f"BenchCfg.solver_grasp_geometry must be 'never' or 'always' (one pass, the same problem "
+                            f"for every solver), got {self.solver_grasp_geometry!r}")
         self.tasks, self.methods, self.solvers = tuple(self.tasks), tuple(self.methods), tuple(self.solvers)
         if self.solver_tasks is not None:
             self.solver_tasks = tuple(self.solver_tasks)
@@ -135,7 +144,7 @@ def _task_hash(task: str, memo: dict) -> str:
     return memo[task]
 
 
-def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None):
+def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None, grasp_geometry: str = "retry"):
     from .bspline import BsplineCfg
     from .models import ModelCfg
     from .planner import PlannerCfg
@@ -146,7 +155,7 @@ def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None):
     planner = PlannerCfg(n_starts=n_starts or cfg.n_starts, workers=cfg.workers,
                          parameterization=cfg.parameterization if solver != "adam" else "waypoints",
                          bspline=BsplineCfg(n_control_points=cfg.control_points),
-                         sequential_grasp=cfg.sequential_grasp)
+                         sequential_grasp=cfg.sequential_grasp, grasp_geometry=grasp_geometry)
     return PlanJob(task=task, out_dir=str(out_dir), method=method, solver=solver, seed=seed, cache_dir=cfg.cache_dir,
                    planner=planner, problem=ProblemCfg(n_waypoints=cfg.n_waypoints),
                    models=ModelCfg.quick() if cfg.quick else ModelCfg())
@@ -280,7 +289,7 @@ def run_solver_comparison(cfg: BenchCfg, out_dir, progress=None, contexts: dict 
         for seed in range(cfg.seeds):
             for solver in cfg.solvers:
                 d = Path(out_dir) / "runs" / "solvers" / f"{task}-joint-{solver}-{seed}"
-                job = _job(task, d, "joint", solver, seed, cfg, n_starts=1)
+                job = _job(task, d, "joint", solver, seed, cfg, n_starts=1, grasp_geometry=cfg.solver_grasp_geometry)
                 runs.append(run_job(job, contexts, runner, cfg.resume, hashes))
                 k += 1
                 if progress:
@@ -301,12 +310,16 @@ def _time_to(rep: dict, target) -> float | None:
 def _evaluations_to(rep: dict, target) -> tuple[float | None, float | None]:
     """(evaluations until the cost first came within 1% of ``target``, ms per evaluation) of a run.
 
-    The report's history holds one entry per evaluation (SNOPT: distinct cost evaluations; Adam:
-    iterations, one start in the solver comparison), thinned to at most ~2000 entries for long
-    runs: the entry's index is scaled back by ``timing.cost_evaluations / len(history)``.
+    The report's history is the chosen candidate's, one entry per evaluation (SNOPT: distinct cost
+    evaluations; Adam: iterations, one start in the solver comparison), thinned to at most ~2000
+    entries for long runs: the entry's index is scaled back by that candidate's evaluations over
+    ``len(history)`` (the candidate whose solve time is ``timing.best_solve_s``; a plan of two
+    passes counts both in ``timing.cost_evaluations``, the fallback).
     """
     hist = [(t, v) for t, v in (rep.get("history") or []) if v is not None]
-    n = (rep.get("timing") or {}).get("cost_evaluations")
+    timing = rep.get("timing") or {}
+    best = [c for c in rep.get("candidates") or [] if c.get("solve_s") == timing.get("best_solve_s")]
+    n = best[0].get("evaluations") if best else timing.get("cost_evaluations")
     if not hist or not n or target is None:
         return None, None
     stride = n / len(hist)
@@ -328,7 +341,7 @@ def solver_summary(runs: list[dict]) -> dict:
     for r in runs:
         by.setdefault((r["task"], r["seed"]), []).append(r)
     rows: dict = {}
-    speedups, snopt_missed, eval_ratios, cost_ratios = [], 0, [], []
+    speedups, snopt_missed, eval_ratios, cost_ratios, at_start = [], 0, [], [], 0
     for (task, seed), rs in by.items():
         objs = [r["objective"] for r in rs if r.get("objective") is not None and not r.get("error")]
         best = min(objs) if objs else None
@@ -352,6 +365,8 @@ def solver_summary(runs: list[dict]) -> dict:
             elif t_a is not None and t_s > 0:
                 speedups.append(t_a / t_s)
                 (n_s, ms_s), (n_a, ms_a) = _evaluations_to(snopt, adam["objective"]), _evaluations_to(adam, adam["objective"])
+                if n_s is not None and n_a is not None and n_s <= 1 and n_a <= 1:
+                    at_start += 1  # the start is already within 1%: the ratio compares one evaluation each
                 if n_s and n_a and ms_s and ms_a:
                     eval_ratios.append(n_a / n_s)
                     cost_ratios.append(ms_s / ms_a)
@@ -364,6 +379,7 @@ def solver_summary(runs: list[dict]) -> dict:
                   "n": len(d["success"]), "errors": d["errors"]}
     out["snopt_vs_adam_speedup"] = {"median": float(np.median(speedups)) if speedups else None,
                                     "n": len(speedups), "snopt_never_reached_adam": snopt_missed,
+                                    "start_within_1pct": at_start,
                                     "evaluations_ratio": float(np.median(eval_ratios)) if eval_ratios else None,
                                     "cost_per_evaluation_ratio": float(np.median(cost_ratios)) if cost_ratios else None}
     return out
@@ -787,7 +803,9 @@ def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict 
         else:
             L += ["", f"SNOPT reaches Adam's final objective (within 1%) {sp['median']:.2f}x sooner (median over "
                       f"{sp['n']} task/seed pairs where both reached it; on {sp.get('snopt_never_reached_adam', 0)} "
-                      "more SNOPT never did)" + _speedup_factors(sp) + ".", ""]
+                      "more SNOPT never did)" + _speedup_factors(sp) + ". On "
+                      f"{sp.get('start_within_1pct', 0)} of those pairs the start was already within 1% of Adam's "
+                      "final objective (the ratio then compares one evaluation of each).", ""]
     if multimodal:
         n = len(multimodal["methods"]["joint"]["plans"])
         L += [f"## Multimodality ({multimodal['task']}, {n} initialisations)", "",
