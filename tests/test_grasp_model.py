@@ -237,19 +237,22 @@ def test_hand_written_gradient_of_each_encoding(rotation):
 
 def test_thread_count_does_not_change_results():
     """Large batches run as row blocks on ``model.threads`` threads: logits, gradients and
-    feasibilities equal bit for bit with 1, 2 and 3 threads (700 poses: 1, 2 or 3 blocks),
-    the same below the block size, and a bad thread count is a clear ValueError."""
+    feasibilities equal bit for bit with 1, 2 and 3 threads (700 poses: the same two row
+    blocks, one after the other or at once), the same below the block size, and a bad thread
+    count is a clear ValueError. (Stop 17: with blocks that moved with the thread count and the
+    whole batch on BLAS's own threads for one, 2 of 700 logits differed by 1e-17 on this
+    workplace's AMD EPYC machine.)"""
     import torch
 
     from jfto_drake.grasp.mlp import make_torch_mlp, torch_mlp_weights
-    from jfto_drake.grasp.model import THREAD_MIN_ROWS
+    from jfto_drake.grasp.model import ROW_BLOCKS, THREAD_MIN_ROWS
 
     enc = EncodingConfig(half_width=0.15, rotation="axes")
     torch.manual_seed(1)
     model = GraspModel(enc, (64, 64), torch_mlp_weights(make_torch_mlp(enc.dim, (64, 64))))
     rng = np.random.default_rng(5)
     X = G.make_pose(G.random_rotations(700, rng), rng.normal(size=(700, 3)) * 0.05)
-    assert 700 >= 3 * THREAD_MIN_ROWS
+    assert 700 >= ROW_BLOCKS * THREAD_MIN_ROWS
     out = {}
     for k in (1, 2, 3):
         model.threads = k

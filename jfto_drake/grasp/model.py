@@ -19,10 +19,11 @@ Evaluation:
   xi = (rho, phi) the body twist in G (the order of ``geometry.se3_exp``);
 - ``feasibility_torch(X_OG)`` differentiable in torch (autograd through the 4x4 entries).
 
-The numpy paths split a batch of at least ``2 * THREAD_MIN_ROWS`` poses into
-``model.threads`` row blocks evaluated on as many threads (numpy and BLAS release the GIL;
-default min(2, cores), set ``model.threads = 1`` to stay on one). Every pose's numbers are
-computed row by row either way, so the results do not depend on the thread count (tested).
+The numpy paths split a batch of at least ``ROW_BLOCKS * THREAD_MIN_ROWS`` poses into
+``ROW_BLOCKS`` (2) row blocks, each through single-threaded BLAS, evaluated on up to
+``model.threads`` threads at once (numpy and BLAS release the GIL; default min(2, cores), set
+``model.threads = 1`` to evaluate them one after the other). The blocks do not depend on the
+thread count, so neither do the results, bit for bit (tested).
 """
 from __future__ import annotations
 
@@ -55,6 +56,7 @@ FORMAT_VERSION = 1
 Progress = Callable[[int, int, dict], None]
 THREAD_MIN_ROWS = 128             # below 2 x this many poses one thread is faster (thread hand-off ~50 us)
                                   # (a multiple of 64, the block alignment in GraspModel._blocks)
+ROW_BLOCKS = 2                    # a large batch's row blocks (whatever model.threads: bit-equal results)
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 _POOLS_LOCK = threading.Lock()
@@ -319,21 +321,22 @@ class GraspModel:
         return X
 
     def _blocks(self, fn, X: np.ndarray):
-        """fn(X) for a batch, on ``self.threads`` row blocks at once when the batch is large;
-        fn returns an array or a tuple of arrays with one row per pose."""
+        """fn(X) for a batch; a large one as ``ROW_BLOCKS`` row blocks on up to ``self.threads``
+        threads (module docstring); fn returns an array or a tuple of arrays with one row per pose."""
         k = self.threads
         if not (isinstance(k, int) and k >= 1):
             raise ValueError(f"GraspModel.threads must be an integer >= 1 (1: no threads), got {k!r}")
         n = len(X)
-        k = min(k, n // THREAD_MIN_ROWS)
-        if k <= 1:
+        if n < ROW_BLOCKS * THREAD_MIN_ROWS:
             return fn(X)
-        # block edges at multiples of 64 rows: BLAS then tiles every row as in the whole batch
-        # (uneven edges gave 1e-17 differences in a few rows), so results equal one thread's
-        cut = [0] + [(n * j // k) // 64 * 64 for j in range(1, k)] + [n]
-        pool = _pool(k)
+        # the same ROW_BLOCKS blocks whatever the thread count, edges at multiples of 64 rows, each
+        # on one BLAS thread: identical arrays through single-threaded BLAS, so the results do not
+        # depend on model.threads. (Stop 17, an AMD EPYC machine: blocks that moved with the thread
+        # count, or one whole batch on BLAS's own two threads, differed by 1e-17 in 2 of 700 rows.)
+        cut = [0] + [(n * j // ROW_BLOCKS) // 64 * 64 for j in range(1, ROW_BLOCKS)] + [n]
+        blocks = [X[a:b] for a, b in zip(cut[:-1], cut[1:])]
         with _blas_controller().limit(limits=1, user_api="blas"):   # one BLAS thread per block (2 x 2 contend: 16 ms, not 9)
-            parts = list(pool.map(fn, [X[a:b] for a, b in zip(cut[:-1], cut[1:])]))
+            parts = [fn(b) for b in blocks] if k == 1 else list(_pool(min(k, ROW_BLOCKS)).map(fn, blocks))
         if isinstance(parts[0], tuple):
             return tuple(np.concatenate(c) for c in zip(*parts))
         return np.concatenate(parts)
