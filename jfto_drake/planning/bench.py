@@ -322,9 +322,10 @@ def _evaluations_to(rep: dict, target) -> tuple[float | None, float | None]:
     n = best[0].get("evaluations") if best else timing.get("cost_evaluations")
     if not hist or not n or target is None:
         return None, None
+    from .solvers import index_within
+
     stride = n / len(hist)
-    tol = 0.01 * max(abs(target), 1e-12)
-    k = next((i for i, (_, v) in enumerate(hist) if v <= target + tol), None)
+    k = index_within(hist, target, 0.01)
     ms = 1e3 * hist[-1][0] / n
     return (None if k is None else (k + 1) * stride), ms
 

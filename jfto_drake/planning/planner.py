@@ -537,8 +537,8 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
     if hasattr(ctx.fk, "X_WG_and_jacobian"):  # batched torch IK over every candidate
         from jfto_drake import geometry as G
 
-        score = ctx.objective("sequential", stage=1).grasp_score if rank_by == "t0" else None
-        if score is not None:  # the sequential grasp: the best grasp score first (minus S_G, lower first)
+        if rank_by == "t0":  # the sequential grasp: the best grasp score first (minus S_G, lower first)
+            score = ctx.objective("sequential", stage=1).grasp_score
             with torch.no_grad():
                 hd = -np.asarray(score(torch.as_tensor(cands_O, dtype=torch.float64)), float)
         else:

@@ -15,13 +15,16 @@ from pydrake.solvers import IpoptSolver, NloptSolver, SnoptSolver, SolverOptions
 from .program import TrajectoryProgram
 
 
+def index_within(history: list, target: float, rel: float = 0.01) -> int | None:
+    """Index of the first entry of ``history`` ((t, cost) pairs) with cost <= target + rel |target|, else None."""
+    tol = rel * max(abs(target), 1e-12)
+    return next((i for i, (_, v) in enumerate(history) if v <= target + tol), None)
+
+
 def time_to_within(history: list, target: float, rel: float = 0.01) -> float | None:
     """First time ``t`` in ``history`` ((t, cost) pairs) with cost <= target + rel |target|, else None."""
-    tol = rel * max(abs(target), 1e-12)
-    for t, v in history:
-        if v <= target + tol:
-            return float(t)
-    return None
+    i = index_within(history, target, rel)
+    return None if i is None else float(history[i][0])
 
 
 @dataclass

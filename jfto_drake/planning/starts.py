@@ -32,6 +32,11 @@ class Start:
         return float(np.mean(self.reached))
 
 
+def _check_rank_by(rank_by: str) -> None:
+    if rank_by not in ("trajectory", "t0"):
+        raise ValueError(f"rank_by must be 'trajectory' or 't0', got {rank_by!r}")
+
+
 def rank_grasps_near_human(X_OG: np.ndarray, X_OG_human: np.ndarray, gamma: float = 0.5) -> np.ndarray:
     """Order of GPG grasps ``X_OG`` (N,4,4) by D_SE3 to the nearest human grasp (K,4,4)."""
     if len(X_OG) == 0:
@@ -77,8 +82,7 @@ def make_starts(piper, X_WO_demos: np.ndarray, X_OG_candidates: np.ndarray, n_st
     ``rank_by="t0"`` by whether the first waypoint is reached, then the candidates' order
     (the sequential baseline; see :func:`make_starts_batched`).
     """
-    if rank_by not in ("trajectory", "t0"):
-        raise ValueError(f"rank_by must be 'trajectory' or 't0', got {rank_by!r}")
+    _check_rank_by(rank_by)
     demos_to_use = list(range(len(X_WO_demos))) if demos_to_use is None else demos_to_use
     starts: list[Start] = []
     tried = 0
@@ -165,8 +169,7 @@ def make_starts_batched(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np
     demonstration and the velocity limits do not enter. The guesses are followed all the same
     (they are the second stage's initial trajectory).
     """
-    if rank_by not in ("trajectory", "t0"):
-        raise ValueError(f"rank_by must be 'trajectory' or 't0', got {rank_by!r}")
+    _check_rank_by(rank_by)
     K, T1 = len(X_OG_candidates), X_WO_demos.shape[1]
     if K == 0 or n_starts < 1:
         return []
