@@ -1,4 +1,5 @@
-"""The numpy q_0 constraints (``planning/q0_terms.py``) equal the torch route and finite differences."""
+"""The numpy q_0 constraints (``planning/q0_terms.py``) equal the torch route and finite differences;
+the torch FK's joint axes give Drake's point Jacobians."""
 from __future__ import annotations
 
 import numpy as np
@@ -103,3 +104,87 @@ def test_q0_grasp_cache_follows_its_input(cup_ctx):
     with torch.no_grad():
         X_ref = obj.grasp_and_object(torch.as_tensor((q0 + 0.1).reshape(1, 1, 6)))[1][0].numpy()
     np.testing.assert_allclose(X2, X_ref, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def cup_scene_ctx(cup_ctx):
+    """The cup context with a scene: a grid field of the synthetic tabletop (the robot's spheres
+    near the table at the cup's grasp), so the grasp clearance constraint exists."""
+    from dataclasses import replace
+
+    from jfto_drake.collision import GridDistanceField
+    from jfto_drake.collision.synthetic import tabletop_scene
+
+    ctx, q0 = cup_ctx
+    field = GridDistanceField.from_points(tabletop_scene())
+    return replace(ctx, field=field), q0
+
+
+def _clearance(ctx, q0, numpy_route: bool):
+    from jfto_drake.planning import planner as PL
+
+    lo, hi = np.asarray(ctx.piper.q_lower, float), np.asarray(ctx.piper.q_upper, float)
+    tp = build_trajectory_program(ctx.cfg.n_waypoints, lo, hi, None, ctx.dt,
+                                  q_init=np.repeat(q0[None], ctx.cfg.n_waypoints, 0))
+    old = PL.NUMPY_Q0_TERMS
+    PL.NUMPY_Q0_TERMS = numpy_route
+    try:
+        PL._add_grasp_clearance_constraint(tp, ctx)
+    finally:
+        PL.NUMPY_Q0_TERMS = old
+    (a,) = tp.constraints
+    assert a.name == "grasp_clearance" and a.n == 6 and len(tp.bindings["grasp_clearance"].variables()) == 6
+    return a
+
+
+def test_numpy_grasp_clearance_equals_the_torch_route_and_differences(cup_scene_ctx):
+    from jfto_drake.planning.adapter import TorchJacobian
+
+    ctx, q0 = cup_scene_ctx
+    fast, slow = _clearance(ctx, q0, True), _clearance(ctx, q0, False)
+    assert not isinstance(fast.value_and_jac, TorchJacobian) and isinstance(slow.value_and_jac, TorchJacobian)
+    rng = np.random.default_rng(2)
+    values = []
+    for k in range(4):
+        x = q0 + (0.0 if k == 0 else 0.1) * rng.standard_normal(6)
+        v, J = fast.value_and_jac(x)
+        v0, J0 = slow.value_and_jac(x)
+        np.testing.assert_allclose(v, v0, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(J, J0, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(J0).max()))
+        assert np.abs(J).max() > 0.01      # the clearance moves with the joints (m per rad)
+        values.append(float(v[0]))
+        h = 1e-6
+        Jfd = np.array([(fast.value_and_jac(x + h * e)[0] - fast.value_and_jac(x - h * e)[0]) / (2 * h)
+                        for e in np.eye(6)]).T
+        np.testing.assert_allclose(J, Jfd, rtol=1e-4, atol=1e-6)
+    assert len(set(np.round(values, 9))) == 4   # four different configurations, four clearances
+
+
+def test_torch_fk_joint_axes_give_drakes_point_jacobians(cup_ctx):
+    """``dc/dq_j = w_j x (c - p_j)`` for the joints ``joint_moves_link`` names: Drake's translational
+    Jacobian of a point fixed to each link (fingers at a fixed opening)."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    ctx, q0 = cup_ctx
+    piper, fk = ctx.piper, ctx.fk
+    moves = fk.joint_moves_link()
+    assert moves.shape == (6, len(fk.link_names)) and not moves[:, 0].any() and moves[:, -1].all()
+    rng = np.random.default_rng(4)
+    q = q0 + 0.2 * rng.standard_normal(6)
+    opening = 0.03
+    with torch.no_grad():
+        X, w, p_J = fk.link_poses_and_joint_axes(torch.as_tensor(q[None]), opening)
+    X, w, p_J = X[0].numpy(), w[0].numpy(), p_J[0].numpy()
+    plant = piper.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, piper.model_instance, piper.full_positions(q, opening))
+    arm_cols = [plant.GetJointByName(f"joint{j + 1}", piper.model_instance).velocity_start() for j in range(6)]
+    for L, name in enumerate(fk.link_names):
+        body = plant.GetBodyByName(name, piper.model_instance)
+        np.testing.assert_allclose(X[L], plant.EvalBodyPoseInWorld(context, body).GetAsMatrix4(), atol=1e-12)
+        c_L = rng.uniform(-0.05, 0.05, 3)
+        c_W = X[L, :3, :3] @ c_L + X[L, :3, 3]
+        J_drake = plant.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, body.body_frame(), c_L,
+                                                          plant.world_frame(), plant.world_frame())[:, arm_cols]
+        J_ours = np.stack([np.cross(w[j], c_W - p_J[j]) * moves[j, L] for j in range(6)], axis=1)
+        np.testing.assert_allclose(J_ours, J_drake, atol=1e-12)

@@ -140,6 +140,9 @@ class RobotSceneCollision:
         self._c_pad = t(pad).transpose(1, 2).contiguous()  # (L, 3, k_max)
         self._sphere_flat_index = torch.as_tensor(flat_index, device=fk.device)
         self.sphere_radii = t(spheres.radii[keep])
+        #: the kept spheres' links (indices into ``fk.link_names``) and centres in their link (m), numpy
+        self.sphere_link_index = link_of
+        self.sphere_centers_L = np.asarray(c_L, dtype=np.float64)
         frame_G = piper.plant.GetFrameByName("G", piper.model_instance)
         self._G_link_index = names.index(frame_G.body().name())
         X_LG = frame_G.GetFixedPoseInBodyFrame().GetAsMatrix4()

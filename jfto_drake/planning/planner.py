@@ -175,8 +175,9 @@ def _add_q0_constraint(tp, f, lo, hi, name: str) -> None:
     add_vector_constraint(tp, TorchJacobian(f, (1, 1, n_j)), len(lo), lo, hi, name, n_vars=n_j)
 
 
-#: the feasibility and grasp-on-object constraints through numpy (``q0_terms.py``) where the context
-#: allows it (the torch FK's Jacobian, a grasp model with ``logit_grad``); False: the torch route
+#: the feasibility, grasp-on-object and grasp-clearance constraints through numpy (``q0_terms.py``) where
+#: the context allows it (the torch FK's Jacobian and joint axes, a grasp model with ``logit_grad``, the
+#: collision terms' spheres, a field with a numpy gradient); False: the torch route
 #: (:func:`_add_q0_constraint`), for A/B measurements (``benchmarks/bench_planner.py --torch-q0``)
 NUMPY_Q0_TERMS = True
 
@@ -266,13 +267,18 @@ def _add_grasp_geometry_constraint(tp, ctx: PlanningContext, obj, cfg: PlannerCf
     _add_q0_constraint(tp, lambda q0: gg.values(obj.grasp_and_object(q0)[1])[0], lo, hi, "grasp_geometry")
 
 
+#: m: temperature of the robot's smooth-minimum clearance at the grasp (at most tau log(n near-contact
+#: spheres), ~1.5 mm, below the minimum)
+ROBOT_CLEARANCE_TAU_M = 0.0005
+
+
 def _robot_clearance_q0(ctx: PlanningContext):
     """``q0 (B, 6) tensor -> (B,)`` smooth minimum (a lower bound) of the scene clearance of the
     robot's spheres at one configuration (m), or None without the collision module."""
     rsc = ctx.robot_scene_collision()
     if rsc is None:
         return None
-    tau = 0.0005  # m: the soft minimum is at most tau log(n near-contact spheres) (~1.5 mm) below the minimum
+    tau = ROBOT_CLEARANCE_TAU_M
 
     def clearance(q0: torch.Tensor) -> torch.Tensor:
         pts, radii, _ = rsc.points_W(q0[:, None], None) if rsc.object_points_O is None else \
@@ -289,6 +295,13 @@ def _add_grasp_clearance_constraint(tp, ctx: PlanningContext) -> None:
     the hammer plan's fingers 1.4 cm into the table at the grasp (verification: link8)."""
     f = _robot_clearance_q0(ctx)
     if f is None or ctx.cfg.grasp_clearance_min_m is None:
+        return
+    from .q0_terms import robot_clearance_value_and_jac, supports_numpy_clearance
+
+    rsc = ctx.robot_scene_collision()
+    if NUMPY_Q0_TERMS and supports_numpy_clearance(ctx, rsc):
+        add_vector_constraint(tp, robot_clearance_value_and_jac(ctx.fk, rsc, ctx.field, ROBOT_CLEARANCE_TAU_M), 1,
+                              [ctx.cfg.grasp_clearance_min_m], [np.inf], "grasp_clearance", n_vars=tp.q_vars.shape[1])
         return
     _add_q0_constraint(tp, lambda q0: f(q0[:, 0])[:1], [ctx.cfg.grasp_clearance_min_m], [np.inf], "grasp_clearance")
 

@@ -13,6 +13,11 @@ share their body twist). Each term then needs only its gradient in ``xi``:
   sqrt(||p_OG - p_i||^2 + 1e-12)``, so ``dd/dp_OG = sum_i w_i (p_OG - p_i) / d_i`` with ``w =
   softmax(-d_i / tau)``, ``dd/drho = R_OG^T dd/dp_OG``, ``dd/dphi = 0``.
 
+The robot's scene clearance at the grasp (:func:`robot_clearance_value_and_jac`) needs the
+link poses instead: a sphere centre ``c`` on link L moves with ``dc/dq_j = w_j x (c - p_j)``
+for the arm joints j that move L (axes ``w_j`` and origins ``p_j`` in W, the fingers held at
+the carrying opening), and the field gives ``grad d(c)``.
+
 The torch route (FK, the term and one backward pass per constraint, through eager autograd)
 cost 2.7-3.2 ms CPU per evaluation and constraint in the cup's solve (``benchmarks/bench_planner.py``,
 stop 15); this one shares one FK evaluation between the two constraints (cached on ``q_0``).
@@ -82,5 +87,41 @@ def grasp_distance_value_and_jac(q0_grasp: Q0Grasp, points_O: np.ndarray, tau: f
         g_p = (w / d) @ dp
         g_xi = np.concatenate([X_OG[:3, :3].T @ g_p, np.zeros(3)])
         return np.array([value]), (g_xi @ J_xi)[None]
+
+    return value_and_jac
+
+
+def supports_numpy_clearance(ctx, rsc) -> bool:
+    """The context's FK gives link poses with joint axes, and the collision terms expose their spheres."""
+    return (hasattr(ctx.fk, "link_poses_and_joint_axes") and hasattr(rsc, "sphere_link_index")
+            and hasattr(ctx.field, "distance_and_gradient"))
+
+
+def robot_clearance_value_and_jac(fk, rsc, field, tau: float):
+    """``q_0 (6,) -> ([c], (1, 6))``: the smooth minimum over the robot's spheres of the scene
+    clearance ``d(c_s) - r_s`` at one configuration, ``c = -tau logsumexp(-(d_s - r_s) / tau)``
+    (the torch route's ``planner._robot_clearance_q0``), with ``dc/dq_j = sum_s w_s grad d(c_s) .
+    (w_j x (c_s - p_j))``, ``w = softmax(-(d - r) / tau)``."""
+    link = np.asarray(rsc.sphere_link_index, dtype=np.int64)
+    c_L = np.asarray(rsc.sphere_centers_L, float)
+    radii = np.asarray(rsc.sphere_radii.detach().cpu().numpy() if torch.is_tensor(rsc.sphere_radii)
+                       else rsc.sphere_radii, float)
+    moves = fk.joint_moves_link()[:, link].T[:, :, None]            # (S, 6, 1)
+    opening = float(rsc.opening)
+
+    def value_and_jac(q0: np.ndarray):
+        with torch.no_grad():
+            X, w, p_J = fk.link_poses_and_joint_axes(torch.as_tensor(np.asarray(q0, float).reshape(1, 6)), opening)
+        X, w, p_J = X[0].numpy(), w[0].numpy(), p_J[0].numpy()
+        c = np.einsum("sij,sj->si", X[link, :3, :3], c_L) + X[link, :3, 3]     # (S, 3)
+        d, g = field.distance_and_gradient(c)
+        a = -(d - radii) / tau
+        amax = a.max()
+        e = np.exp(a - amax)
+        s = e.sum()
+        value = -tau * (amax + np.log(s))
+        dc_dq = np.cross(w[None], c[:, None, :] - p_J[None]) * moves          # (S, 6, 3)
+        jac = np.einsum("s,sk,sjk->j", e / s, g, dc_dq)
+        return np.array([value]), jac[None]
 
     return value_and_jac

@@ -128,6 +128,36 @@ class PiperTorchFK:
         R6, p6 = R[:, 6], p[:, 6]
         return self._to_pose(R6 @ self._R_6G, p6 + R6 @ self._p_6G)
 
+    def _joint_axes(self, R: torch.Tensor, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Axes (B,6,3) and origins (B,6,3) in W of the arm joints, from ``_chain``'s R, p."""
+        parents = self._parents[:6]
+        R_par, p_par = R[:, parents], p[:, parents]  # (B,6,3,3), (B,6,3)
+        w = (R_par @ self._R_PJ[:6] @ self._axes[:6, :, None])[..., 0]
+        p_J = p_par + (R_par @ self._p_PJ[:6, :, None])[..., 0]
+        return w, p_J
+
+    def joint_moves_link(self) -> np.ndarray:
+        """(6, L) bool: arm joint j moves link ``link_names[L]`` (j is one of L's ancestors)."""
+        out = np.zeros((6, len(self.link_names)), dtype=bool)
+        for L in range(1, len(self.link_names)):
+            k = L - 1                       # the joint whose child is link L
+            while True:
+                if k < 6:
+                    out[k, L] = True
+                parent = self._parents[k]
+                if parent == 0:
+                    break
+                k = parent - 1
+        return out
+
+    def link_poses_and_joint_axes(self, q: torch.Tensor, opening=0.0):
+        """Link poses (B,L,4,4) as :meth:`link_poses`, with the arm joints' axes (B,6,3) and
+        origins (B,6,3) in W: a point ``c`` fixed to link L moves with ``dc/dq_j =
+        w_j x (c - p_j)`` where ``joint_moves_link()[j, L]``, else 0 (fingers at a fixed opening)."""
+        R, p = self._chain(self._check_q(q), opening)
+        w, p_J = self._joint_axes(R, p)
+        return self._to_pose(R, p), w, p_J
+
     def X_WG_and_jacobian(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(B,4,4) X_WG and (B,6,6) spatial Jacobian J_V_WG (rows omega; v of G's origin,
         in W, as Drake's CalcJacobianSpatialVelocity), columns joint1..joint6."""
@@ -135,11 +165,7 @@ class PiperTorchFK:
         R, p = self._chain(q, with_fingers=False)
         R6, p6 = R[:, 6], p[:, 6]
         p_G = p6 + R6 @ self._p_6G
-        parents = self._parents[:6]
-        R_par, p_par = R[:, parents], p[:, parents]  # (B,6,3,3), (B,6,3)
-        R_WJ = R_par @ self._R_PJ[:6]
-        w = (R_WJ @ self._axes[:6, :, None])[..., 0]  # (B,6,3) joint axes in W
-        p_J = p_par + (R_par @ self._p_PJ[:6, :, None])[..., 0]  # joint origins in W
+        w, p_J = self._joint_axes(R, p)
         v = torch.cross(w, p_G[:, None, :] - p_J, dim=-1)
         J = torch.cat([w, v], dim=-1).transpose(1, 2)  # (B,6,6)
         return self._to_pose(R6 @ self._R_6G, p_G), J
