@@ -145,22 +145,27 @@ def test_jfto_plan_grasp_geometry_reaches_the_planner_and_bad_values_are_refused
     assert "invalid choice" in capsys.readouterr().err
 
 
-def test_jfto_plan_and_bench_pass_the_sequential_grasp_ranking(tmp_path, monkeypatch):
+def test_jfto_plan_and_bench_pass_the_sequential_grasp_ranking_and_target(tmp_path, monkeypatch):
     from jfto_drake.cli.main import main
     from jfto_drake.planning import bench as B
     from jfto_drake.planning import run as R
+    from jfto_drake.planning.planner import PlannerCfg
 
     seen = []
 
     def fake_run(job, progress=None, scene_writer=None):
-        seen.append(job.planner.sequential_grasp)
+        seen.append((job.planner.sequential_grasp, job.planner.sequential_target))
         raise FileNotFoundError("stop here")
 
     monkeypatch.setattr(R, "run_plan_job", fake_run)
     args = ["plan", "--task", "cup", "--method", "sequential", "--out", str(tmp_path / "o")]
     assert main(args + ["--sequential-grasp", "trajectory"]) == 2
     assert main(args) == 2
-    assert seen == ["trajectory", "t0"]
-    job = B._job("cup", tmp_path / "j", "sequential", "snopt", 0, B.BenchCfg(sequential_grasp="trajectory"))
-    assert job.planner.sequential_grasp == "trajectory"
-    assert B._job("cup", tmp_path / "j", "sequential", "snopt", 0, B.BenchCfg()).planner.sequential_grasp == "t0"
+    assert main(args + ["--sequential-target", "reference"]) == 2
+    default_target = PlannerCfg().sequential_target
+    assert seen == [("trajectory", default_target), ("t0", default_target), ("t0", "reference")]
+    job = B._job("cup", tmp_path / "j", "sequential", "snopt", 0,
+                 B.BenchCfg(sequential_grasp="trajectory", sequential_target="reference"))
+    assert (job.planner.sequential_grasp, job.planner.sequential_target) == ("trajectory", "reference")
+    job = B._job("cup", tmp_path / "j", "sequential", "snopt", 0, B.BenchCfg())
+    assert (job.planner.sequential_grasp, job.planner.sequential_target) == ("t0", default_target)

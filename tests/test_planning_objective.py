@@ -288,3 +288,28 @@ def test_q0_constraints_fast_jacobian_equals_eager_on_a_real_context(real_cup, m
         assert a.value_and_jac.fallback_reason is None
     gg = next(a for a in tp.constraints if a.name == "grasp_geometry")
     assert gg.m >= 3
+
+
+def test_sequential_second_stage_follows_one_or_all_demonstrations(real_cup):
+    """Stage 2 of the sequential baseline: the D_SE3 to the start's demonstration ("reference") or
+    the mean D_SE3 to every demonstration ("all", the distance baseline's S_T), grasp weight 0."""
+    from jfto_drake.planning.objective import pose_geodesic_distance
+
+    ctx, q0 = real_cup
+    n_demo = ctx.X_WO_demos.shape[0]
+    assert n_demo >= 2
+    q = np.repeat(q0[None], ctx.cfg.n_waypoints, 0) + 0.02 * np.random.default_rng(5).standard_normal((9, 6))
+    ref = ctx.objective("sequential", ref_demo=1, stage=2)
+    every = ctx.objective("sequential", ref_demo=1, stage=2, stage2_demos="all")
+    assert ref.X_WO_demos.shape[0] == 1 and every.X_WO_demos.shape[0] == n_demo
+    assert ref.cfg.beta == every.cfg.beta == 0.0
+    with torch.no_grad():
+        X_WO = ref.grasp_and_object(torch.as_tensor(q[None]))[2][0]                  # (T+1, 4, 4)
+        d = pose_geodesic_distance(X_WO[None], torch.as_tensor(ctx.X_WO_demos), ref.cfg.distance_gamma)  # (n, T+1)
+    assert ref.evaluate_numpy(q)["S_T"] == pytest.approx(-float(d[1].mean()), rel=1e-12)
+    assert every.evaluate_numpy(q)["S_T"] == pytest.approx(-float(d.mean()), rel=1e-12)
+    assert every.evaluate_numpy(q)["S_T"] == pytest.approx(ctx.objective("distance", ref_demo=1).evaluate_numpy(q)["S_T"],
+                                                           rel=1e-12)
+    assert float(d[1].mean()) != pytest.approx(float(d.mean()), rel=1e-3)   # the two targets differ here
+    with pytest.raises(ValueError, match="stage2_demos"):
+        ctx.objective("sequential", stage=2, stage2_demos="nearest")

@@ -338,3 +338,25 @@ def test_sequential_baseline_ranks_its_grasps_at_t0(toy_ctx, monkeypatch, method
 
     with pytest.raises(JftoError, match="sequential_grasp"):
         PlannerCfg(method="sequential", sequential_grasp="reach")
+
+
+@pytest.mark.parametrize("target", ["reference", "all"])
+def test_sequential_baseline_hands_its_target_to_stage_two(toy_ctx, monkeypatch, target):
+    """``PlannerCfg.sequential_target`` reaches the second stage's objective (and only it)."""
+    ctx, q_star, X_OG_true = toy_ctx
+    seen = []
+    real = type(ctx).objective
+
+    def spy(self, method, ref_demo=0, stage=None, stage2_demos="reference"):
+        seen.append((method, stage, stage2_demos))
+        return real(self, method, ref_demo=ref_demo, stage=stage, stage2_demos=stage2_demos)
+
+    monkeypatch.setattr(type(ctx), "objective", spy)
+    from jfto_drake.planning.planner import solve_start
+
+    solve_start(ctx, PlannerCfg(method="sequential", sequential_target=target), _starts(q_star, X_OG_true, 1)[0], 0)
+    assert ("sequential", 1, "reference") in seen and ("sequential", 2, target) in seen
+    from jfto_drake.errors import JftoError
+
+    with pytest.raises(JftoError, match="sequential_target"):
+        PlannerCfg(method="sequential", sequential_target="nearest")

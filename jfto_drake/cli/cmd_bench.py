@@ -32,6 +32,9 @@ def register(sub) -> None:
     p.add_argument("--sequential-grasp", choices=["t0", "trajectory"], default=None,
                    help="how the sequential baseline ranks its grasps: t0 (default: S_G with reachability at "
                         "t = 0 only) or trajectory (the joint planner's ranking: reach along the demonstration)")
+    p.add_argument("--sequential-target", choices=["all", "reference"], default=None,
+                   help="what the sequential baseline's second stage follows: all (default: the mean distance "
+                        "to every demonstration) or reference (the one demonstration of its initial guess)")
     p.add_argument("--quick", action="store_true",
                    help="a few-minute version: small models, T = 16, 1 seed, 1 start, 3 tasks, solvers on one, "
                         "6 inits")
@@ -77,7 +80,8 @@ def _run(args) -> int:
              "multimodal_noise_rad": args.inits_noise, "cache_dir": args.cache,
              "parameterization": args.parameterization, "control_points": args.control_points,
              "workers": args.workers, "resume": False if args.no_resume else None,
-             "sequential_grasp": args.sequential_grasp, "solver_grasp_geometry": args.solver_grasp_geometry}
+             "sequential_grasp": args.sequential_grasp, "sequential_target": args.sequential_target,
+             "solver_grasp_geometry": args.solver_grasp_geometry}
     if args.quick:
         cfg = B.BenchCfg.quick_cfg(**given)
     else:
@@ -137,6 +141,7 @@ def _run(args) -> int:
               "wall time per part (s)": {k: round(v, 1) for k, v in doc["part_wall_s"].items()},
               "resumed runs": sum(bool(r.get("resumed")) for r in doc["runs"]),
               "sequential baseline's grasp ranking": cfg.sequential_grasp,
+              "sequential baseline's second stage follows": cfg.sequential_target,
               "solver comparison's smooth grasp tests": cfg.solver_grasp_geometry}
     md = B.tables_markdown(t1, s, mm, machine, header)
     if isinstance(doc.get("multimodal"), dict) and doc["multimodal"].get("error") and mm is None:

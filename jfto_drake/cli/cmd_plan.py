@@ -31,6 +31,9 @@ def register(sub) -> None:
     p.add_argument("--sequential-grasp", choices=["t0", "trajectory"], default="t0",
                    help="--method sequential: rank its grasps by S_G with reachability at t = 0 only (t0, "
                         "default) or by the reach along the demonstration (trajectory, the joint planner's ranking)")
+    p.add_argument("--sequential-target", choices=["all", "reference"], default="all",
+                   help="--method sequential: its second stage minimises the mean distance to all demonstrations "
+                        "(all, default) or the distance to the one demonstration its initial guess follows (reference)")
     p.add_argument("--no-html", action="store_true", help="skip scene.html")
     p.set_defaults(func=run)
 
@@ -81,6 +84,7 @@ def _run(args) -> int:
                   planner=PlannerCfg(n_starts=args.starts, workers=workers, ray_address=args.ray,
                                      parameterization=args.parameterization, grasp_geometry=args.grasp_geometry,
                                      sequential_grasp=args.sequential_grasp,
+                                     sequential_target=args.sequential_target,
                                      bspline=BsplineCfg(n_control_points=args.control_points), **limits),
                   problem=ProblemCfg(n_waypoints=args.waypoints),
                   models=ModelCfg.quick() if args.quick else ModelCfg())

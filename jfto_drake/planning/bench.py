@@ -65,6 +65,7 @@ class BenchCfg:
     resume: reuse finished runs under the same ``out`` whose job description (configs, task
         content and the package's source) matches.
     sequential_grasp: how the sequential baseline ranks its grasps (``PlannerCfg.sequential_grasp``).
+    sequential_target: what its second stage follows (``PlannerCfg.sequential_target``).
     solver_grasp_geometry: ``PlannerCfg.grasp_geometry`` of the solver comparison: one pass, so that
         every solver solves the same problem ("never": the plan's first pass, as
         ``benchmarks/bench_planner.py``; "always": with the smooth grasp tests). With "retry" a
@@ -90,6 +91,7 @@ class BenchCfg:
     workers: int = 1
     resume: bool = True
     sequential_grasp: str = "t0"
+    sequential_target: str = "all"
     solver_grasp_geometry: str = "never"
 
     def __post_init__(self) -> None:
@@ -155,7 +157,8 @@ def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None, gras
     planner = PlannerCfg(n_starts=n_starts or cfg.n_starts, workers=cfg.workers,
                          parameterization=cfg.parameterization if solver != "adam" else "waypoints",
                          bspline=BsplineCfg(n_control_points=cfg.control_points),
-                         sequential_grasp=cfg.sequential_grasp, grasp_geometry=grasp_geometry)
+                         sequential_grasp=cfg.sequential_grasp, sequential_target=cfg.sequential_target,
+                         grasp_geometry=grasp_geometry)
     return PlanJob(task=task, out_dir=str(out_dir), method=method, solver=solver, seed=seed, cache_dir=cfg.cache_dir,
                    planner=planner, problem=ProblemCfg(n_waypoints=cfg.n_waypoints),
                    models=ModelCfg.quick() if cfg.quick else ModelCfg())

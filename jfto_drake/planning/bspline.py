@@ -296,7 +296,7 @@ def solve_start_bspline(ctx, cfg, start, index: int):
     PL._add_grasp_clearance_constraint(tp1, ctx)
     r1 = solve_program(tp1, scfg)
     q0 = r1.q[0]
-    obj2 = ctx.objective("sequential", ref_demo=start.demo, stage=2)
+    obj2 = ctx.objective("sequential", ref_demo=start.demo, stage=2, stage2_demos=cfg.sequential_target)
     tp2 = build_bspline_program(T1, lo, hi, vmax, ctx.dt, bcfg, a_max=amax, q_init=start.q + (q0 - start.q[0]),
                                 fix_q0=q0)
     add_waypoint_cost(tp2, obj2.flat_cost(), "sequential_trajectory")

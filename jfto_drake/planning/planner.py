@@ -21,7 +21,7 @@ import torch
 
 from .adam import AdamCfg, solve_adam
 from .bspline import BsplineCfg  # the B-spline variant (bench engineer): parameterization='bspline'
-from .problem import PlanningContext, ProblemCfg
+from .problem import SEQUENTIAL_TARGETS, PlanningContext, ProblemCfg
 from .program import add_cost, add_vector_constraint, build_trajectory_program
 from .solvers import NONFINITE_NOTE, IpoptCfg, NloptCfg, SnoptCfg, solve_program
 from .starts import Start, make_starts, make_starts_batched, reseat_starts
@@ -95,6 +95,13 @@ class PlannerCfg:
     #: planner's ranking (reach along the whole demonstration first), which stops 1-16 used for
     #: the baseline too and which hands it grasps already known to suit the motion.
     sequential_grasp: str = "t0"
+    #: what the sequential baseline's second stage minimises the distance to: "all" (default: the
+    #: mean D_SE3 to every demonstration, as the distance baseline's S_T; the issue's "the distance
+    #: to the demonstrated object poses", the paper's "minimizes deviation from the demos") or
+    #: "reference" (the D_SE3 to the one demonstration its initial guess follows, stops 1-17: where
+    #: the fixed grasp lets the arm follow that demonstration exactly, it copies it). Table I
+    #: depends on this choice (README).
+    sequential_target: str = "all"
 
     def __post_init__(self) -> None:
         if self.grasp_geometry not in GRASP_GEOMETRY_MODES:
@@ -115,6 +122,9 @@ class PlannerCfg:
                                      "use --solver snopt, ipopt or nlopt")
         if self.sequential_grasp not in ("t0", "trajectory"):
             raise PlannerConfigError(f"sequential_grasp must be 't0' or 'trajectory', got {self.sequential_grasp!r}")
+        if self.sequential_target not in SEQUENTIAL_TARGETS:
+            raise PlannerConfigError(f"sequential_target must be one of {SEQUENTIAL_TARGETS}, "
+                                     f"got {self.sequential_target!r}")
 
     def solver_cfg(self):
         return {"snopt": self.snopt, "ipopt": self.ipopt, "nlopt": self.nlopt, "adam": self.adam}[self.solver]
@@ -430,7 +440,7 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
     r1 = solve_program(tp1, scfg)
     q_init = start.q.copy()
     q_init[0] = r1.q[0]
-    obj2 = ctx.objective("sequential", ref_demo=start.demo, stage=2)
+    obj2 = ctx.objective("sequential", ref_demo=start.demo, stage=2, stage2_demos=cfg.sequential_target)
     # the first step may need more than v_max dt to follow the new q_0: shift the guess
     q_init[1:] += (r1.q[0] - start.q[0])
     tp2 = build_trajectory_program(len(start.q), lo, hi, vmax, ctx.dt, a_max=amax, q_init=q_init, fix_q0=r1.q[0])

@@ -6,7 +6,8 @@
 - ``joint``: the JFTO objective (flow log-density, grasp score, collision, smoothness);
 - ``distance``: the same with S_T replaced by the mean SE(3) distance to all demos;
 - ``sequential``: stage 1 the grasp term (and collision) at ``q_0`` alone; stage 2 the
-  distance to the reference demonstration with ``q_0`` (so the grasp) held fixed.
+  distance to the reference demonstration (``stage2_demos="reference"``) or the mean distance
+  to all demonstrations (``"all"``) with ``q_0`` (so the grasp) held fixed.
 
 It is built from the models through the contracts (robot 1, density 3, grasp 4,
 collision 5); anything with the same methods works (tests use stand-ins).
@@ -22,6 +23,10 @@ import torch
 from .coarse_spheres import CoarseSphereCfg
 from .grasp_geometry import GraspGeometryCfg
 from .objective import JftoObjective, ObjectiveCfg
+
+
+#: what the sequential baseline's second stage follows: one demonstration (the start's) or all
+SEQUENTIAL_TARGETS = ("reference", "all")
 
 
 @dataclass
@@ -278,8 +283,14 @@ class PlanningContext:
         self._collision_term()
         return getattr(self, "_rsc", None) or None
 
-    def objective(self, method: str, ref_demo: int = 0, stage: int | None = None) -> JftoObjective:
-        """The objective of ``method`` ('joint', 'distance', 'sequential' with ``stage`` 1 or 2)."""
+    def objective(self, method: str, ref_demo: int = 0, stage: int | None = None,
+                  stage2_demos: str = "reference") -> JftoObjective:
+        """The objective of ``method`` ('joint', 'distance', 'sequential' with ``stage`` 1 or 2).
+
+        ``stage2_demos`` (sequential stage 2 only): "reference" the distance to demonstration
+        ``ref_demo``, "all" the mean distance to every demonstration."""
+        if stage2_demos not in SEQUENTIAL_TARGETS:
+            raise ValueError(f"stage2_demos must be one of {SEQUENTIAL_TARGETS}, got {stage2_demos!r}")
         base = self.cfg.objective
         X_ref0 = self.X_WO_demos[ref_demo, 0]
         common = dict(fk=self.fk, X_WO_ref0=X_ref0, collision_score=self._collision_score(),
@@ -301,6 +312,7 @@ class PlanningContext:
                                  **common)
         if method == "sequential" and stage == 2:
             # grasp fixed (q_0 pinned by the program): distance to the demonstrated object poses
+            demos = self.X_WO_demos if stage2_demos == "all" else self.X_WO_demos[ref_demo:ref_demo + 1]
             return JftoObjective(phase=self.phase, cfg=replace(base, trajectory_term="distance", beta=0.0),
-                                 X_WO_demos=self.X_WO_demos[ref_demo:ref_demo + 1], **common)
+                                 X_WO_demos=demos, **common)
         raise ValueError(f"unknown method {method!r} (stage {stage}); use joint, sequential or distance")
