@@ -53,8 +53,9 @@ def main() -> int:
                     help="the smooth grasp tests in the in-process solves and Adam: never (default: what the "
                          "plan's first pass solves, PlannerCfg.grasp_geometry='retry') or always")
     ap.add_argument("--torch-q0", action="store_true",
-                    help="the feasibility and grasp-on-object constraints through torch autograd instead of "
-                         "numpy (planner.NUMPY_Q0_TERMS = False), for an A/B in-process")
+                    help="the q_0 constraints (feasibility, grasp on object, grasp clearance) and the cost's "
+                         "grasp score S_G through torch autograd instead of numpy (planner.NUMPY_Q0_TERMS = "
+                         "problem.NUMPY_GRASP_SCORE = False), for an A/B in-process")
     ap.add_argument("--perturb-rad", type=float, default=0.05,
                     help="std (rad) of the seeded perturbation of the start for the second SNOPT-vs-Adam "
                          "comparison (0: skip it)")
@@ -91,8 +92,10 @@ def _main(args) -> int:
                  "torch_q0": args.torch_q0}
     if args.torch_q0:
         from jfto_drake.planning import planner as PL
+        from jfto_drake.planning import problem as PR
 
         PL.NUMPY_Q0_TERMS = False
+        PR.NUMPY_GRASP_SCORE = False
     if args.eager_q0:
         _use_eager_q0_constraints()
     mcfg = ModelCfg.quick() if args.quick else ModelCfg()

@@ -159,3 +159,32 @@ def test_human_grasps_in_object_frame():
     X_OG = human_grasps_O([d1, d2])
     assert X_OG.shape == (1, 4, 4)
     np.testing.assert_allclose(X_OG[0], G.se3_inverse(X_WO[0]) @ X_WH, atol=1e-12)
+
+
+def test_human_distance_gradient_closed_form_equals_torch_autograd():
+    """``human_distance_grad`` (numpy, the Drake cost's S_G) equals autograd through the torch D_H,
+    rotations up to ~0.98 pi included; the inverse right Jacobian matches differences of log."""
+    import torch
+
+    from jfto_drake.geometry import lie_torch as GT
+    from jfto_drake.grasp.score import human_distance_grad
+
+    rng = np.random.default_rng(7)
+    X = G.make_pose(G.random_rotations(40, rng), rng.normal(size=(40, 3)) * 0.05)
+    H = G.make_pose(G.random_rotations(5, rng), rng.normal(size=(5, 3)) * 0.05)
+    angles = np.linalg.norm(G.so3_log(X[:, :3, :3]), axis=1)
+    assert angles.max() > 2.5 and angles.min() < 1.0
+    for tau in (None, 0.05):
+        d, g = human_distance_grad(X, H, 0.6, tau)
+        xi = torch.zeros(40, 6, dtype=torch.float64, requires_grad=True)
+        dt = human_distance_torch(torch.as_tensor(X) @ GT.se3_exp(xi), torch.as_tensor(H), 0.6, tau)
+        (gt,) = torch.autograd.grad(dt.sum(), xi)
+        np.testing.assert_allclose(d, dt.detach().numpy(), atol=1e-12)
+        np.testing.assert_allclose(d, human_distance(X, H, 0.6, tau), atol=1e-12)
+        np.testing.assert_allclose(g, gt.numpy(), atol=1e-10)
+    for phi in (np.array([1e-5, -2e-5, 1e-5]), np.array([0.3, -1.2, 0.4]), np.array([2.0, 1.5, -1.0])):
+        J = G.so3_right_jacobian_inv(phi)
+        h = 1e-6
+        fd = np.stack([(G.so3_log(G.so3_exp(phi) @ G.so3_exp(h * e)) - G.so3_log(G.so3_exp(phi) @ G.so3_exp(-h * e)))
+                       / (2 * h) for e in np.eye(3)], 1)
+        np.testing.assert_allclose(J, fd, atol=1e-7)

@@ -188,3 +188,39 @@ def test_torch_fk_joint_axes_give_drakes_point_jacobians(cup_ctx):
                                                           plant.world_frame(), plant.world_frame())[:, arm_cols]
         J_ours = np.stack([np.cross(w[j], c_W - p_J[j]) * moves[j, L] for j in range(6)], axis=1)
         np.testing.assert_allclose(J_ours, J_drake, atol=1e-12)
+
+
+def test_drake_cost_with_numpy_grasp_score_equals_the_torch_cost(cup_ctx):
+    """The Drake cost's S_G through numpy (``JftoObjective.grasp_score_grad``, the default) gives the
+    torch cost's value and gradient; the program's q_0 constraints share the objective's grasp map."""
+    from dataclasses import replace
+
+    from jfto_drake.planning import planner as PL
+    from jfto_drake.planning import problem as PR
+
+    ctx, q0 = cup_ctx
+    ctx = replace(ctx, grasp_score_fn=None)       # the real S_G: classifier plus human-grasp term
+    fast = ctx.objective("distance")
+    old = PR.NUMPY_GRASP_SCORE
+    PR.NUMPY_GRASP_SCORE = False
+    try:
+        slow = ctx.objective("distance")
+    finally:
+        PR.NUMPY_GRASP_SCORE = old
+    assert fast.uses_numpy_grasp() and not slow.uses_numpy_grasp()
+    f, f0 = fast.flat_cost(), slow.flat_cost()
+    rng = np.random.default_rng(6)
+    T1 = ctx.cfg.n_waypoints
+    for k in range(3):
+        x = (np.repeat(q0[None], T1, 0) + 0.05 * k * rng.standard_normal((T1, 6))).reshape(-1)
+        v, g = f(x)
+        v0, g0 = f0(x)
+        assert v == pytest.approx(v0, rel=1e-12, abs=1e-12)
+        np.testing.assert_allclose(g, g0, rtol=1e-9, atol=1e-11 * max(1.0, np.abs(g0).max()))
+        assert np.abs(g[:6]).max() > 0
+    # the grasp score is not trivially zero here
+    terms = fast.evaluate_numpy(x.reshape(T1, 6))
+    assert terms["S_G"] != 0.0
+    lo, hi = np.asarray(ctx.piper.q_lower, float), np.asarray(ctx.piper.q_upper, float)
+    tp = build_trajectory_program(T1, lo, hi, None, ctx.dt, q_init=np.repeat(q0[None], T1, 0))
+    assert PL._q0_grasp(tp, ctx, fast) is fast.q0_grasp

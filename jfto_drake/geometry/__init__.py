@@ -7,6 +7,7 @@ from .lie import (
     vee,
     so3_exp,
     so3_log,
+    so3_right_jacobian_inv,
     se3_exp,
     se3_log,
     se3_inverse,
@@ -30,7 +31,7 @@ rotvec_to_matrix = so3_exp
 matrix_to_rotvec = so3_log
 
 __all__ = [
-    "hat", "vee", "so3_exp", "so3_log", "se3_exp", "se3_log", "se3_inverse", "se3_compose",
+    "hat", "vee", "so3_exp", "so3_log", "so3_right_jacobian_inv", "se3_exp", "se3_log", "se3_inverse", "se3_compose",
     "make_pose", "perturb", "pose_to_vec6", "vec6_to_pose", "pose_distance", "rotation_angle",
     "random_rotations", "matrix_to_quat", "quat_to_matrix", "quat_to_rotvec",
     "haar_log_density_expcoords", "project_to_so3", "orthonormality_error",

@@ -118,6 +118,19 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     return quat_to_rotvec(matrix_to_quat(R))
 
 
+def so3_right_jacobian_inv(phi: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (..., 3, 3) inverse right Jacobian of SO(3): ``log(exp(phi) exp(d)) = phi +
+    J_r^{-1}(phi) d + O(d^2)``; ``I + hat(phi)/2 + (1/t^2 - (1 + cos t) / (2 t sin t)) hat(phi)^2``
+    (series ``1/12 + t^2/720`` near t = 0; singular at t = pi, where the rotation vector jumps)."""
+    phi = np.asarray(phi, dtype=float)
+    t = np.linalg.norm(phi, axis=-1)
+    small = t < 1e-3
+    ts = np.where(small, 1.0, t)
+    c = np.where(small, 1.0 / 12 + t * t / 720, 1.0 / (ts * ts) - (1 + np.cos(ts)) / (2 * ts * np.sin(ts)))
+    K = hat(phi)
+    return np.eye(3) + 0.5 * K + c[..., None, None] * (K @ K)
+
+
 def rotation_angle(R1: np.ndarray, R2: np.ndarray | None = None) -> np.ndarray:
     """Geodesic angle in [0, pi] of R1 (or of R1^T R2 when R2 is given), (...,)."""
     Rr = R1 if R2 is None else np.swapaxes(R1, -1, -2) @ R2

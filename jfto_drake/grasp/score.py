@@ -42,6 +42,38 @@ def human_distance(X_OG: np.ndarray, X_OG_human: np.ndarray, gamma: float = 0.5,
     return (m - tau * np.log(np.exp(-(D - m) / tau).sum(1, keepdims=True)))[:, 0]
 
 
+def human_distance_grad(X_OG: np.ndarray, X_OG_human: np.ndarray, gamma: float = 0.5,
+                        tau: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(D_H (N,), d D_H(X exp(xi)) / d xi at 0 (N, 6)), xi = (rho, phi) in G, numpy in closed form.
+
+    ``dt = R drho`` and ``d phi = J_r^{-1}(phi) d phi_body`` (``geometry.so3_right_jacobian_inv``);
+    the position norm is the torch route's ``sqrt(|d|^2 + 1e-24)`` (``human_distance_torch``), the
+    L1 norm's derivative at 0 is 0 as in torch. The smooth minimum's gradient is the
+    softmax(-D / tau)-weighted mix, the hard minimum's that of the nearest human grasp."""
+    X = np.asarray(X_OG, float).reshape(-1, 4, 4)
+    H = np.asarray(X_OG_human, float)
+    _check_human(H)
+    if tau is not None and not tau > 0:
+        raise ValueError(f"smooth-min temperature tau must be > 0 (or None for the hard min), got {tau}")
+    u, uh = G.pose_to_vec6(X), G.pose_to_vec6(H)
+    dt = u[:, None, :3] - uh[None, :, :3]                                 # (N, K, 3)
+    n = np.sqrt((dt * dt).sum(-1) + 1e-24)
+    dphi = u[:, None, 3:] - uh[None, :, 3:]
+    D = gamma * n + (1 - gamma) * np.abs(dphi).sum(-1)                    # (N, K)
+    R = X[:, :3, :3]
+    g_rho = gamma * np.einsum("nij,nki->nkj", R, dt / n[..., None])     # R^T (dt / n)
+    g_phi = (1 - gamma) * np.einsum("nij,nki->nkj", G.so3_right_jacobian_inv(u[:, 3:]), np.sign(dphi))
+    g = np.concatenate([g_rho, g_phi], axis=-1)                          # (N, K, 6)
+    if tau is None:
+        k = D.argmin(1)
+        idx = np.arange(len(X))
+        return D[idx, k], g[idx, k]
+    m = D.min(1, keepdims=True)
+    e = np.exp(-(D - m) / tau)
+    w = e / e.sum(1, keepdims=True)
+    return (m - tau * np.log(e.sum(1, keepdims=True)))[:, 0], np.einsum("nk,nkj->nj", w, g)
+
+
 def human_distance_torch(X_OG, X_OG_human, gamma: float = 0.5, tau: float | None = None):
     """D_H (N,) for tensors X_OG (N, 4, 4), X_OG_human (K, 4, 4); differentiable in X_OG."""
     import torch
@@ -72,16 +104,9 @@ def grasp_score_grad(model, X_OG: np.ndarray, X_OG_human: np.ndarray, lam: float
                      tau: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(S_G (N,), d S_G(X exp(xi)) / d xi at 0 (N, 6)), xi = (rho, phi) in G.
 
-    Feasibility through the numpy fast path, D_H through torch autograd.
+    Feasibility through the model's numpy fast path, D_H in closed form (:func:`human_distance_grad`).
     """
-    import torch
-
-    from jfto_drake.geometry import lie_torch as GT
-
     X = np.asarray(X_OG, float).reshape(-1, 4, 4)
     f, g_f = model.feasibility_grad(X)
-    xi = torch.zeros(len(X), 6, dtype=torch.float64, requires_grad=True)
-    Xt = torch.as_tensor(X) @ GT.se3_exp(xi)
-    d = human_distance_torch(Xt, torch.as_tensor(np.asarray(X_OG_human, float)), gamma, tau)
-    (g_d,) = torch.autograd.grad(d.sum(), xi)
-    return f - lam * d.detach().numpy(), g_f - lam * g_d.numpy()
+    d, g_d = human_distance_grad(X, X_OG_human, gamma, tau)
+    return f - lam * d, g_f - lam * g_d

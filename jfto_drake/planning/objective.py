@@ -141,6 +141,11 @@ class JftoObjective:
     opening: gripper opening (m) for the finger spheres.
     grasp_points_O: (P_g, 3) object points (m, in O) of the grasp-on-object term S_O, or None
         (S_O = 0). Dense enough that the nearest one is near the true surface (~500).
+    q0_grasp: ``q_0 (6,) -> (X_OG (4, 4), d xi / d q_0 (6, 6))`` (``q0_terms.Q0Grasp``) and
+    grasp_score_grad: ``X_OG (4, 4) -> (S_G, dS_G/dxi (6,))`` for the body twist ``X_OG exp(xi)``
+        (``grasp.grasp_score_grad``: the same S_G as ``grasp_score``), both or neither: with
+        both, :meth:`flat_cost` (the Drake cost) takes S_G and its gradient from numpy instead
+        of torch autograd; :meth:`terms` and :meth:`score` (reports, Adam) stay in torch.
     """
 
     fk: TorchFK
@@ -155,6 +160,8 @@ class JftoObjective:
     X_WO_demos: torch.Tensor | None = None
     opening: float = 0.0
     grasp_points_O: torch.Tensor | None = None
+    q0_grasp: Callable | None = None
+    grasp_score_grad: Callable | None = None
 
     def __post_init__(self) -> None:
         if self.grasp_points_O is not None:
@@ -203,13 +210,16 @@ class JftoObjective:
         the carried object and the collision spheres come from one FK pass."""
         if q.ndim != 3 or q.shape[1] != self.n_waypoints:
             raise ValueError(f"q must be (B, {self.n_waypoints}, n_joints), got {tuple(q.shape)}")
+        return self._shared_terms(q)
+
+    def _shared_terms(self, q: torch.Tensor, skip_grasp: bool = False) -> dict[str, torch.Tensor]:
         shared = getattr(self.fk, "shared", None)
         if shared is None:
-            return self._terms(q)
+            return self._terms(q, skip_grasp)
         with shared():
-            return self._terms(q)
+            return self._terms(q, skip_grasp)
 
-    def _terms(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
+    def _terms(self, q: torch.Tensor, skip_grasp: bool = False) -> dict[str, torch.Tensor]:
         cfg = self.cfg
         B, T1, n_j = q.shape
         _, X_OG, X_WO = self.grasp_and_object(q)
@@ -220,7 +230,7 @@ class JftoObjective:
         else:
             d = pose_geodesic_distance(X_WO[:, None], self.X_WO_demos[None], cfg.distance_gamma)  # (B,n,T1)
             S_T = -d.mean(dim=(1, 2))
-        S_G = self.grasp_score(X_OG) if (self.grasp_score is not None and cfg.beta > 0) else zero
+        S_G = self.grasp_score(X_OG) if (self.grasp_score is not None and cfg.beta > 0 and not skip_grasp) else zero
         S_C = zero
         if self.collision_term is not None and cfg.gamma > 0:
             S_C = self.collision_term(q, X_OG)
@@ -270,17 +280,33 @@ class JftoObjective:
 
     # -- solver interfaces ----------------------------------------------------------
     def flat_cost(self, n_joints: int = 6) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
-        """``x (6(T+1),) -> (-score, grad)``: the cost a Drake program minimises."""
+        """``x (6(T+1),) -> (-score, grad)``: the cost a Drake program minimises (S_G through numpy
+        when :meth:`uses_numpy_grasp`)."""
         T1 = self.n_waypoints
+        numpy_g = self.uses_numpy_grasp()
+        beta = self.cfg.beta
 
         def value_and_grad(x: np.ndarray) -> tuple[float, np.ndarray]:
-            xt = torch.tensor(np.asarray(x, float).reshape(1, T1, n_joints), requires_grad=True)
+            q = np.asarray(x, float).reshape(T1, n_joints)
+            xt = torch.tensor(q[None], requires_grad=True)
             with torch.enable_grad():
-                v = -self.score(xt)[0]
+                v = -self._shared_terms(xt, skip_grasp=numpy_g)["score"][0]
                 (g,) = torch.autograd.grad(v, xt)
-            return float(v.detach()), g.reshape(-1).numpy()
+            value, grad = float(v.detach()), g.reshape(-1).numpy()
+            if numpy_g:
+                X_OG, J_xi = self.q0_grasp(q[0])
+                S_G, g_xi = self.grasp_score_grad(X_OG)
+                value -= beta * float(S_G)
+                grad = grad.copy()
+                grad[:n_joints] -= beta * (np.asarray(g_xi, float).reshape(6) @ J_xi)
+            return value, grad
 
         return value_and_grad
+
+    def uses_numpy_grasp(self) -> bool:
+        """:meth:`flat_cost` takes S_G from ``grasp_score_grad`` (it has one, a grasp map and beta > 0)."""
+        return (self.q0_grasp is not None and self.grasp_score_grad is not None and self.grasp_score is not None
+                and self.cfg.beta > 0)
 
     def evaluate_numpy(self, q: np.ndarray) -> dict[str, float]:
         """Terms at one trajectory ``q`` (T+1, 6) as floats (no gradient)."""

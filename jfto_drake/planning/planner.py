@@ -202,7 +202,8 @@ def _q0_grasp(tp, ctx: PlanningContext, obj):
     cached = getattr(tp, "_q0_grasp", None)
     if cached is not None and cached[0] is obj:
         return cached[1]
-    g = Q0Grasp(ctx.fk, obj.X_WO_ref0)
+    # the objective's own (its numpy S_G evaluates it at the same q_0 in the same solver call)
+    g = getattr(obj, "q0_grasp", None) or Q0Grasp(ctx.fk, obj.X_WO_ref0)
     tp._q0_grasp = (obj, g)
     return g
 

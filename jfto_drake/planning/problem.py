@@ -25,6 +25,10 @@ from .grasp_geometry import GraspGeometryCfg
 from .objective import JftoObjective, ObjectiveCfg
 
 
+#: the Drake cost's S_G and its gradient through numpy (``JftoObjective.grasp_score_grad``) where the
+#: context allows it; False: torch autograd (A/B measurements: ``benchmarks/bench_planner.py --torch-q0``)
+NUMPY_GRASP_SCORE = True
+
 #: what the sequential baseline's second stage follows: one demonstration (the start's) or all
 SEQUENTIAL_TARGETS = ("reference", "all")
 
@@ -167,6 +171,29 @@ class PlanningContext:
         d = self.density
         return None if d is None else (lambda X, s: d.log_prob_torch(X, s))
 
+    def _numpy_grasp(self, X_WO_ref0) -> dict:
+        """The objective's ``q0_grasp`` and ``grasp_score_grad`` (S_G of the Drake cost in numpy,
+        ``grasp.grasp_score_grad``), or nothing: with ``NUMPY_GRASP_SCORE`` off, a stand-in grasp
+        score (``grasp_score_fn``), a model without ``feasibility_grad`` or an FK without Jacobian."""
+        if not NUMPY_GRASP_SCORE or self.grasp_score_fn is not None or self.grasp_model is None \
+                or not hasattr(self.grasp_model, "feasibility_grad") or not hasattr(self.fk, "X_WG_and_jacobian"):
+            return {}
+        from jfto_drake.grasp import grasp_score_grad
+
+        from .q0_terms import Q0Grasp
+
+        model, X_h = self.grasp_model, np.asarray(self.X_OG_human, float)
+        lam, gam, tau = self.cfg.grasp_lambda, self.cfg.grasp_gamma, self.cfg.grasp_tau
+        if len(X_h) == 0:  # no human grasp: the classifier term alone (as _grasp_score)
+            def fn(X_OG):
+                f, g = model.feasibility_grad(X_OG[None])
+                return f[0], g[0]
+        else:
+            def fn(X_OG):
+                S, g = grasp_score_grad(model, X_OG[None], X_h, lam, gam, tau)
+                return S[0], g[0]
+        return {"q0_grasp": Q0Grasp(self.fk, X_WO_ref0), "grasp_score_grad": fn}
+
     def _grasp_score(self):
         if self.grasp_score_fn is not None:
             return self.grasp_score_fn
@@ -300,10 +327,11 @@ class PlanningContext:
         if method == "joint":
             return JftoObjective(phase=self.phase, cfg=replace(base, trajectory_term="flow"),
                                  log_prob=self._log_prob(), grasp_score=self._grasp_score(),
-                                 X_WO_demos=self.X_WO_demos, **common)
+                                 X_WO_demos=self.X_WO_demos, **common, **self._numpy_grasp(X_ref0))
         if method == "distance":
             return JftoObjective(phase=self.phase, cfg=replace(base, trajectory_term="distance"),
-                                 grasp_score=self._grasp_score(), X_WO_demos=self.X_WO_demos, **common)
+                                 grasp_score=self._grasp_score(), X_WO_demos=self.X_WO_demos, **common,
+                                 **self._numpy_grasp(X_ref0))
         if method == "sequential" and stage == 1:
             # grasp alone at t = 0: beta S_G - gamma S_C(q_0); S_T is constant at t = 0 (X_WO = X_WO_ref0)
             return JftoObjective(phase=self.phase[:1], cfg=replace(base, trajectory_term="distance", alpha=0.0,
