@@ -53,9 +53,9 @@ def main() -> int:
                     help="the smooth grasp tests in the in-process solves and Adam: never (default: what the "
                          "plan's first pass solves, PlannerCfg.grasp_geometry='retry') or always")
     ap.add_argument("--torch-q0", action="store_true",
-                    help="the q_0 constraints (feasibility, grasp on object, grasp clearance) and the cost's "
-                         "grasp score S_G through torch autograd instead of numpy (planner.NUMPY_Q0_TERMS = "
-                         "problem.NUMPY_GRASP_SCORE = False), for an A/B in-process")
+                    help="the q_0 constraints (feasibility, grasp on object, grasp clearance) and the Drake "
+                         "cost through torch autograd instead of numpy (planner.NUMPY_Q0_TERMS = "
+                         "problem.NUMPY_GRASP_SCORE = problem.NUMPY_COST = False), for an A/B in-process")
     ap.add_argument("--perturb-rad", type=float, default=0.05,
                     help="std (rad) of the seeded perturbation of the start for the second SNOPT-vs-Adam "
                          "comparison (0: skip it)")
@@ -96,6 +96,7 @@ def _main(args) -> int:
 
         PL.NUMPY_Q0_TERMS = False
         PR.NUMPY_GRASP_SCORE = False
+        PR.NUMPY_COST = False
     if args.eager_q0:
         _use_eager_q0_constraints()
     mcfg = ModelCfg.quick() if args.quick else ModelCfg()

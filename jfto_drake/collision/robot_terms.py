@@ -262,6 +262,75 @@ class RobotSceneCollision:
         pts, radii, active, off = self.points_and_offsets_W(q, X_OG)
         return collision_score_torch(self.field, pts, radii, self.cfg.margin, active, offsets=off)
 
+    def score_and_gradients(self, q: np.ndarray, X_OG: np.ndarray | None = None, kinematics=None):  # noqa: ANN001, ANN201
+        """:meth:`score_torch` of one trajectory in numpy, with its gradients (no autograd).
+
+        Args:
+            q: (T+1, 6) joint angles, rad.
+            X_OG: (4, 4) grasp, required with an object.
+            kinematics: ``fk.link_poses_and_joint_axes(q, self.opening)`` as numpy arrays
+                (link poses (T+1, L, 4, 4), joint axes and origins (T+1, 6, 3)) when the caller
+                has them already; None computes them.
+
+        Returns:
+            S_C (float), dS_C/dq (T+1, 6) with the grasp held, and dS_C/dxi (6,) for the
+            grasp's body twist ``X_OG exp(xi)``, xi = (rho, phi) in G (zeros without an object).
+
+        A sphere centre or object point ``c`` at waypoint t moves with ``dc/dq_tj = w_tj x (c -
+        p_tj)`` for the arm joints j that move its link; an object point ``p_W = R_WG p_G + p_WG``
+        with ``p_G = R_OG^T (p_O - p_OG)`` moves with ``dp_G = -rho + p_G x phi``. The hinges'
+        offsets are constants, as in the torch route (:meth:`_offsets`, from the same points).
+        """
+        import torch
+
+        q = np.asarray(q, np.float64)
+        if q.ndim != 2 or q.shape[1] != 6:
+            raise SceneCloudError(f"q must be (T+1, 6) joint angles, got {q.shape}")
+        T1 = q.shape[0]
+        if kinematics is None:
+            with torch.no_grad():
+                kinematics = [a.numpy() for a in self.fk.link_poses_and_joint_axes(torch.as_tensor(q), self.opening)]
+        X, w, p_J = kinematics                                                    # (T1,L,4,4), (T1,6,3) x2
+        moves = self.fk.joint_moves_link()                                        # (6, L)
+        link = self.sphere_link_index
+        X_s = X[:, link]                                                          # (T1, S, 4, 4)
+        spheres = (X_s[..., :3, :3] @ self.sphere_centers_L[:, :, None])[..., 0] + X_s[..., :3, 3]  # (T1, S, 3)
+        pts, point_link = spheres, link
+        r = self.sphere_radii.cpu().numpy()
+        n_s = len(link)
+        if self.object_points_O is not None:
+            if X_OG is None:
+                raise SceneCloudError("X_OG (the grasp, pose of G in O) is needed to place the carried object")
+            X_OG = np.asarray(X_OG, np.float64).reshape(4, 4)
+            X_L = X[:, self._G_link_index]
+            R_WG = X_L[:, :3, :3] @ self._R_LG.cpu().numpy()                      # (T1, 3, 3)
+            p_WG = X_L[:, :3, 3] + X_L[:, :3, :3] @ self._p_LG.cpu().numpy()
+            p_G = (self.object_points_O.cpu().numpy() - X_OG[:3, 3]) @ X_OG[:3, :3]   # (N, 3)
+            obj = p_G[None] @ np.swapaxes(R_WG, 1, 2) + p_WG[:, None]              # (T1, N, 3)
+            pts = np.concatenate([spheres, obj], axis=1)
+            point_link = np.concatenate([link, np.full(len(p_G), self._G_link_index)])
+            r = np.concatenate([r, np.zeros(len(p_G))])
+        P = pts.shape[1]
+        d, g = self.field.distance_and_gradient(pts.reshape(-1, 3))
+        clear = d.reshape(T1, P) - r
+        if self.object_points_O is not None:
+            clear = clear - self._offsets(torch.as_tensor(obj[None]), torch.float64)[0].numpy()
+        l = self.cfg.margin
+        norm = max(T1 - 1, 1)
+        score = float(np.maximum(l - clear, 0.0).sum() / (l * norm))
+        G = -(g.reshape(T1, P, 3) * ((l - clear) > 0)[..., None]) / (l * norm)   # dS/dpoint (T1, P, 3)
+        # dS/dq_tj = sum_p m_pj G_tp . (w_tj x (c_tp - p_tj)) = w_tj . (sum_p m_pj c_tp x G_tp - p_tj x sum_p m_pj G_tp)
+        m = moves[:, point_link].T.astype(np.float64)                             # (P, 6): joint j moves point p
+        CxG = np.swapaxes(np.cross(pts, G), 1, 2) @ m                             # (T1, 3, 6)
+        Gm = np.swapaxes(G, 1, 2) @ m                                             # (T1, 3, 6)
+        dq = (w * (np.swapaxes(CxG, 1, 2) - np.cross(p_J, np.swapaxes(Gm, 1, 2)))).sum(-1)
+        dxi = np.zeros(6)
+        if self.object_points_O is not None:
+            Gb = G[:, n_s:] @ R_WG                                                 # R_WG^T G (T1, N, 3)
+            dxi[:3] = -Gb.sum(axis=(0, 1))
+            dxi[3:] = np.cross(Gb, p_G[None]).sum(axis=(0, 1))
+        return score, dq, dxi
+
     def clearance_torch(self, q: "torch.Tensor", X_OG: "torch.Tensor | None" = None):  # noqa: ANN201
         """(B, T+1, P) clearance d - r of every point (m) and the active mask."""
         pts, radii, active = self.points_W(q, X_OG)

@@ -138,15 +138,8 @@ def _radial_np(theta: np.ndarray):
     return k, L, dL_over_t, dk
 
 
-def jr_inv(phi: np.ndarray) -> np.ndarray:
-    """Inverse right Jacobian of SO(3), (N,3) -> (N,3,3): log(exp(phi) exp(d)) = phi + J_r^-1 d + O(d^2)."""
-    t = np.linalg.norm(phi, axis=-1)
-    small = t < _SMALL
-    ts = np.where(small, 1.0, t)
-    # c = 1/t^2 - (1 + cos t)/(2 t sin t) = 1/t^2 - cot(t/2)/(2 t), finite up to t = pi
-    c = np.where(small, 1.0 / 12 + t * t / 720, 1.0 / (ts * ts) - 1.0 / (np.tan(ts / 2) * 2 * ts))
-    K = G.hat(phi)
-    return np.eye(3) + 0.5 * K + c[:, None, None] * (K @ K)
+#: inverse right Jacobian of SO(3), (N,3) -> (N,3,3) (``geometry.so3_right_jacobian_inv``)
+jr_inv = G.so3_right_jacobian_inv
 
 
 def chart_np(ref: PhaseReference, X_WO: np.ndarray, phase: np.ndarray, with_jacobian: bool = False):

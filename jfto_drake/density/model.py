@@ -104,7 +104,9 @@ class FlowDensity:
             self._fnet64 = copy.deepcopy(self.fnet).double().eval()
             for p in self._fnet64.parameters():
                 p.requires_grad_(False)
-            self._fw = self.fnet.numpy_weights()
+            # from the float64 copy: the curvature and guard are then computed in float64 as in
+            # log_prob_torch (from the float32 net they differed by ~1e-7 relative)
+            self._fw = self._fnet64.numpy_weights()
 
     # ------------------------------------------------------------------ fitting
     @classmethod

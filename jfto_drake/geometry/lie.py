@@ -120,13 +120,14 @@ def so3_log(R: np.ndarray) -> np.ndarray:
 
 def so3_right_jacobian_inv(phi: np.ndarray) -> np.ndarray:
     """(..., 3) -> (..., 3, 3) inverse right Jacobian of SO(3): ``log(exp(phi) exp(d)) = phi +
-    J_r^{-1}(phi) d + O(d^2)``; ``I + hat(phi)/2 + (1/t^2 - (1 + cos t) / (2 t sin t)) hat(phi)^2``
-    (series ``1/12 + t^2/720`` near t = 0; singular at t = pi, where the rotation vector jumps)."""
+    J_r^{-1}(phi) d + O(d^2)``; ``I + hat(phi)/2 + c hat(phi)^2`` with ``c = 1/t^2 - (1 + cos t) /
+    (2 t sin t) = 1/t^2 - cot(t/2) / (2t)``, finite up to t = pi (series ``1/12 + t^2/720`` below
+    t = 1e-3); the rotation vector itself jumps at pi."""
     phi = np.asarray(phi, dtype=float)
     t = np.linalg.norm(phi, axis=-1)
     small = t < 1e-3
     ts = np.where(small, 1.0, t)
-    c = np.where(small, 1.0 / 12 + t * t / 720, 1.0 / (ts * ts) - (1 + np.cos(ts)) / (2 * ts * np.sin(ts)))
+    c = np.where(small, 1.0 / 12 + t * t / 720, 1.0 / (ts * ts) - 1.0 / (np.tan(ts / 2) * 2 * ts))
     K = hat(phi)
     return np.eye(3) + 0.5 * K + c[..., None, None] * (K @ K)
 

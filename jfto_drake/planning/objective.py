@@ -146,6 +146,8 @@ class JftoObjective:
         (``grasp.grasp_score_grad``: the same S_G as ``grasp_score``), both or neither: with
         both, :meth:`flat_cost` (the Drake cost) takes S_G and its gradient from numpy instead
         of torch autograd; :meth:`terms` and :meth:`score` (reports, Adam) stay in torch.
+    numpy_cost: ``x (6(T+1),) -> (-score, grad)``, the whole Drake cost in numpy
+        (``numpy_cost.NumpyCost``, the flow objective): :meth:`flat_cost` returns it when set.
     """
 
     fk: TorchFK
@@ -162,6 +164,7 @@ class JftoObjective:
     grasp_points_O: torch.Tensor | None = None
     q0_grasp: Callable | None = None
     grasp_score_grad: Callable | None = None
+    numpy_cost: Callable | None = None
 
     def __post_init__(self) -> None:
         if self.grasp_points_O is not None:
@@ -280,8 +283,14 @@ class JftoObjective:
 
     # -- solver interfaces ----------------------------------------------------------
     def flat_cost(self, n_joints: int = 6) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
-        """``x (6(T+1),) -> (-score, grad)``: the cost a Drake program minimises (S_G through numpy
-        when :meth:`uses_numpy_grasp`)."""
+        """``x (6(T+1),) -> (-score, grad)``: the cost a Drake program minimises: ``numpy_cost`` when
+        set, else torch autograd (S_G through numpy when :meth:`uses_numpy_grasp`)."""
+        if self.numpy_cost is not None and n_joints == 6:
+            return self.numpy_cost
+        return self.torch_flat_cost(n_joints)
+
+    def torch_flat_cost(self, n_joints: int = 6) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
+        """:meth:`flat_cost` through torch autograd (with the numpy S_G when :meth:`uses_numpy_grasp`)."""
         T1 = self.n_waypoints
         numpy_g = self.uses_numpy_grasp()
         beta = self.cfg.beta

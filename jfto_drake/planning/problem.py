@@ -29,6 +29,10 @@ from .objective import JftoObjective, ObjectiveCfg
 #: context allows it; False: torch autograd (A/B measurements: ``benchmarks/bench_planner.py --torch-q0``)
 NUMPY_GRASP_SCORE = True
 
+#: the joint method's whole Drake cost in numpy (``numpy_cost.NumpyCost``) where every piece has a numpy
+#: gradient; False: torch autograd (A/B measurements: ``benchmarks/bench_planner.py --torch-q0``)
+NUMPY_COST = True
+
 #: what the sequential baseline's second stage follows: one demonstration (the start's) or all
 SEQUENTIAL_TARGETS = ("reference", "all")
 
@@ -325,9 +329,16 @@ class PlanningContext:
                       object_points_O=self.object_points_sub_O, opening=self.opening,
                       grasp_points_O=self.grasp_points_O)
         if method == "joint":
-            return JftoObjective(phase=self.phase, cfg=replace(base, trajectory_term="flow"),
-                                 log_prob=self._log_prob(), grasp_score=self._grasp_score(),
-                                 X_WO_demos=self.X_WO_demos, **common, **self._numpy_grasp(X_ref0))
+            obj = JftoObjective(phase=self.phase, cfg=replace(base, trajectory_term="flow"),
+                                log_prob=self._log_prob(), grasp_score=self._grasp_score(),
+                                X_WO_demos=self.X_WO_demos, **common, **self._numpy_grasp(X_ref0))
+            if NUMPY_COST:
+                from .numpy_cost import NumpyCost, supports_numpy_cost
+
+                rsc = self.robot_scene_collision()
+                if supports_numpy_cost(obj, self.density, rsc):
+                    obj.numpy_cost = NumpyCost(obj, self.density, rsc)
+            return obj
         if method == "distance":
             return JftoObjective(phase=self.phase, cfg=replace(base, trajectory_term="distance"),
                                  grasp_score=self._grasp_score(), X_WO_demos=self.X_WO_demos, **common,

@@ -52,6 +52,11 @@ class Q0Grasp:
         self._last = (q0.copy(), X_OG, J_xi)
         return X_OG, J_xi
 
+    def prime(self, q0: np.ndarray, X_OG: np.ndarray, J_xi: np.ndarray) -> None:
+        """Remember ``X_OG`` and ``J_xi`` at ``q0``, computed by the caller from the same kinematics
+        (``numpy_cost.NumpyCost``, which evaluates the FK at every waypoint anyway)."""
+        self._last = (np.asarray(q0, float).reshape(-1).copy(), X_OG, J_xi)
+
 
 def supports_numpy_q0(ctx) -> bool:
     """The context's FK gives the grasp frame's Jacobian (the torch Piper FK does; test stand-ins may not)."""

@@ -136,6 +136,14 @@ class PiperTorchFK:
         p_J = p_par + (R_par @ self._p_PJ[:6, :, None])[..., 0]
         return w, p_J
 
+    @property
+    def X_6G(self) -> np.ndarray:
+        """(4, 4) pose of the grasp frame G in link6 (fixed)."""
+        X = np.eye(4)
+        X[:3, :3] = self._R_6G.cpu().numpy()
+        X[:3, 3] = self._p_6G.cpu().numpy()
+        return X
+
     def joint_moves_link(self) -> np.ndarray:
         """(6, L) bool: arm joint j moves link ``link_names[L]`` (j is one of L's ancestors)."""
         out = np.zeros((6, len(self.link_names)), dtype=bool)
