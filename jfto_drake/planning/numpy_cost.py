@@ -34,15 +34,19 @@ from jfto_drake.geometry import hat, se3_inverse
 
 def supports_numpy_cost(obj, density, rsc) -> bool:
     """The joint objective's pieces all have numpy gradients: a flow density with its fast path, the
-    collision module's term (or no collision), the numpy S_G and grasp map, the FK's joint axes."""
+    numpy S_G and grasp map (``obj.q0_grasp``, ``obj.grasp_score_grad``), the FK's joint axes, and the
+    collision module's term (not a points-and-score stand-in) when S_C counts."""
     cfg = obj.cfg
-    return (cfg.trajectory_term == "flow" and density is not None and hasattr(density, "log_prob_and_grad")
-            and getattr(density, "fnet", None) is not None
-            and obj.q0_grasp is not None and hasattr(obj.fk, "link_poses_and_joint_axes")
-            and (obj.grasp_score_grad is not None or obj.grasp_score is None or cfg.beta == 0)
-            and (cfg.gamma == 0 or (obj.collision_term is not None and rsc is not None
-                                    and hasattr(rsc, "score_and_gradients")))
-            and (cfg.gamma == 0 or obj.collision_term is not None or obj.collision_score is None))
+    if cfg.trajectory_term != "flow" or density is None or not hasattr(density, "log_prob_and_grad") \
+            or getattr(density, "fnet", None) is None:
+        return False
+    if obj.q0_grasp is None or not hasattr(obj.fk, "link_poses_and_joint_axes"):
+        return False
+    if cfg.beta > 0 and obj.grasp_score is not None and obj.grasp_score_grad is None:
+        return False
+    if cfg.gamma > 0 and obj.collision_term is None and obj.collision_score is not None:
+        return False
+    return not (cfg.gamma > 0 and obj.collision_term is not None and not hasattr(rsc, "score_and_gradients"))
 
 
 class NumpyCost:
