@@ -17,30 +17,14 @@ def cup_joint_ctx():
     """The cup with the real Piper, torch FK, the collision module on a grid field of the cup's scene,
     a tiny flow density (40 iterations: the route, not the model, is under test), a random-weight
     grasp classifier of the default architecture and the real human-grasp term."""
-    from jfto_drake.collision import GridDistanceField
-    from jfto_drake.data.demoset import DemoSet
-    from jfto_drake.data.registry import resolve_task
-    from jfto_drake.density import FlowDensity
-    from jfto_drake.grasp.encoding import EncodingConfig
-    from jfto_drake.grasp.model import GraspModel, GraspModelConfig, make_torch_mlp, torch_mlp_weights
-    from jfto_drake.planning.fk_cache import SharedFK
-    from jfto_drake.planning.models import carry_opening, human_grasps_gripper_O
-    from jfto_drake.planning.problem import PlanningContext, ProblemCfg
-    from jfto_drake.robot import Piper, PiperTorchFK
+    from _cup_context import cup_context
 
-    torch.manual_seed(0)
-    demos = DemoSet.load(resolve_task("cup"))
-    piper = Piper()
-    opening = carry_opening(demos, piper)
-    enc, hidden = EncodingConfig(), GraspModelConfig().hidden
-    model = GraspModel(enc, hidden, torch_mlp_weights(make_torch_mlp(enc.dim, hidden)))
-    density = FlowDensity.fit(demos, seed=0, **TINY)
-    ctx = PlanningContext(demos=demos, piper=piper, fk=SharedFK(PiperTorchFK(piper), opening), density=density,
-                          grasp_model=model, field=GridDistanceField.from_points(demos.scene_points_W),
-                          X_OG_human=human_grasps_gripper_O(demos),
-                          cfg=ProblemCfg(n_waypoints=9, grasp_geometry_constraint=False), opening=opening)
-    X_WG0 = ctx.X_WO_demos[0, 0] @ ctx.X_OG_human[0]
-    q0, _ = piper.ik(X_WG0)
+    from jfto_drake.collision import GridDistanceField
+    from jfto_drake.density import FlowDensity
+
+    ctx, q0, X_WG0 = cup_context(9, density=lambda demos: FlowDensity.fit(demos, seed=0, **TINY),
+                                 field=lambda demos: GridDistanceField.from_points(demos.scene_points_W))
+    piper = ctx.piper
     # IK along the first demonstration with that grasp: a trajectory near the demonstrated motion
     q = [np.asarray(q0, float)]
     for X_WO in ctx.X_WO_demos[0, 1:]:

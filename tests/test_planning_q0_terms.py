@@ -13,44 +13,36 @@ from jfto_drake.planning.program import build_trajectory_program
 def cup_ctx():
     """The cup with the real Piper and torch FK, a random-weight grasp classifier of the default
     architecture (no training: the route, not the model, is under test) and the cup's points."""
-    from jfto_drake.data.demoset import DemoSet
-    from jfto_drake.data.registry import resolve_task
-    from jfto_drake.grasp.encoding import EncodingConfig
-    from jfto_drake.grasp.model import GraspModel, GraspModelConfig, make_torch_mlp, torch_mlp_weights
-    from jfto_drake.planning.fk_cache import SharedFK
-    from jfto_drake.planning.models import carry_opening, human_grasps_gripper_O
-    from jfto_drake.planning.problem import PlanningContext, ProblemCfg
-    from jfto_drake.robot import Piper, PiperTorchFK
+    from _cup_context import cup_context
 
-    torch.manual_seed(0)
-    demos = DemoSet.load(resolve_task("cup"))
-    piper = Piper()
-    opening = carry_opening(demos, piper)
-    enc, hidden = EncodingConfig(), GraspModelConfig().hidden
-    model = GraspModel(enc, hidden, torch_mlp_weights(make_torch_mlp(enc.dim, hidden)))
-    ctx = PlanningContext(demos=demos, piper=piper, fk=SharedFK(PiperTorchFK(piper), opening), density=None,
-                          grasp_model=model, field=None, X_OG_human=human_grasps_gripper_O(demos),
-                          cfg=ProblemCfg(n_waypoints=5, grasp_geometry_constraint=False), opening=opening,
-                          grasp_score_fn=lambda X: -(X[:, :3, 3] ** 2).sum(-1))
-    X_WG0 = ctx.X_WO_demos[0, 0] @ ctx.X_OG_human[0]
-    q0, _ = piper.ik(X_WG0)
-    return ctx, np.asarray(q0, float)
+    ctx, q0, _ = cup_context(5, grasp_score_fn=lambda X: -(X[:, :3, 3] ** 2).sum(-1))
+    return ctx, q0
 
 
-def _program(ctx, q0, numpy_route: bool):
+def _built(ctx, q0, numpy_route: bool, add):
+    """A program at ``q0`` with ``add(PL, tp)``'s constraints, built with the numpy q_0 route on or off."""
     from jfto_drake.planning import planner as PL
 
-    obj = ctx.objective("distance")
     lo, hi = np.asarray(ctx.piper.q_lower, float), np.asarray(ctx.piper.q_upper, float)
     tp = build_trajectory_program(ctx.cfg.n_waypoints, lo, hi, None, ctx.dt,
                                   q_init=np.repeat(q0[None], ctx.cfg.n_waypoints, 0))
     old = PL.NUMPY_Q0_TERMS
     PL.NUMPY_Q0_TERMS = numpy_route
     try:
-        PL._add_grasp_constraint(tp, ctx, obj)
-        PL._add_grasp_on_object_constraint(tp, ctx, obj, q0)
+        add(PL, tp)
     finally:
         PL.NUMPY_Q0_TERMS = old
+    return tp
+
+
+def _program(ctx, q0, numpy_route: bool):
+    obj = ctx.objective("distance")
+
+    def add(PL, tp):
+        PL._add_grasp_constraint(tp, ctx, obj)
+        PL._add_grasp_on_object_constraint(tp, ctx, obj, q0)
+
+    tp = _built(ctx, q0, numpy_route, add)
     return {a.name: a for a in tp.constraints}, tp
 
 
@@ -121,17 +113,7 @@ def cup_scene_ctx(cup_ctx):
 
 
 def _clearance(ctx, q0, numpy_route: bool):
-    from jfto_drake.planning import planner as PL
-
-    lo, hi = np.asarray(ctx.piper.q_lower, float), np.asarray(ctx.piper.q_upper, float)
-    tp = build_trajectory_program(ctx.cfg.n_waypoints, lo, hi, None, ctx.dt,
-                                  q_init=np.repeat(q0[None], ctx.cfg.n_waypoints, 0))
-    old = PL.NUMPY_Q0_TERMS
-    PL.NUMPY_Q0_TERMS = numpy_route
-    try:
-        PL._add_grasp_clearance_constraint(tp, ctx)
-    finally:
-        PL.NUMPY_Q0_TERMS = old
+    tp = _built(ctx, q0, numpy_route, lambda PL, tp: PL._add_grasp_clearance_constraint(tp, ctx))
     (a,) = tp.constraints
     assert a.name == "grasp_clearance" and a.n == 6 and len(tp.bindings["grasp_clearance"].variables()) == 6
     return a

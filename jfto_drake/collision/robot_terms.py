@@ -291,25 +291,22 @@ class RobotSceneCollision:
             with torch.no_grad():
                 kinematics = [a.numpy() for a in self.fk.link_poses_and_joint_axes(torch.as_tensor(q), self.opening)]
         X, w, p_J = kinematics                                                    # (T1,L,4,4), (T1,6,3) x2
-        moves = self.fk.joint_moves_link()                                        # (6, L)
+        k = self._numpy_constants()
         link = self.sphere_link_index
         X_s = X[:, link]                                                          # (T1, S, 4, 4)
         spheres = (X_s[..., :3, :3] @ self.sphere_centers_L[:, :, None])[..., 0] + X_s[..., :3, 3]  # (T1, S, 3)
-        pts, point_link = spheres, link
-        r = self.sphere_radii.cpu().numpy()
+        pts, r = spheres, k["radii"]
         n_s = len(link)
         if self.object_points_O is not None:
             if X_OG is None:
                 raise SceneCloudError("X_OG (the grasp, pose of G in O) is needed to place the carried object")
             X_OG = np.asarray(X_OG, np.float64).reshape(4, 4)
             X_L = X[:, self._G_link_index]
-            R_WG = X_L[:, :3, :3] @ self._R_LG.cpu().numpy()                      # (T1, 3, 3)
-            p_WG = X_L[:, :3, 3] + X_L[:, :3, :3] @ self._p_LG.cpu().numpy()
-            p_G = (self.object_points_O.cpu().numpy() - X_OG[:3, 3]) @ X_OG[:3, :3]   # (N, 3)
+            R_WG = X_L[:, :3, :3] @ k["R_LG"]                                     # (T1, 3, 3)
+            p_WG = X_L[:, :3, 3] + X_L[:, :3, :3] @ k["p_LG"]
+            p_G = (k["object_points_O"] - X_OG[:3, 3]) @ X_OG[:3, :3]             # (N, 3)
             obj = p_G[None] @ np.swapaxes(R_WG, 1, 2) + p_WG[:, None]              # (T1, N, 3)
             pts = np.concatenate([spheres, obj], axis=1)
-            point_link = np.concatenate([link, np.full(len(p_G), self._G_link_index)])
-            r = np.concatenate([r, np.zeros(len(p_G))])
         P = pts.shape[1]
         d, g = self.field.distance_and_gradient(pts.reshape(-1, 3))
         clear = d.reshape(T1, P) - r
@@ -320,7 +317,7 @@ class RobotSceneCollision:
         score = float(np.maximum(l - clear, 0.0).sum() / (l * norm))
         G = -(g.reshape(T1, P, 3) * ((l - clear) > 0)[..., None]) / (l * norm)   # dS/dpoint (T1, P, 3)
         # dS/dq_tj = sum_p m_pj G_tp . (w_tj x (c_tp - p_tj)) = w_tj . (sum_p m_pj c_tp x G_tp - p_tj x sum_p m_pj G_tp)
-        m = moves[:, point_link].T.astype(np.float64)                             # (P, 6): joint j moves point p
+        m = k["moves"]                                                            # (P, 6): joint j moves point p
         CxG = np.swapaxes(np.cross(pts, G), 1, 2) @ m                             # (T1, 3, 6)
         Gm = np.swapaxes(G, 1, 2) @ m                                             # (T1, 3, 6)
         dq = (w * (np.swapaxes(CxG, 1, 2) - np.cross(p_J, np.swapaxes(Gm, 1, 2)))).sum(-1)
@@ -330,6 +327,22 @@ class RobotSceneCollision:
             dxi[:3] = -Gb.sum(axis=(0, 1))
             dxi[3:] = np.cross(Gb, p_G[None]).sum(axis=(0, 1))
         return score, dq, dxi
+
+    def _numpy_constants(self) -> dict:
+        """The fixed arrays :meth:`score_and_gradients` needs, as numpy, built on its first call: radii of
+        every point (spheres, then object points at 0), G in its link, the object points, and which arm
+        joints move each point ((P, 6) float)."""
+        k = getattr(self, "_np_consts", None)
+        if k is None:
+            link = np.asarray(self.sphere_link_index)
+            n_obj = 0 if self.object_points_O is None else len(self.object_points_O)
+            point_link = np.concatenate([link, np.full(n_obj, self._G_link_index, dtype=link.dtype)])
+            k = self._np_consts = {
+                "radii": self.radii.cpu().numpy(), "R_LG": self._R_LG.cpu().numpy(),
+                "p_LG": self._p_LG.cpu().numpy(),
+                "object_points_O": None if n_obj == 0 else self.object_points_O.cpu().numpy(),
+                "moves": self.fk.joint_moves_link()[:, point_link].T.astype(np.float64)}
+        return k
 
     def clearance_torch(self, q: "torch.Tensor", X_OG: "torch.Tensor | None" = None):  # noqa: ANN201
         """(B, T+1, P) clearance d - r of every point (m) and the active mask."""

@@ -31,6 +31,8 @@ import torch
 
 from jfto_drake.geometry import hat, se3_inverse
 
+from .q0_terms import grasp_distance_and_grad
+
 
 def supports_numpy_cost(obj, density, rsc) -> bool:
     """The joint objective's pieces all have numpy gradients: a flow density with its fast path, the
@@ -136,21 +138,11 @@ class NumpyCost:
     def _on_object(self, X_OG: np.ndarray) -> tuple[float, np.ndarray]:
         """S_O and dS_O/dxi (``JftoObjective.grasp_on_object``): ``sqrt(h^2 + delta^2) - delta``,
         ``h = max(d - tol, 0)``, d the smooth-minimum distance from G's origin to the grasp points."""
-        tau, tol, delta = self.cfg.grasp_contact_softmin_m, self.cfg.grasp_contact_tol_m, 1e-3
-        dp = X_OG[:3, 3][None] - self.grasp_points
-        d_i = np.sqrt((dp * dp).sum(-1) + 1e-12)
-        a = -d_i / tau
-        amax = a.max()
-        e = np.exp(a - amax)
-        s = e.sum()
-        d = -tau * (amax + np.log(s))
-        h = max(d - tol, 0.0)
+        delta = 1e-3
+        d, g_d = grasp_distance_and_grad(X_OG, self.grasp_points, self.cfg.grasp_contact_softmin_m)
+        h = max(d - self.cfg.grasp_contact_tol_m, 0.0)
         root = np.sqrt(h * h + delta * delta)
-        g = np.zeros(6)
-        if h > 0:
-            g_p = ((e / s) / d_i) @ dp                                       # dd/dp_OG
-            g[:3] = (h / root) * (X_OG[:3, :3].T @ g_p)
-        return float(root - delta), g
+        return float(root - delta), (h / root) * g_d if h > 0 else np.zeros(6)
 
 
 def _soft_floor(lp: np.ndarray, floor: float | None) -> tuple[np.ndarray, np.ndarray]:

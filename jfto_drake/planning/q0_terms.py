@@ -74,24 +74,34 @@ def logit_value_and_jac(q0_grasp: Q0Grasp, model):
     return value_and_jac
 
 
+def smooth_min(v: np.ndarray, tau: float) -> tuple[float, np.ndarray]:
+    """``-tau logsumexp(-v / tau)`` of ``v`` (n,) and its gradient ``softmax(-v / tau)`` (n,)."""
+    a = -v / tau
+    amax = a.max()
+    e = np.exp(a - amax)
+    s = e.sum()
+    return float(-tau * (amax + np.log(s))), e / s
+
+
+def grasp_distance_and_grad(X_OG: np.ndarray, points_O: np.ndarray, tau: float) -> tuple[float, np.ndarray]:
+    """The smooth minimum distance d from G's origin to ``points_O`` (N, 3) (``JftoObjective.grasp_distance``)
+    and dd/dxi (6,) for ``X_OG exp(xi)``: ``dd/drho = R_OG^T dd/dp_OG``, ``dd/dphi = 0``."""
+    dp = X_OG[:3, 3][None] - points_O
+    d_i = np.sqrt((dp * dp).sum(-1) + 1e-12)
+    d, w = smooth_min(d_i, tau)
+    g_xi = np.zeros(6)
+    g_xi[:3] = X_OG[:3, :3].T @ ((w / d_i) @ dp)
+    return d, g_xi
+
+
 def grasp_distance_value_and_jac(q0_grasp: Q0Grasp, points_O: np.ndarray, tau: float):
     """``q_0 (6,) -> ([d], (1, 6))``: the smooth minimum distance from G's origin to ``points_O``."""
     P = np.asarray(points_O.detach() if torch.is_tensor(points_O) else points_O, float).reshape(-1, 3)
 
     def value_and_jac(q0: np.ndarray):
         X_OG, J_xi = q0_grasp(q0)
-        p = X_OG[:3, 3]
-        dp = p[None] - P
-        d = np.sqrt((dp * dp).sum(-1) + 1e-12)
-        a = -d / tau
-        amax = a.max()
-        e = np.exp(a - amax)
-        s = e.sum()
-        value = -tau * (amax + np.log(s))
-        w = e / s
-        g_p = (w / d) @ dp
-        g_xi = np.concatenate([X_OG[:3, :3].T @ g_p, np.zeros(3)])
-        return np.array([value]), (g_xi @ J_xi)[None]
+        d, g_xi = grasp_distance_and_grad(X_OG, P, tau)
+        return np.array([d]), (g_xi @ J_xi)[None]
 
     return value_and_jac
 
@@ -120,13 +130,9 @@ def robot_clearance_value_and_jac(fk, rsc, field, tau: float):
         X, w, p_J = X[0].numpy(), w[0].numpy(), p_J[0].numpy()
         c = np.einsum("sij,sj->si", X[link, :3, :3], c_L) + X[link, :3, 3]     # (S, 3)
         d, g = field.distance_and_gradient(c)
-        a = -(d - radii) / tau
-        amax = a.max()
-        e = np.exp(a - amax)
-        s = e.sum()
-        value = -tau * (amax + np.log(s))
+        value, wts = smooth_min(d - radii, tau)
         dc_dq = np.cross(w[None], c[:, None, :] - p_J[None]) * moves          # (S, 6, 3)
-        jac = np.einsum("s,sk,sjk->j", e / s, g, dc_dq)
+        jac = np.einsum("s,sk,sjk->j", wts, g, dc_dq)
         return np.array([value]), jac[None]
 
     return value_and_jac
