@@ -188,3 +188,58 @@ def test_human_distance_gradient_closed_form_equals_torch_autograd():
         fd = np.stack([(G.so3_log(G.so3_exp(phi) @ G.so3_exp(h * e)) - G.so3_log(G.so3_exp(phi) @ G.so3_exp(-h * e)))
                        / (2 * h) for e in np.eye(3)], 1)
         np.testing.assert_allclose(J, fd, atol=1e-7)
+
+
+def test_wrapped_human_distance_is_continuous_at_angle_pi_and_keeps_the_paper_value_elsewhere():
+    """``wrap=True`` (the planner's S_G): D_H of a grasp turned 1e-4 rad off a human grasp at angle
+    exactly pi is ~1e-4 (the paper's rotation vector jumps there: D_H ~2.7, planted below); its
+    closed-form gradient equals differences and torch autograd next to pi (angles on both sides
+    of the cut, a second coordinate of angle 2 pi - t in use); and where every angle is below
+    pi / 2 it equals the paper's D_H exactly."""
+    import torch
+
+    from jfto_drake.geometry import lie_torch as GT
+    from jfto_drake.grasp.score import human_distance_grad
+
+    rng = np.random.default_rng(3)
+    a = np.array([1.0, 0.0, 1.0]) / math.sqrt(2.0)
+    H = np.stack([G.make_pose(G.so3_exp(math.pi * a), np.zeros(3)),
+                  G.make_pose(G.so3_exp(np.array([0.4, -0.3, 0.2])), np.array([0.03, 0.0, 0.01]))])
+    turns = [H[0] @ G.se3_exp(np.r_[0.0, 0.0, 0.0, 1e-4 * rng.normal(size=3)]) for _ in range(8)]
+    for tau in (None, 0.05):
+        paper = human_distance(np.stack(turns), H, 0.5, tau, wrap=False)
+        wrapped = human_distance(np.stack(turns), H, 0.5, tau, wrap=True)
+        assert wrapped.max() < 5e-4
+        assert paper.max() > 1.0  # the jump the wrap removes (some turns cross the cut)
+    # gradients next to pi and generic, against differences and torch
+    X = []
+    for k in range(12):
+        ax = rng.normal(size=3)
+        ax /= np.linalg.norm(ax)
+        t = math.pi + rng.uniform(-0.03, 0.03) if k < 8 else rng.uniform(0.2, 3.0)
+        X.append(G.make_pose(G.so3_exp(t * ax), rng.normal(size=3) * 0.05))
+    X = np.stack(X)
+    Hn = np.stack([G.make_pose(G.so3_exp((math.pi - 0.01) * s * a + 0.05 * rng.normal(size=3)), rng.normal(size=3) * 0.05)
+                   for s in (1, -1, 1)])
+    used_second = 0
+    for tau in (None, 0.05):
+        d, g = human_distance_grad(X, Hn, 0.5, tau, wrap=True)
+        np.testing.assert_allclose(d, human_distance(X, Hn, 0.5, tau, wrap=True), atol=1e-13)
+        h = 1e-7
+        fd = np.stack([(human_distance(X @ G.se3_exp(h * e), Hn, 0.5, tau, True)
+                        - human_distance(X @ G.se3_exp(-h * e), Hn, 0.5, tau, True)) / (2 * h) for e in np.eye(6)], 1)
+        np.testing.assert_allclose(g, fd, atol=2e-6)
+        xi = torch.zeros(len(X), 6, dtype=torch.float64, requires_grad=True)
+        dt = human_distance_torch(torch.as_tensor(X) @ GT.se3_exp(xi), torch.as_tensor(Hn), 0.5, tau, wrap=True)
+        (gt,) = torch.autograd.grad(dt.sum(), xi)
+        np.testing.assert_allclose(dt.detach().numpy(), d, atol=1e-12)
+        np.testing.assert_allclose(gt.numpy(), g, atol=1e-10)
+        used_second += int((d < human_distance(X, Hn, 0.5, tau, wrap=False) - 1e-9).sum())
+    assert used_second > 0  # some minima come from a second coordinate
+    # every angle below pi / 2: the paper's value
+    Xs = G.make_pose(np.stack([G.so3_exp(rng.uniform(-0.8, 0.8, 3)) for _ in range(20)]), rng.normal(size=(20, 3)) * 0.05)
+    Hs = np.stack([G.make_pose(G.so3_exp(rng.uniform(-0.8, 0.8, 3)), rng.normal(size=3) * 0.05) for _ in range(3)])
+    assert np.linalg.norm(G.so3_log(Xs[:, :3, :3]), axis=1).max() < 0.5 * math.pi
+    for tau in (None, 0.05):
+        np.testing.assert_allclose(human_distance(Xs, Hs, 0.5, tau, True), human_distance(Xs, Hs, 0.5, tau, False),
+                                   atol=1e-15)

@@ -91,3 +91,30 @@ def test_numpy_cost_is_left_out_where_a_piece_has_no_numpy_gradient(cup_joint_ct
         assert ctx.objective("joint").numpy_cost is None
     finally:
         PR.NUMPY_COST = old
+
+
+@pytest.mark.parametrize("wrap", [True, False])
+def test_grasp_rotvec_wrap_reaches_both_grasp_score_routes(cup_joint_ctx, wrap):
+    """``ProblemCfg.grasp_rotvec_wrap`` reaches the torch S_G (reports, Adam) and the numpy one (the Drake
+    cost) alike: with a human grasp at angle exactly pi, both equal the classifier minus lambda times
+    the wrapped (or the paper's) D_H at grasps turned 1e-4 rad off it, and the two D_H differ there."""
+    from jfto_drake import geometry as G
+    from jfto_drake.grasp import human_distance
+
+    ctx, _ = cup_joint_ctx
+    a = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+    H = ctx.X_OG_human.copy()
+    H[0] = G.make_pose(G.so3_exp(np.pi * a), H[0, :3, 3])
+    ctx = replace(ctx, X_OG_human=H, cfg=replace(ctx.cfg, grasp_rotvec_wrap=wrap))
+    cfg = ctx.cfg
+    rng = np.random.default_rng(0)
+    X = np.stack([H[0] @ G.se3_exp(np.r_[0.0, 0.0, 0.0, 1e-4 * rng.normal(size=3)]) for _ in range(6)])
+    d_wrap = human_distance(X, H, cfg.grasp_gamma, cfg.grasp_tau, True)
+    d_paper = human_distance(X, H, cfg.grasp_gamma, cfg.grasp_tau, False)
+    assert np.abs(d_paper - d_wrap).max() > 0.5
+    expect = ctx.grasp_model.feasibility(X) - cfg.grasp_lambda * (d_wrap if wrap else d_paper)
+    s_torch = ctx._grasp_score()(torch.as_tensor(X)).detach().numpy()
+    fn = ctx._numpy_grasp(ctx.X_WO_demos[0, 0])["grasp_score_grad"]
+    s_numpy = np.array([fn(x)[0] for x in X])
+    np.testing.assert_allclose(s_torch, expect, atol=1e-6)  # the torch classifier runs in float32
+    np.testing.assert_allclose(s_numpy, expect, atol=1e-12)

@@ -121,8 +121,9 @@ def so3_log(R: np.ndarray) -> np.ndarray:
 def so3_right_jacobian_inv(phi: np.ndarray) -> np.ndarray:
     """(..., 3) -> (..., 3, 3) inverse right Jacobian of SO(3): ``log(exp(phi) exp(d)) = phi +
     J_r^{-1}(phi) d + O(d^2)``; ``I + hat(phi)/2 + c hat(phi)^2`` with ``c = 1/t^2 - (1 + cos t) /
-    (2 t sin t) = 1/t^2 - cot(t/2) / (2t)``, finite up to t = pi (series ``1/12 + t^2/720`` below
-    t = 1e-3); the rotation vector itself jumps at pi."""
+    (2 t sin t) = 1/t^2 - cot(t/2) / (2t)``, finite for t < 2 pi (series ``1/12 + t^2/720`` below
+    t = 1e-3; ``phi`` of angle above pi is the rotation's other exponential coordinate); the
+    canonical rotation vector (angle <= pi) itself jumps at pi."""
     phi = np.asarray(phi, dtype=float)
     t = np.linalg.norm(phi, axis=-1)
     small = t < 1e-3

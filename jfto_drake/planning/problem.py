@@ -50,6 +50,12 @@ class ProblemCfg:
         of several tasks are unreachable for the Piper on purpose, and at lambda = 1 the
         pull of D_H (slope 0.5 per m and per rad) drags the grasp out of the classifier's
         feasible set, where sigma(f) has no gradient left to bring it back.
+    grasp_rotvec_wrap: D_H of S_G continuous where a rotation's angle crosses pi (the rotation
+        term over both exponential coordinates of rotations beyond pi/2, ``grasp.score``'s
+        ``wrap``); False keeps the paper's jump. The reported ``grasp_human_distance`` is the
+        paper's D_H either way. Measured on saw (full models, T = 32, the planner's first start,
+        a human grasp at angle exactly pi): with the jump SNOPT stopped at its start (objective
+        -9.92, info 41); see the README's solver figures for the wrapped one.
     clearance_constraint: per waypoint, the smooth minimum (temperature
         ``clearance_softmin_m``, a lower bound of the true minimum) of the scene clearance of
         every active sphere and object point >= ``clearance_min_m`` (2 mm: the verification
@@ -100,6 +106,7 @@ class ProblemCfg:
     grasp_lambda: float = 0.2
     grasp_gamma: float = 0.5
     grasp_tau: float | None = 0.05
+    grasp_rotvec_wrap: bool = True
     grasp_feasibility_constraint: bool = True
     grasp_min_logit: float = 0.5
     grasp_on_object_constraint: bool = True
@@ -188,13 +195,14 @@ class PlanningContext:
 
         model, X_h = self.grasp_model, np.asarray(self.X_OG_human, float)
         lam, gam, tau = self.cfg.grasp_lambda, self.cfg.grasp_gamma, self.cfg.grasp_tau
+        wrap = self.cfg.grasp_rotvec_wrap
         if len(X_h) == 0:  # no human grasp: the classifier term alone (as _grasp_score)
             def fn(X_OG):
                 f, g = model.feasibility_grad(X_OG[None])
                 return f[0], g[0]
         else:
             def fn(X_OG):
-                S, g = grasp_score_grad(model, X_OG[None], X_h, lam, gam, tau)
+                S, g = grasp_score_grad(model, X_OG[None], X_h, lam, gam, tau, wrap)
                 return S[0], g[0]
         return {"q0_grasp": Q0Grasp(self.fk, X_WO_ref0), "grasp_score_grad": fn}
 
@@ -207,7 +215,8 @@ class PlanningContext:
         lam, gam, tau = self.cfg.grasp_lambda, self.cfg.grasp_gamma, self.cfg.grasp_tau
         if len(X_h) == 0:  # no human grasp: the classifier term alone
             return lambda X_OG: self.grasp_model.feasibility_torch(X_OG)
-        return lambda X_OG: grasp_score_torch(self.grasp_model, X_OG, X_h, lam, gam, tau)
+        wrap = self.cfg.grasp_rotvec_wrap
+        return lambda X_OG: grasp_score_torch(self.grasp_model, X_OG, X_h, lam, gam, tau, wrap)
 
     def grasp_checker(self):
         """``X_OG (4,4) -> GraspCheck``: the grasp module's geometric check on the object
