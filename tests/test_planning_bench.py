@@ -83,6 +83,9 @@ def test_solver_summary_times_and_speedup():
     assert "5.00x sooner" in md and "| nlopt | 0.00 |" in md
     assert "2.00x fewer evaluations" in md and "costs 0.50 Adam iterations" in md
     assert s["snopt_vs_adam_speedup"]["start_within_1pct"] == 0 and "On 0 of those pairs the start" in md
+    # against Adam's whole solve (2.0 s) instead of its time to within 1% (1.0 s): 10x
+    assert s["snopt_vs_adam_run_speedup"] == {"median": pytest.approx(10.0), "n": 1}
+    assert "whole solve (until it stops and its answer is known) instead: 10.00x sooner" in md
     assert B._evaluations_to({"history": [(0.1, -1.0)], "timing": {"cost_evaluations": 1}}, -10.0) == (None, 100.0)
     # two passes: the chosen candidate's own evaluations (10), not both passes' (30)
     two = {"history": [(0.1, -1.0), (0.2, -10.0)], "timing": {"cost_evaluations": 30, "best_solve_s": 0.25},

@@ -340,12 +340,17 @@ def solver_summary(runs: list[dict]) -> dict:
     objective over SNOPT's time to within 1% of it; median over the pairs where both got there),
     split into its two factors: how many times fewer evaluations SNOPT needs than Adam needs
     iterations to get there (``evaluations_ratio``) and what one SNOPT evaluation costs in Adam
-    iterations (``cost_per_evaluation_ratio``, ms per evaluation over the whole run)."""
+    iterations (``cost_per_evaluation_ratio``, ms per evaluation over the whole run).
+
+    ``snopt_vs_adam_run_speedup`` is a second, looser reading of the same pairs: Adam's whole solve
+    (``timing.best_solve_s``: what a user waits for before Adam's answer is known) over SNOPT's time to
+    within 1% of it. Adam usually comes within 1% of its final objective long before it stops, so
+    this ratio is the larger; the target is stated on ``snopt_vs_adam_speedup``."""
     by: dict = {}
     for r in runs:
         by.setdefault((r["task"], r["seed"]), []).append(r)
     rows: dict = {}
-    speedups, snopt_missed, eval_ratios, cost_ratios, at_start = [], 0, [], [], 0
+    speedups, snopt_missed, eval_ratios, cost_ratios, at_start, run_speedups = [], 0, [], [], 0, []
     for (task, seed), rs in by.items():
         objs = [r["objective"] for r in rs if r.get("objective") is not None and not r.get("error")]
         best = min(objs) if objs else None
@@ -368,6 +373,9 @@ def solver_summary(runs: list[dict]) -> dict:
                 snopt_missed += 1
             elif t_a is not None and t_s > 0:
                 speedups.append(t_a / t_s)
+                t_run = (adam.get("timing") or {}).get("best_solve_s")
+                if t_run:
+                    run_speedups.append(t_run / t_s)
                 (n_s, ms_s), (n_a, ms_a) = _evaluations_to(snopt, adam["objective"]), _evaluations_to(adam, adam["objective"])
                 if n_s is not None and n_a is not None and n_s <= 1 and n_a <= 1:
                     at_start += 1  # the start is already within 1%: the ratio compares one evaluation each
@@ -386,6 +394,8 @@ def solver_summary(runs: list[dict]) -> dict:
                                     "start_within_1pct": at_start,
                                     "evaluations_ratio": float(np.median(eval_ratios)) if eval_ratios else None,
                                     "cost_per_evaluation_ratio": float(np.median(cost_ratios)) if cost_ratios else None}
+    out["snopt_vs_adam_run_speedup"] = {"median": float(np.median(run_speedups)) if run_speedups else None,
+                                        "n": len(run_speedups)}
     return out
 
 
@@ -792,7 +802,7 @@ def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict 
               "time to best within 1% (s) | reached | runs |",
               "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for s, d in solvers.items():
-            if s in ("snopt_vs_adam_speedup", "figure_error"):
+            if s in ("snopt_vs_adam_speedup", "snopt_vs_adam_run_speedup", "figure_error"):
                 continue
             e = d.get("errors", 0)
             L.append(f"| {s} | {d['success_rate']:.2f} | {_f(d['objective'][0])} ± {_f(d['objective'][1])} | "
@@ -810,6 +820,10 @@ def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict 
                       "more SNOPT never did)" + _speedup_factors(sp) + ". On "
                       f"{sp.get('start_within_1pct', 0)} of those pairs the start was already within 1% of Adam's "
                       "final objective (the ratio then compares one evaluation of each).", ""]
+            rs = solvers.get("snopt_vs_adam_run_speedup", {})
+            if rs.get("median") is not None:
+                L += [f"Against Adam's whole solve (until it stops and its answer is known) instead: "
+                      f"{rs['median']:.2f}x sooner (median over {rs['n']} pairs).", ""]
     if multimodal:
         n = len(multimodal["methods"]["joint"]["plans"])
         L += [f"## Multimodality ({multimodal['task']}, {n} initialisations)", "",
