@@ -177,6 +177,37 @@ def test_serial_plan_stops_at_the_first_verified_start(toy_ctx):
     assert res.best.verification is not None and res.best.verification.success
 
 
+def test_serial_plan_goes_on_past_a_verified_plan_that_lost_against_its_start(toy_ctx, monkeypatch):
+    """Planted objectives over real toy solves: a verified plan more than ``first_verified_max_loss``
+    (5%) above its own start's objective does not end the loop; the next start is solved and the best
+    verified objective wins; the first plan that did not lose ends it; None keeps the old rule."""
+    from jfto_drake.planning import planner as PL
+
+    ctx, q_star, X_OG_true = toy_ctx
+    real = PL.solve_start
+    planted = {0: (-10.0, -8.0), 1: (-10.0, -9.8), 2: (-10.0, -12.0), 3: (-10.0, -13.0)}  # start, final
+
+    def fake(ctx_, cfg_, start, index):
+        c = real(ctx_, cfg_, start, index)
+        v0, v = planted[index]
+        c.history, c.objective = [(0.0, v0), (0.1, v)], v
+        return c
+
+    monkeypatch.setattr(PL, "solve_start", fake)
+    kw = dict(path_checker=floor_checker(ctx.piper), starts=_starts(q_star, X_OG_true, n=4))
+    res = plan(ctx, PlannerCfg(method="joint", n_starts=4), **kw)
+    # start 0 lost 20% (goes on), start 1 lost 2% (ends the loop): the better of the two wins
+    assert res.success and len(res.candidates) == 2 and res.best.start_index == 1
+    res = plan(ctx, PlannerCfg(method="joint", n_starts=4, first_verified_max_loss=None), **kw)
+    assert len(res.candidates) == 1 and res.best.start_index == 0
+    planted[1] = (-10.0, -7.0)  # lost too, and worse than start 0: start 2 is solved and ends it
+    res = plan(ctx, PlannerCfg(method="joint", n_starts=4), **kw)
+    assert len(res.candidates) == 3 and res.best.start_index == 2
+    with pytest.raises(Exception, match="first_verified_max_loss"):
+        PlannerCfg(first_verified_max_loss=-0.1)
+    assert not PL.lost_against_start(res.best, 0.05) and PL.lost_against_start(res.candidates[0], 0.05)
+
+
 def test_a_solver_returning_nan_joints_is_reported_not_verified(toy_ctx, monkeypatch):
     """Planted: the solver hands back NaN joints (NLopt's SLSQP did on four benchmark tasks). The
     plan does not raise; the start is kept in their place, marked, never verified, success False."""

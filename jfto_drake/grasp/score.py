@@ -15,7 +15,7 @@ Which minimum where:
 
 Both inherit D_SE3's L1 kink at phi1 = phi2. The rotation vector itself jumps where a
 rotation's angle crosses pi (the paper's definition): ``wrap=False`` keeps that, ``wrap=True``
-(the planner's S_G, ``ProblemCfg.grasp_rotvec_wrap``) makes D_H continuous there. A rotation of
+(the planner's S_G with ``ProblemCfg.grasp_rotvec_wrap``) makes D_H continuous there. A rotation of
 angle t > pi/2 also has the exponential coordinate ``phi (1 - 2 pi / t)`` (angle 2 pi - t, the
 other side of the cut), and the rotation term is the smallest L1 difference over the
 coordinates of the two rotations: as an angle crosses pi its two coordinates swap, so the set
@@ -23,8 +23,9 @@ and its minimum move continuously. Where the canonical coordinates are the close
 rotation within pi/2 of pi of neither, or close to each other) it equals the paper's term. The
 limit pi/2 keeps the second coordinate's angle below 3 pi / 2, where ``J_r^{-1}`` is finite; a
 minimum that switches at it lies more than pi/2 away in the L1 norm.
-Why: a grasp at exactly angle pi (saw's human grasps, rotations by pi about (1, 0, 1)/sqrt 2) had
-D_H jump by 3.7 under a 1e-4 rad turn; SNOPT stopped at its start there (info 41).
+Why: a grasp at exactly angle pi (saw's human grasps, rotations by pi about (1, 0, 1)/sqrt 2) has
+D_H jump by 3.7 under a 1e-4 rad turn; SNOPT stopped at its start there (info 41). The trade-off
+measured on the benchmark is in ``ProblemCfg``'s docstring.
 """
 from __future__ import annotations
 

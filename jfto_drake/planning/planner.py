@@ -55,6 +55,15 @@ class PlannerCfg:
     #: guess first), verify each right away and stop at the first verified plan; False: solve
     #: every start, then verify in order of objective (the best verified objective wins)
     stop_at_first_verified: bool = True
+    #: with ``stop_at_first_verified``: a verified plan ends the loop only if its objective is at
+    #: most this fraction of max(1, |start objective|) above the objective of its own start (the
+    #: first cost evaluation); one that lost more is kept and the next starts are solved too (the
+    #: best verified objective wins). None: the first verified plan ends it. Why: figure8's
+    #: second pass (seed 0, with ``ProblemCfg.grasp_rotvec_wrap`` on, stop 19) took its third start
+    #: at -8.87 from a start at -9.82 while the fourth had given -10.34 (log-density 16.2 against
+    #: 19.5): the smooth grasp tests had pushed the grasp somewhere worse, one solve from a better
+    #: plan. It costs a solve only where it applies.
+    first_verified_max_loss: float | None = 0.05
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
     reach_rot_tol_rad: float = 0.1
     snopt: SnoptCfg = field(default_factory=SnoptCfg)
@@ -117,6 +126,8 @@ class PlannerCfg:
             raise PlannerConfigError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.n_starts < 1:
             raise PlannerConfigError(f"n_starts must be >= 1, got {self.n_starts}")
+        if self.first_verified_max_loss is not None and not self.first_verified_max_loss >= 0:
+            raise PlannerConfigError(f"first_verified_max_loss must be >= 0 or None, got {self.first_verified_max_loss}")
         if self.method == "sequential" and self.solver == "adam":
             raise PlannerConfigError("the sequential baseline runs with a Drake solver; "
                                      "use --solver snopt, ipopt or nlopt")
@@ -407,6 +418,15 @@ def _adam_score(ctx: PlanningContext, obj, weight: float = 10.0, on_object_weigh
         return out
 
     return score
+
+
+def lost_against_start(c: Candidate, max_loss: float | None) -> bool:
+    """Whether ``c``'s objective is more than ``max_loss`` max(1, |v0|) above ``v0``, the objective
+    at its start (its first recorded cost evaluation); False without a limit or a history."""
+    h = [v for _, v in (c.history or []) if v is not None]
+    if max_loss is None or not h or not np.isfinite(h[0]):
+        return False
+    return bool(c.objective > h[0] + max_loss * max(1.0, abs(h[0])))
 
 
 def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int) -> Candidate:
@@ -703,7 +723,8 @@ def _plan_pass(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | No
     serial = cfg.solver != "adam" and not cfg.ray_address and (cfg.workers <= 1 or ctx_factory is None)
     t_verify = 0.0
     if cfg.stop_at_first_verified and serial:
-        # starts in rank order, each verified right after its solve; the first verified wins
+        # starts in rank order, each verified right after its solve; the first verified plan that
+        # did not lose much against its own start ends the loop, else the best verified wins
         cands = []
         for i, s in enumerate(starts):
             cands.append(solve_start(ctx, cfg, s, i))
@@ -713,8 +734,10 @@ def _plan_pass(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | No
             if progress:
                 progress(i + 1, len(starts), {"stage": "solve"})
             if ok:
-                best = cands[-1]
-                break
+                if best is None or cands[-1].objective < best.objective:
+                    best = cands[-1]
+                if not lost_against_start(cands[-1], cfg.first_verified_max_loss):
+                    break
         t_solve = time.perf_counter() - t0 - t_starts - t_verify
     else:
         cands = _solve_all(ctx, cfg, starts, ctx_factory, progress)

@@ -52,10 +52,17 @@ class ProblemCfg:
         feasible set, where sigma(f) has no gradient left to bring it back.
     grasp_rotvec_wrap: D_H of S_G continuous where a rotation's angle crosses pi (the rotation
         term over both exponential coordinates of rotations beyond pi/2, ``grasp.score``'s
-        ``wrap``); False keeps the paper's jump. The reported ``grasp_human_distance`` is the
-        paper's D_H either way. Measured on saw (full models, T = 32, the planner's first start,
-        a human grasp at angle exactly pi): with the jump SNOPT stopped at its start (objective
-        -9.92, info 41); see the README's solver figures for the wrapped one.
+        ``wrap``); False (default) keeps the paper's jump. The reported ``grasp_human_distance``
+        is the paper's D_H either way. Measured (stop 19, this 2-core machine): on saw (full
+        models, T = 32, the planner's first start, a human grasp at angle exactly pi) SNOPT
+        stopped at its start with the jump (objective -9.92, info 41) and reached -11.108 with
+        the wrap (Adam: -11.12); over the 7 tasks' first starts its mean final objective went
+        -10.680 -> -10.851. But on metertape_multimodal (``jfto bench --quick --parts multimodal
+        --inits 20``, the blended starts' grasp at angle exactly pi) 2 of the 20 flow plans then
+        ended outside a demonstrated mode (objective -9.50 and -9.65, against -10.27 and -10.30
+        with the jump: 90% against 100%), and figure8's seed-0 plan in Table I took a grasp
+        whose trajectory had rotation error 0.129 rad (0.036 with the jump). Off by default
+        until that is understood.
     clearance_constraint: per waypoint, the smooth minimum (temperature
         ``clearance_softmin_m``, a lower bound of the true minimum) of the scene clearance of
         every active sphere and object point >= ``clearance_min_m`` (2 mm: the verification
@@ -106,7 +113,7 @@ class ProblemCfg:
     grasp_lambda: float = 0.2
     grasp_gamma: float = 0.5
     grasp_tau: float | None = 0.05
-    grasp_rotvec_wrap: bool = True
+    grasp_rotvec_wrap: bool = False
     grasp_feasibility_constraint: bool = True
     grasp_min_logit: float = 0.5
     grasp_on_object_constraint: bool = True
