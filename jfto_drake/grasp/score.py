@@ -38,10 +38,11 @@ WRAP_MIN_ANGLE = 0.5 * np.pi
 
 
 def _rotvec_pairs(phi: np.ndarray, phi_h: np.ndarray, wrap: bool) -> tuple[np.ndarray, np.ndarray]:
-    """(d (N, K, 3), r (N, K, 3)): the closest coordinate pair's difference ``r - r_h`` and the
-    coordinate ``r`` of the first rotation it uses, for rotation vectors phi (N, 3), phi_h (K, 3)."""
+    """(d (N, K, 3), r): the closest coordinate pair's difference ``r - r_h`` and the coordinate
+    ``r`` of the first rotation it uses, for rotation vectors phi (N, 3), phi_h (K, 3); without
+    ``wrap`` the canonical ones, r = phi (N, 1, 3) (one per rotation, broadcasting over K)."""
     if not wrap:
-        return phi[:, None] - phi_h[None], np.broadcast_to(phi[:, None], (len(phi), len(phi_h), 3))
+        return phi[:, None] - phi_h[None], phi[:, None]
 
     def reps(v):  # (M, 2, 3) coordinates, (M, 2) which exist
         t = np.linalg.norm(v, axis=-1, keepdims=True)
@@ -59,12 +60,9 @@ def _rotvec_pairs(phi: np.ndarray, phi_h: np.ndarray, wrap: bool) -> tuple[np.nd
     return d.reshape(N, K, 4, 3)[n_idx, h_idx, k], r[n_idx, k // 2]
 
 
-def _rotvec_pairs_torch(phi, phi_h, wrap: bool):
-    """L1 rotation term (N, K) of :func:`_rotvec_pairs` for tensors, differentiable in phi."""
+def _rotvec_pairs_torch(phi, phi_h):
+    """The wrapped L1 rotation term (N, K) of :func:`_rotvec_pairs` for tensors, differentiable in phi."""
     import torch
-
-    if not wrap:
-        return (phi[:, None] - phi_h[None]).abs().sum(-1)
 
     def reps(v):
         t = v.norm(dim=-1, keepdim=True)
@@ -129,8 +127,9 @@ def human_distance_grad(X_OG: np.ndarray, X_OG_human: np.ndarray, gamma: float =
     D = gamma * n + (1 - gamma) * np.abs(dphi).sum(-1)                    # (N, K)
     R = X[:, :3, :3]
     g_rho = gamma * np.einsum("nij,nki->nkj", R, dt / n[..., None])     # R^T (dt / n)
-    # every exponential coordinate r of X moves by J_r^{-1}(r) d under X exp(d) (|r| < 2 pi)
-    g_phi = (1 - gamma) * np.einsum("nkij,nki->nkj", G.so3_right_jacobian_inv(r), np.sign(dphi))
+    # every exponential coordinate r of X moves by J_r^{-1}(r) d under X exp(d) (|r| < 2 pi):
+    # J_r^{-1}(r)^T sign(dphi), one J per rotation without wrap, per pair with it
+    g_phi = (1 - gamma) * (np.swapaxes(G.so3_right_jacobian_inv(r), -1, -2) @ np.sign(dphi)[..., None])[..., 0]
     g = np.concatenate([g_rho, g_phi], axis=-1)                          # (N, K, 6)
     if tau is None:
         k = D.argmin(1)
@@ -152,7 +151,7 @@ def human_distance_torch(X_OG, X_OG_human, gamma: float = 0.5, tau: float | None
     if wrap:
         u, uh = GT.pose_to_vec6(X_OG), GT.pose_to_vec6(X_OG_human.to(X_OG.dtype))
         d = u[:, None, :3] - uh[None, :, :3]
-        D = gamma * torch.sqrt((d * d).sum(-1) + 1e-24) + (1 - gamma) * _rotvec_pairs_torch(u[:, 3:], uh[:, 3:], True)
+        D = gamma * torch.sqrt((d * d).sum(-1) + 1e-24) + (1 - gamma) * _rotvec_pairs_torch(u[:, 3:], uh[:, 3:])
     else:
         D = GT.pose_distance(X_OG[:, None], X_OG_human[None].to(X_OG.dtype), gamma)
     if tau is None:
