@@ -233,9 +233,18 @@ class GraspGeometry:
         The exception is a band whose region points all lie outside the friction cone (the flush
         rows' softmax then weighs every point by ~``exp(-(2 / tau_cos)^2)``): such a grasp fails the
         antipodal rows by whole points either way."""
-        X = X_OG.detach().numpy().reshape(-1, 4, 4)
-        D = self.points_O.numpy()[None] - X[:, None, :3, 3]                            # (B, M, 3)
-        Q = np.matmul(np.swapaxes(X[:, :3, :3], 1, 2), np.swapaxes(D, 1, 2))           # (B, 3, M) in G
+        in_box, near, held_all = self._active_masks(X_OG.detach().numpy())
+        i_box = self._padded(in_box)
+        return i_box, (self._padded(near) if held_all else None)
+
+    def _active_masks(self, X_OG: np.ndarray, Q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(B, M) masks of :meth:`active_points` for grasps ``X_OG`` (B, 4, 4) or (4, 4): inside a
+        grown finger or palm box, within ``cull_m`` of the closing region; and whether every grasp's
+        region holds a point. ``Q`` (B, 3, M): the points in G when the caller has them."""
+        X = np.asarray(X_OG, float).reshape(-1, 4, 4)
+        if Q is None:
+            D = self.points_O.numpy()[None] - X[:, None, :3, 3]                        # (B, M, 3)
+            Q = np.matmul(np.swapaxes(X[:, :3, :3], 1, 2), np.swapaxes(D, 1, 2))       # (B, 3, M) in G
         x, y, z = Q[:, 0], Q[:, 1], Q[:, 2]
 
         def inside(lo, hi):
@@ -248,8 +257,7 @@ class GraspGeometry:
         rlo, rhi = self.region.numpy()
         near = inside(rlo - self.cfg.cull_m, rhi + self.cfg.cull_m)
         held = near & inside(rlo, rhi)
-        i_box = self._padded(in_box)
-        return i_box, (self._padded(near) if held.any(axis=1).all() else None)
+        return in_box, near, bool(held.any(axis=1).all())
 
     def _padded(self, mask: np.ndarray) -> torch.Tensor:
         """(B, max count) indices of the True entries of each row of ``mask`` (B, M), padded with M."""
@@ -305,6 +313,126 @@ class GraspGeometry:
         if self.has_flush:
             out.extend(self._flush(Q, X_OG, N))
         return torch.stack(out, dim=-1)
+
+    def values_and_jacobian(self, X_OG: np.ndarray, cull: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`values` of one grasp ``X_OG`` (4, 4) and their Jacobian (V, 6) in the grasp's body
+        twist ``xi = (rho, phi)`` (``X_OG exp(xi)``: ``dp = R drho``, ``dR = R hat(dphi)``, the
+        convention of ``q0_terms.Q0Grasp``), in numpy, without autograd.
+
+        Forward mode over the six twist directions: a point moves in G by ``dQ = -drho + hat(Q) dphi``
+        and a normal by ``dN_G = hat(N_G) dphi``, and every step of :meth:`values` carries its six
+        derivatives (memberships ``-softplus(c - s / t)^2``, soft extremes and softmax means through
+        their weights). The same values as :meth:`values` to rounding and the same Jacobian as its
+        autograd (``tests/test_planning_grasp_geometry_numpy.py``); in the planner's solves it replaces
+        the torch route's batched backward pass (``planner._add_grasp_geometry_constraint``)."""
+        cfg = self.cfg
+        X = np.asarray(X_OG, float).reshape(4, 4)
+        R, p = X[:3, :3], X[:3, 3]
+        P = self.points_O.numpy()
+        Q_all = (P - p) @ R                                                            # (M, 3) in G
+        if cfg.cull if cull is None else cull:
+            in_box, near, held_all = self._active_masks(X, Q_all.T[None])
+            i_box = np.flatnonzero(in_box[0])
+            i_reg = np.flatnonzero(near[0]) if held_all else None
+        else:
+            i_box, i_reg = slice(None), None
+        out = [_penetration_fwd(Q_all[i_box], self.boxes.numpy(), cfg.margin_m)]
+        Q = Q_all if i_reg is None else Q_all[i_reg]
+        box = self.region.numpy()
+        tau = cfg.tau_m
+        logw, dlogw = _log_membership(Q, box[0], box[1], tau)
+        y, dy = Q[:, 1], _from_points(_unit_rows(len(Q), 1), Q)
+        y_max = _lse_fwd(y / tau + logw, dy / tau + dlogw)
+        y_min = _lse_fwd(-y / tau + logw, -dy / tau + dlogw)
+        out.append((0.5 * tau * (y_max[0] - y_min[0]), 0.5 * tau * (y_max[1] - y_min[1])))   # centre
+        w = np.exp(logw)
+        out.append((self.count_scale * w.sum(), self.count_scale * (w @ dlogw)))          # count
+        if self.normals_O is not None:
+            N = self.normals_O.numpy() if i_reg is None else self.normals_O.numpy()[i_reg]
+            NG = N @ R                                                                 # normals in G
+            Ny, dNy = NG[:, 1], _from_normals(_unit_rows(len(NG), 1), NG)
+            if cfg.antipodal_form == "inner":
+                out.extend(self._antipodal_inner_fwd(Q, box, y, dy, Ny, dNy))
+            else:
+                out.extend(self._antipodal_legacy_fwd(y, dy, logw, dlogw, tau, (tau * y_max[0], tau * y_max[1]),
+                                                      (-tau * y_min[0], -tau * y_min[1]), Ny, dNy))
+            if self.has_flush:
+                out.extend(self._flush_fwd(Q, box, y, dy, NG, Ny, dNy))
+        return np.array([v for v, _ in out], float), np.stack([d for _, d in out]).astype(float)
+
+    def _need_fwd(self, n_patch: float, dn_patch: np.ndarray) -> tuple[float, np.ndarray]:
+        """``0.5 logsumexp([min_contact_points, n_patch / 2] / 0.5)`` and its derivative."""
+        a = 2.0 * self.min_contact_points
+        return 0.5 * float(np.logaddexp(a, n_patch)), 0.5 * _sigmoid(n_patch - a) * dn_patch
+
+    def _antipodal_inner_fwd(self, Q, box, y, dy, Ny, dNy) -> list:
+        """``[antipodal_pos, antipodal_neg]`` of the inner form (:meth:`antipodal_counts`), forward mode."""
+        cfg = self.cfg
+        ta, k, tc, ko = cfg.antipodal_tau_m, cfg.antipodal_shift, cfg.antipodal_tau_cos, cfg.antipodal_shift_out
+        lw_in, dlw_in = _log_membership(Q, box[0], box[1], ta, k)
+        lw, dlw = _log_membership(Q, box[0], box[1], ta)
+        lw_out, dlw_out = (lw, dlw) if ko == 0 else _log_membership(Q, box[0], box[1], ta, -ko)
+        res = []
+        for sign in (1.0, -1.0):
+            L, dL = _lse_fwd(sign * y / ta + lw, sign * dy / ta + dlw)
+            ext, dext = sign * ta * L, sign * ta * dL
+            slack, dslack = self.contact_tol - sign * (ext - y), -sign * (dext[None] - dy)
+            a1, da1 = _membership(slack, dslack, ta, k)
+            a2, da2 = _membership(sign * Ny - self.cos_cone, sign * dNy, tc, k)
+            good = np.exp(lw_in + a1 + a2)
+            dgood = good @ (dlw_in + da1 + da2)
+            b1, db1 = _membership(slack, dslack, ta, -ko)
+            patch = np.exp(lw_out + b1)
+            dpatch = patch @ (dlw_out + db1)
+            n_good, n_patch = self.count_scale * good.sum(), self.count_scale * patch.sum()
+            need, dneed = self._need_fwd(n_patch, self.count_scale * dpatch)
+            res.append((n_good - need, self.count_scale * dgood - dneed))
+        return res
+
+    def _antipodal_legacy_fwd(self, y, dy, logw, dlogw, tau, y_max, y_min, Ny, dNy) -> list:
+        """``[antipodal_pos, antipodal_neg]`` of the legacy form, forward mode (``y_max``, ``y_min``:
+        (value, derivative) in m)."""
+        res = []
+        for sign, (ext, dext) in ((1.0, y_max), (-1.0, y_min)):
+            gap, dgap = sign * (ext - y), sign * (dext[None] - dy)
+            b, db = _membership(self.contact_tol - gap, -dgap, tau)
+            patch = np.exp(logw + b)
+            dpatch = patch[:, None] * (dlogw + db)
+            u = (sign * Ny - self.cos_cone) / self.cfg.tau_cos
+            sg = _sigmoid(u)
+            good = patch * sg
+            dgood = sg[:, None] * dpatch + (patch * sg * (1.0 - sg) * sign / self.cfg.tau_cos)[:, None] * dNy
+            n_patch = self.count_scale * patch.sum()
+            need, dneed = self._need_fwd(n_patch, self.count_scale * dpatch.sum(0))
+            res.append((self.count_scale * good.sum() - need, self.count_scale * dgood.sum(0) - dneed))
+        return res
+
+    def _flush_fwd(self, Q, box, y, dy, NG, Ny, dNy) -> list:
+        """``[flush_pos, flush_neg, opposite]`` (:meth:`_flush`, :meth:`flush_bands`), forward mode."""
+        cfg = self.cfg
+        t = cfg.flush_tau_m
+        lw, dlw = _log_membership(Q, box[0], box[1], t)
+        bands = []
+        for sign in (1.0, -1.0):
+            L, dL = _lse_fwd(sign * y / t + lw, sign * dy / t + dlw)
+            gap, dgap = sign * (sign * t * L - y), sign * (sign * t * dL[None] - dy)
+            b1, db1 = _membership(cfg.flush_band_m - gap, -dgap, t)
+            b2, db2 = _membership(sign * Ny - self.cos_cone, sign * dNy, cfg.tau_cos)
+            logb, dlogb = lw + b1 + b2, dlw + db1 + db2
+            e = np.exp(logb - logb.max())
+            wts = e / e.sum()
+            m, dm = _softmax_mean(wts, dlogb, NG, _rotation_derivative(wts, NG, normals=True))
+            c, dc = _softmax_mean(wts, dlogb, Q[:, [0, 2]], _rotation_derivative(wts, Q, normals=False)[[0, 2]])
+            bands.append((sign * m, sign * dm, c, dc))
+        res = []
+        for m, dm, _, _ in bands:
+            num, den = m[0] ** 2 + m[2] ** 2, float(m @ m) + 1e-12
+            dnum, dden = 2.0 * (m[0] * dm[0] + m[2] * dm[2]), 2.0 * (m @ dm)
+            res.append((num / den, (dnum * den - num * dden) / den ** 2))
+        d, dd = bands[0][2] - bands[1][2], bands[0][3] - bands[1][3]
+        r = np.sqrt(float(d @ d) + 1e-8)
+        res.append((r - 1e-4, (d @ dd) / r))
+        return res
 
     def flush_bands(self, Q: torch.Tensor, X_OG: torch.Tensor,
                     N: torch.Tensor | None = None) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -463,3 +591,95 @@ class GraspGeometry:
                     out[k], ok[k] = Xs[good[0]], True
                     break
         return out, ok
+
+
+# -- forward mode in the grasp's body twist (numpy; GraspGeometry.values_and_jacobian) ----------
+def _sigmoid(x):
+    return np.exp(-np.logaddexp(0.0, -x))
+
+
+def _unit_rows(n: int, axis: int) -> np.ndarray:
+    """(n, 3) rows of the unit vector ``e_axis``."""
+    out = np.zeros((n, 3))
+    out[:, axis] = 1.0
+    return out
+
+
+def _from_points(coef: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """(n, 6) derivative in xi of per-point scalars with gradient ``coef`` (n, 3) in the points ``Q``
+    (n, 3) in G (``dQ = -drho + Q x dphi``): ``[-coef, coef x Q]``."""
+    return np.concatenate([-coef, np.cross(coef, Q)], axis=1)
+
+
+def _from_normals(coef: np.ndarray, NG: np.ndarray) -> np.ndarray:
+    """(n, 6) derivative in xi of per-point scalars with gradient ``coef`` (n, 3) in the normals ``NG``
+    in G (``dN = N x dphi``): ``[0, coef x N]``."""
+    return np.concatenate([np.zeros_like(coef), np.cross(coef, NG)], axis=1)
+
+
+def _membership_coef(x, t: float, c: float = 0.0):
+    """``-softplus(c - x / t)^2`` (the log-memberships of :meth:`GraspGeometry.values`) and its
+    derivative in x: with ``e = exp(u)``, ``softplus(u) = log1p(e)`` and ``sigmoid(u) = e / (1 + e)``;
+    beyond u = 20 softplus is u and its slope 1, as torch's (whose threshold is 20), so a grasp far
+    from every point, where all memberships are tiny, keeps torch's ratios between them."""
+    u = c - x / t
+    far = u > 20.0
+    e = np.exp(np.minimum(u, 20.0))
+    sp = np.where(far, u, np.log1p(e))
+    return -sp * sp, (2.0 / t) * sp * np.where(far, 1.0, e / (1.0 + e))
+
+
+def _membership(x, dx, t: float, c: float = 0.0):
+    """:func:`_membership_coef` with the derivative carried from ``dx`` (x.shape + (6,))."""
+    v, k = _membership_coef(x, t, c)
+    return v, k[..., None] * dx
+
+
+def _log_membership(Q, lo, hi, t: float, c: float = 0.0):
+    """Sum over the six faces of the box [lo, hi] of :func:`_membership` of the points' depths inside
+    them: (n,) and the derivative (n, 6)."""
+    v_lo, k_lo = _membership_coef(Q - lo, t, c)
+    v_hi, k_hi = _membership_coef(hi - Q, t, c)
+    return v_lo.sum(1) + v_hi.sum(1), _from_points(k_lo - k_hi, Q)
+
+
+def _lse_fwd(z, dz):
+    """``logsumexp(z)`` of z (n,) and its derivative ``softmax(z) @ dz`` (6,)."""
+    zmax = z.max()
+    e = np.exp(z - zmax)
+    tot = e.sum()
+    return float(zmax + np.log(tot)), (e / tot) @ dz
+
+
+def _softmax_mean(wts, dlogits, V, wdV):
+    """``S = sum_p wts_p V_p`` (wts a softmax of logits) and ``dS = sum wts dV + sum wts (V - S) dlogits``
+    (``wdV`` = ``sum_p wts_p dV_p``, (k, 6))."""
+    S = wts @ V
+    return S, wdV + ((V - S) * wts[:, None]).T @ dlogits
+
+
+def _rotation_derivative(wts, V, normals: bool) -> np.ndarray:
+    """(3, 6) ``sum_p wts_p dV_p`` for points (``dV = -drho + V x dphi``) or normals (``dV = V x dphi``)
+    ``V`` (n, 3) in G: ``[-sum wts I, hat(sum wts V)]`` (or without the first block)."""
+    m = wts @ V
+    out = np.zeros((3, 6))
+    if not normals:
+        out[:, :3] = -float(wts.sum()) * np.eye(3)
+    out[:, 3:] = np.array([[0.0, -m[2], m[1]], [m[2], 0.0, -m[0]], [-m[1], m[0], 0.0]])
+    return out
+
+
+def _penetration_fwd(Qb: np.ndarray, boxes: np.ndarray, margin: float):
+    """The penetration (m) of points ``Qb`` (n, 3) in G into ``boxes`` (K, 2, 3) and its derivative (6,)."""
+    if len(Qb) == 0:
+        return 0.0, np.zeros(6)
+    lo, hi = boxes[:, 0], boxes[:, 1]
+    cand = np.concatenate([Qb[:, None] - lo[None], hi[None] - Qb[:, None]], axis=-1)   # (n, K, 6)
+    j = cand.argmin(-1)
+    d = np.take_along_axis(cand, j[..., None], -1)[..., 0]
+    h = np.maximum(d + margin, 0.0)
+    root = np.sqrt(float((h * h).sum()) + 1e-12)
+    coef = np.zeros(Qb.shape)                                                             # d pen^2 / 2 / dQ
+    sgn = np.where(j < 3, 1.0, -1.0) * h                                                   # (n, K)
+    np.add.at(coef, (np.repeat(np.arange(len(Qb)), j.shape[1]), (j % 3).ravel()), sgn.ravel())
+    return root - 1e-6, _from_points(coef, Qb).sum(0) / root

@@ -286,6 +286,13 @@ def _add_grasp_geometry_constraint(tp, ctx: PlanningContext, obj, cfg: PlannerCf
     if gg is None:
         return
     lo, hi = gg.bounds()
+    q0g = _q0_grasp(tp, ctx, obj) if hasattr(gg, "values_and_jacobian") else None
+    if q0g is not None:
+        from .q0_terms import grasp_geometry_value_and_jac
+
+        add_vector_constraint(tp, grasp_geometry_value_and_jac(q0g, gg), len(lo), lo, hi, "grasp_geometry",
+                              n_vars=tp.q_vars.shape[1])
+        return
     _add_q0_constraint(tp, lambda q0: gg.values(obj.grasp_and_object(q0)[1])[0], lo, hi, "grasp_geometry")
 
 

@@ -136,3 +136,15 @@ def robot_clearance_value_and_jac(fk, rsc, field, tau: float):
         return np.array([value]), jac[None]
 
     return value_and_jac
+
+
+def grasp_geometry_value_and_jac(q0_grasp: Q0Grasp, geometry):
+    """``q_0 (6,) -> (v (V,), (V, 6))``: the smooth grasp tests at ``X_OG(q_0)``
+    (:meth:`~jfto_drake.planning.grasp_geometry.GraspGeometry.values_and_jacobian`, numpy forward mode)."""
+
+    def value_and_jac(q0: np.ndarray):
+        X_OG, J_xi = q0_grasp(q0)
+        v, J = geometry.values_and_jacobian(X_OG)
+        return v, J @ J_xi
+
+    return value_and_jac
