@@ -256,3 +256,91 @@ def test_t0_ranking_ignores_the_reach_along_the_demonstration(monkeypatch):
     assert by_t0[0].reached.tolist() == [True] + [False] * (T1 - 1)   # still followed (stage 2's guess)
     with pytest.raises(ValueError, match="rank_by"):
         S.make_starts_batched(*args, rank_by="reach")
+
+
+def test_follow_grasps_equals_one_call_per_pair_and_the_ik_cache_reuses_solutions(piper_paths, monkeypatch):
+    """``follow_grasps`` gives, for every (grasp, demonstration) pair at once, what ``make_starts_batched``
+    gives for that pair alone (the same seeds per pair: bit for bit here); and with a ``cache`` a second
+    ``make_starts_batched`` on the same inputs calls no IK and returns the same starts, while a change of
+    the candidates misses the cache."""
+    import jfto_drake.planning.starts as S
+
+    piper, fk, X_WO, X_OG, _ = piper_paths
+    X2 = _shift(X_OG, [0.0, 0.0, 0.01])
+    pairs = [(X_OG, 1), (X2, 0), (X_OG, 0)]
+    many = S.follow_grasps(fk, piper.q_lower, piper.q_upper, piper.q_home, X_WO, np.stack([p[0] for p in pairs]),
+                           [p[1] for p in pairs], seed=0)
+    for (X, d), s in zip(pairs, many):
+        one = S.make_starts_batched(fk, piper.q_lower, piper.q_upper, piper.q_home, X_WO, X[None], 1, demos_to_use=[d])[0]
+        np.testing.assert_array_equal(s.q, one.q)
+        np.testing.assert_array_equal(s.reached, one.reached)
+        assert s.demo == one.demo == d and np.array_equal(s.X_OG, X)
+    assert S.follow_grasps(fk, piper.q_lower, piper.q_upper, piper.q_home, X_WO, np.zeros((0, 4, 4)), []) == []
+    with pytest.raises(ValueError, match="demonstrations"):
+        S.follow_grasps(fk, piper.q_lower, piper.q_upper, piper.q_home, X_WO, np.stack([X_OG, X2]), [0])
+
+    cache: dict = {}
+    args = (fk, piper.q_lower, piper.q_upper, piper.q_home, X_WO, np.stack([X2, X_OG]), 2)
+    first = S.make_starts_batched(*args, cache=cache)
+    calls = []
+    real_ik = S.batched_ik
+    monkeypatch.setattr(S, "batched_ik", lambda *a, **k: calls.append(1) or real_ik(*a, **k))
+    again = S.make_starts_batched(*args, cache=cache, valid=np.array([False, True]))   # another ranking only
+    assert calls == [] and len(cache) == 1
+    assert {s.grasp_index: s.q.tobytes() for s in first} == {s.grasp_index: s.q.tobytes() for s in again}
+    S.make_starts_batched(fk, piper.q_lower, piper.q_upper, piper.q_home, X_WO, np.stack([X_OG, X2]), 2, cache=cache)
+    assert calls and len(cache) == 2                                   # other candidates: IK again
+
+
+def test_reseat_starts_makes_the_new_guesses_in_one_follow_many_call(box_grasp):  # noqa: F811
+    from jfto_drake.planning.grasp_geometry import GraspGeometry, GraspGeometryCfg
+    from jfto_drake.planning.starts import Start, reseat_starts
+
+    P, N, dims, _ = box_grasp
+    gg = GraspGeometry(P, dims, GraspGeometryCfg(n_points=1000), normals_O=N)
+    X0 = np.eye(4)
+    X0[:3, :3] = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    c, s = np.cos(np.deg2rad(10.0)), np.sin(np.deg2rad(10.0))
+    D = np.eye(4)
+    D[:2, :2] = [[c, -s], [s, c]]
+    X_bad = _shift(X0 @ D, [0.0, 0.002, 0.0])
+    reached = np.ones(20, bool)
+    starts = [Start(np.zeros((20, 6)), X_bad, 3, 7, reached, "gpg"), Start(np.zeros((20, 6)), X0, 1, 8, reached, "gpg"),
+              Start(np.zeros((20, 6)), X_bad.copy(), 2, 9, reached, "human")]
+    batches = []
+
+    def follow_many(Xs, demos):
+        batches.append(list(demos))
+        return [Start(np.ones((20, 6)), X, d, -1, reached, "new") for X, d in zip(Xs, demos)]
+
+    def follow(X, demo):
+        raise AssertionError("follow_many was given: follow must not be called")
+
+    out = reseat_starts(starts, gg, lambda X: True, follow, follow_many=follow_many)
+    assert batches == [[3, 2]]                                         # one call, the two starts outside the bounds
+    assert [s.source for s in out] == ["gpg+seated", "gpg", "human+seated"]
+    assert [s.grasp_index for s in out] == [7, 8, 9] and out[1] is starts[1]
+
+
+def test_grasp_geometry_rank_is_stored_and_keyed(box_grasp, tmp_path, monkeypatch):  # noqa: F811
+    """The rank of the candidates by the smooth grasp tests is written once and read back (no second
+    computation); other settings of the tests are another key."""
+    from dataclasses import replace
+
+    from jfto_drake.planning.grasp_geometry import GraspGeometry, GraspGeometryCfg
+    from jfto_drake.planning.models import grasp_geometry_rank_cached
+
+    P, N, dims, _ = box_grasp
+    gg = GraspGeometry(P, dims, GraspGeometryCfg(n_points=1000), normals_O=N)
+    X0 = np.eye(4)
+    X0[:3, :3] = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    X = np.stack([X0, _shift(X0, [0.0, 0.004, 0.0]), _shift(X0, [0.3, 0.0, 0.0])])
+    r = grasp_geometry_rank_cached(gg, X, tmp_path)
+    np.testing.assert_array_equal(r, gg.rank(X))
+    assert r[0] == 0.0 and r[2] == 2.0
+    assert len(list(tmp_path.glob("grasp_geometry_rank_*.npy"))) == 1
+    monkeypatch.setattr(GraspGeometry, "rank", lambda self, X: (_ for _ in ()).throw(AssertionError("recomputed")))
+    np.testing.assert_array_equal(grasp_geometry_rank_cached(gg, X, tmp_path), r)
+    g2 = GraspGeometry(P, dims, replace(gg.cfg, centre_tol_m=0.001), normals_O=N)
+    with pytest.raises(AssertionError, match="recomputed"):
+        grasp_geometry_rank_cached(g2, X, tmp_path)

@@ -350,6 +350,37 @@ def grasp_validity_cached(X_OG: np.ndarray, demos, gripper, cache_dir: str | Pat
     return v
 
 
+def grasp_geometry_rank_cached(geometry, X_OG: np.ndarray, cache_dir: str | Path | None = None) -> np.ndarray:
+    """(K,) :meth:`GraspGeometry.rank <jfto_drake.planning.grasp_geometry.GraspGeometry.rank>` of every
+    candidate (0 within every bound of the smooth grasp tests, 1 all but flushness, 2 else), stored in
+    ``cache_dir`` keyed by the poses, the tests' points, normals, gripper boxes and settings, and the
+    source of the modules that compute them (0.6-3.1 s for ~600 grasps: the planner's second pass ranks
+    its starts by it)."""
+    import jfto_drake.planning.flushness as FL
+    import jfto_drake.planning.grasp_geometry as GGm
+
+    X = np.asarray(X_OG, float).reshape(-1, 4, 4)
+    if len(X) == 0:
+        return np.zeros(0)
+    h = hashlib.sha256()
+    for a in (X, geometry.points_O.numpy(), None if geometry.normals_O is None else geometry.normals_O.numpy(),
+              geometry.boxes.numpy(), geometry.region.numpy()):
+        h.update(b"-" if a is None else np.ascontiguousarray(a).tobytes())
+    h.update(repr(geometry.cfg).encode())
+    f = None if cache_dir is None else Path(cache_dir) / f"grasp_geometry_rank_{source_hash(GGm, FL)}_{h.hexdigest()[:12]}.npy"
+    if f is not None and f.is_file():
+        try:
+            r = np.load(f)
+            if r.shape == (len(X),):
+                return r.astype(float)
+        except Exception:
+            pass
+    r = np.asarray(geometry.rank(X), float)
+    if f is not None:
+        _atomic_save(f, lambda t: np.save(t, r))
+    return r
+
+
 def carry_opening(demos, piper, clearance_m: float = 0.005) -> float:
     """Gripper opening while carrying (m): the task's ``object_grasp_width_m`` (metadata
     extra) plus ``clearance_m``, capped at the maximum opening; the maximum without it."""
@@ -393,5 +424,6 @@ def load_context(task_dir: str | Path, model_cfg: ModelCfg, problem_cfg: Problem
                           density=models["density"],
                           grasp_model=models["grasp_model"], field=models["field"], X_OG_human=X_h,
                           cfg=problem_cfg, X_OG_candidates=cands, opening=opening,
-                          X_OG_candidate_sources=sources, X_OG_candidate_valid=valid)
+                          X_OG_candidate_sources=sources, X_OG_candidate_valid=valid,
+                          cache_dir=models["cache_dir"])
     return ctx, {"cache_dir": str(models["cache_dir"]), "trained": models["trained"]}

@@ -24,7 +24,7 @@ from .bspline import BsplineCfg  # the B-spline variant (bench engineer): parame
 from .problem import SEQUENTIAL_TARGETS, PlanningContext, ProblemCfg
 from .program import add_cost, add_vector_constraint, build_trajectory_program
 from .solvers import NONFINITE_NOTE, IpoptCfg, NloptCfg, SnoptCfg, solve_program
-from .starts import Start, make_starts, make_starts_batched, reseat_starts
+from .starts import Start, follow_grasps, make_starts, make_starts_batched, reseat_starts
 from .verify import PathCheck, VerifyCfg, executed_object_trajectory, trajectory_errors, verify_plan
 
 from jfto_drake.errors import JftoError
@@ -583,7 +583,7 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
     order = np.arange(len(cands_O))
     if cfg.seed:  # other seeds: a different order of the candidates after the first
         order[1:] = rng.permutation(order[1:])
-    cands_O = cands_O[order]
+    cands_all, cands_O = cands_O, cands_O[order]
     rank_by = "t0" if (cfg.method == "sequential" and cfg.sequential_grasp == "t0") else "trajectory"
     if hasattr(ctx.fk, "X_WG_and_jacobian"):  # batched torch IK over every candidate
         from jfto_drake import geometry as G
@@ -608,11 +608,14 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
         if gg is not None:  # start inside the smooth grasp constraint's bounds where possible: rank 0
             # within all of them, 1 within all but flushness (cup: no reachable flush start; the
             # unflush human grasps ranked before its verified GPG grasp and none verified), 2 outside
-            valid = np.where(valid, gg.rank(cands_O), 2.0)
+            valid = np.where(valid, _grasp_geometry_rank(ctx, gg, cands_all, order), 2.0)
         kw = dict(seed=cfg.seed, pos_tol=cfg.reach_pos_tol_m, rot_tol=cfg.reach_rot_tol_rad,
                   v_max=np.asarray(p.v_max, float), dt=ctx.dt, clearance_q0=_robot_clearance_q0(ctx), rank_by=rank_by)
+        cache = ctx.__dict__.setdefault("_starts_ik_cache", {})  # the second pass reuses the first's IK
+        if len(cache) > 8:
+            cache.clear()
         starts = make_starts_batched(ctx.fk, p.q_lower, p.q_upper, p.q_home, ctx.X_WO_demos, cands_O,
-                                     cfg.n_starts, hd, valid=valid, sources=src, **kw)
+                                     cfg.n_starts, hd, valid=valid, sources=src, cache=cache, **kw)
         if gg is not None:  # grasps outside the smooth bounds: the nearest one within them (turned)
             gcheck1 = grasp_checker or ctx.grasp_checker()
 
@@ -621,11 +624,29 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
                                         demos_to_use=[demo], **kw)
                 return r[0] if r else None
 
+            def follow_many(X_OGs, demos):  # the same guesses as ``follow``, one IK pass for all
+                return follow_grasps(ctx.fk, p.q_lower, p.q_upper, p.q_home, ctx.X_WO_demos, np.stack(X_OGs), demos,
+                                     seed=cfg.seed, pos_tol=cfg.reach_pos_tol_m, rot_tol=cfg.reach_rot_tol_rad)
+
             reach = (lambda s: float(s.reached[0])) if rank_by == "t0" else None
-            starts = reseat_starts(starts, gg, lambda X: bool(gcheck1(X).valid), follow, reach=reach)
+            starts = reseat_starts(starts, gg, lambda X: bool(gcheck1(X).valid), follow, reach=reach,
+                                   follow_many=follow_many)
     else:  # the robot's own IK, waypoint by waypoint
         starts = make_starts(ctx.piper, ctx.X_WO_demos, cands_O, cfg.n_starts, progress=progress, rank_by=rank_by)
     return starts
+
+
+def _grasp_geometry_rank(ctx: PlanningContext, gg, X_OG: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """``gg.rank`` of the grasps ``X_OG`` (K, 4, 4) in ``order`` (:func:`~jfto_drake.planning.models.grasp_geometry_rank_cached`:
+    once per grasp set in a process, and stored in the context's cache folder)."""
+    from .models import grasp_geometry_rank_cached
+
+    X = np.asarray(X_OG, float)
+    key = (id(gg), X.shape, hash(np.ascontiguousarray(X).tobytes()))
+    memo = ctx.__dict__.get("_grasp_geometry_rank")
+    if memo is None or memo[0] != key:
+        memo = ctx._grasp_geometry_rank = (key, grasp_geometry_rank_cached(gg, X, ctx.cache_dir))
+    return memo[1][order]
 
 
 def _rejected_grasp_geometrically(c: Candidate) -> bool:

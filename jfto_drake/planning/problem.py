@@ -169,6 +169,9 @@ class PlanningContext:
     collision_score_fn: Any = None
     #: optional replacement of the verification's geometric grasp check, ``X_OG -> GraspCheck``
     grasp_check_fn: Any = None
+    #: the task's model cache folder (``load_context``), where derived data such as the smooth grasp
+    #: tests' rank of the candidates is stored; None: kept in memory only
+    cache_dir: Any = None
 
     def __post_init__(self) -> None:
         n = self.cfg.n_waypoints

@@ -141,13 +141,65 @@ def batched_ik(fk, X_target: np.ndarray, q_init: np.ndarray, q_lower: np.ndarray
     return q.numpy(), pos.numpy(), rot.numpy()
 
 
+def _follow_pairs(fk, q_lower, q_upper, X_WO_demos, X_OG, g_of, demo_of, seeds, n_seeds: int, pos_tol: float,
+                  rot_tol: float, max_follow: int, follow_iters: int):
+    """The IK of :func:`make_starts_batched` for pairs (grasp ``g_of[i]``, demonstration ``demo_of[i]``):
+    the first waypoint from ``seeds`` (n_seeds P, 6) (the smallest error kept), then the ``max_follow``
+    pairs with the smallest error followed along their demonstration. Returns ``keep`` (F,) pair
+    indices, ``q`` (F, T1, 6) and ``reached`` (F, T1)."""
+    P, T1 = len(g_of), X_WO_demos.shape[1]
+    targets0 = X_WO_demos[demo_of, 0] @ X_OG[g_of]                           # (P, 4, 4)
+    q0, p0, r0 = batched_ik(fk, np.tile(targets0, (n_seeds, 1, 1)), seeds, q_lower, q_upper, iters=40)
+    err0 = (p0 / pos_tol + r0 / rot_tol).reshape(n_seeds, P)
+    best_seed = np.argmin(err0, axis=0)
+    e0 = err0[best_seed, np.arange(P)]
+    keep = np.argsort(e0, kind="stable")[:max_follow]                        # the pairs worth following
+    F = len(keep)
+    targets = X_WO_demos[demo_of[keep]] @ X_OG[g_of[keep]][:, None]          # (F, T1, 4, 4)
+    q = np.zeros((F, T1, 6))
+    reached = np.zeros((F, T1), bool)
+    q[:, 0] = q0.reshape(n_seeds, P, 6)[best_seed, np.arange(P)][keep]
+    reached[:, 0] = (p0.reshape(n_seeds, P)[best_seed, np.arange(P)][keep] <= pos_tol) & \
+                    (r0.reshape(n_seeds, P)[best_seed, np.arange(P)][keep] <= rot_tol)
+    for t in range(1, T1):
+        qt, pt, rt = batched_ik(fk, targets[:, t], q[:, t - 1], q_lower, q_upper, iters=follow_iters)
+        q[:, t] = qt
+        reached[:, t] = (pt <= pos_tol) & (rt <= rot_tol)
+    return keep, q, reached
+
+
+def follow_grasps(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np.ndarray, X_WO_demos: np.ndarray,
+                  X_OG: np.ndarray, demos, n_seeds: int = 4, seed: int = 0, pos_tol: float = 5e-3,
+                  rot_tol: float = 0.05, follow_iters: int = 8) -> list[Start]:
+    """One guess per (grasp ``X_OG[i]``, demonstration ``demos[i]``), batched: what
+    ``make_starts_batched(..., X_OG[i][None], 1, demos_to_use=[demos[i]])`` gives for each pair alone
+    (the same IK seeds per pair), in one IK pass over all pairs instead of one per pair."""
+    X_OG = np.asarray(X_OG, float).reshape(-1, 4, 4)
+    demos = np.asarray(demos, dtype=np.int64).reshape(-1)
+    P = len(X_OG)
+    if P == 0:
+        return []
+    if len(demos) != P:
+        raise ValueError(f"follow_grasps: {P} grasps but {len(demos)} demonstrations")
+    rng = np.random.default_rng(seed)
+    draws = [rng.uniform(q_lower, q_upper, size=(1, 6)) for _ in range(n_seeds - 1)]   # one pair's seeds
+    seeds = np.concatenate([np.tile(q_home, (P, 1))] + [np.tile(d, (P, 1)) for d in draws])
+    keep, q, reached = _follow_pairs(fk, q_lower, q_upper, X_WO_demos, X_OG, np.arange(P), demos, seeds, n_seeds,
+                                     pos_tol, rot_tol, P, follow_iters)
+    at = np.empty(P, np.int64)
+    at[keep] = np.arange(P)
+    return [Start(q=q[at[i]], X_OG=X_OG[i], demo=int(demos[i]), grasp_index=0, reached=reached[at[i]],
+                  source="batched_ik") for i in range(P)]
+
+
 def make_starts_batched(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np.ndarray, X_WO_demos: np.ndarray,
                         X_OG_candidates: np.ndarray, n_starts: int, human_distance: np.ndarray | None = None,
                         n_seeds: int = 4, seed: int = 0, pos_tol: float = 5e-3, rot_tol: float = 0.05,
                         demos_to_use: list[int] | None = None, max_pairs: int = 1024, max_follow: int = 128,
                         valid: np.ndarray | None = None, sources: np.ndarray | None = None,
                         v_max: np.ndarray | None = None, dt: float | None = None,
-                        follow_iters: int = 8, clearance_q0=None, rank_by: str = "trajectory") -> list[Start]:
+                        follow_iters: int = 8, clearance_q0=None, rank_by: str = "trajectory",
+                        cache: dict | None = None) -> list[Start]:
     """Initial guesses for (grasp, demonstration) pairs at once (batched torch IK), best ``n_starts`` kept.
 
     Every grasp candidate (K, 4, 4) is paired with up to ``max_pairs // K`` (at least one)
@@ -168,6 +220,11 @@ def make_starts_batched(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np
     grasp, then ``human_distance`` (there: minus the grasp score); the reach along the
     demonstration and the velocity limits do not enter. The guesses are followed all the same
     (they are the second stage's initial trajectory).
+
+    ``cache`` (a dict the caller keeps, e.g. the planner's context): the IK of the pairs depends only on
+    the FK, limits, demonstrations, candidates, seed and IK settings, not on the ranking, so a second
+    call with the same inputs (the planner's second pass, which ranks by the smooth grasp tests too)
+    reuses the first call's solutions.
     """
     _check_rank_by(rank_by)
     K, T1 = len(X_OG_candidates), X_WO_demos.shape[1]
@@ -180,26 +237,25 @@ def make_starts_batched(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np
     demo_of = np.array([demos_to_use[(i + j) % nd] for i in range(K) for j in range(per)])
     P = len(g_of)
     X_OG = np.asarray(X_OG_candidates, float)
-    targets0 = X_WO_demos[demo_of, 0] @ X_OG[g_of]                           # (P, 4, 4)
-    rng = np.random.default_rng(seed)
-    seeds = np.concatenate([np.tile(q_home, (P, 1))] + [rng.uniform(q_lower, q_upper, size=(P, 6))
-                                                         for _ in range(n_seeds - 1)])
-    q0, p0, r0 = batched_ik(fk, np.tile(targets0, (n_seeds, 1, 1)), seeds, q_lower, q_upper, iters=40)
-    err0 = (p0 / pos_tol + r0 / rot_tol).reshape(n_seeds, P)
-    best_seed = np.argmin(err0, axis=0)
-    e0 = err0[best_seed, np.arange(P)]
-    keep = np.argsort(e0, kind="stable")[:max_follow]                        # the pairs worth following
+    key = None
+    if cache is not None:
+        import hashlib
+
+        h = hashlib.blake2b(digest_size=16)
+        for a in (q_lower, q_upper, q_home, X_WO_demos, X_OG, g_of, demo_of):
+            h.update(np.ascontiguousarray(np.asarray(a, float)).tobytes())
+        key = ("make_starts_batched", id(fk), h.hexdigest(), n_seeds, seed, pos_tol, rot_tol, max_follow, follow_iters)
+    if key is not None and key in cache:
+        keep, q, reached = (a.copy() for a in cache[key])
+    else:
+        rng = np.random.default_rng(seed)
+        seeds = np.concatenate([np.tile(q_home, (P, 1))] + [rng.uniform(q_lower, q_upper, size=(P, 6))
+                                                             for _ in range(n_seeds - 1)])
+        keep, q, reached = _follow_pairs(fk, q_lower, q_upper, X_WO_demos, X_OG, g_of, demo_of, seeds, n_seeds,
+                                         pos_tol, rot_tol, max_follow, follow_iters)
+        if key is not None:
+            cache[key] = (keep.copy(), q.copy(), reached.copy())
     F = len(keep)
-    targets = X_WO_demos[demo_of[keep]] @ X_OG[g_of[keep]][:, None]          # (F, T1, 4, 4)
-    q = np.zeros((F, T1, 6))
-    reached = np.zeros((F, T1), bool)
-    q[:, 0] = q0.reshape(n_seeds, P, 6)[best_seed, np.arange(P)][keep]
-    reached[:, 0] = (p0.reshape(n_seeds, P)[best_seed, np.arange(P)][keep] <= pos_tol) & \
-                    (r0.reshape(n_seeds, P)[best_seed, np.arange(P)][keep] <= rot_tol)
-    for t in range(1, T1):
-        qt, pt, rt = batched_ik(fk, targets[:, t], q[:, t - 1], q_lower, q_upper, iters=follow_iters)
-        q[:, t] = qt
-        reached[:, t] = (pt <= pos_tol) & (rt <= rot_tol)
     frac = reached.mean(1)
     g = g_of[keep]
     hd = np.zeros(K) if human_distance is None else np.asarray(human_distance, float)
@@ -235,7 +291,7 @@ def make_starts_batched(fk, q_lower: np.ndarray, q_upper: np.ndarray, q_home: np
 
 
 def reseat_starts(starts: list[Start], grasp_geometry, grasp_valid, follow, min_reach_ratio: float = 0.85,
-                  reach=None) -> list[Start]:
+                  reach=None, follow_many=None) -> list[Start]:
     """Starts whose grasp is outside the smooth grasp bounds get the nearest grasp within them.
 
     For each start with ``grasp_geometry.satisfied(X_OG)`` False, the grasp is turned and
@@ -250,18 +306,24 @@ def reseat_starts(starts: list[Start], grasp_geometry, grasp_valid, follow, min_
     unseated one (all 33) SNOPT dragged the grasp flush and left a jerky path (accelerations
     ~20 rad/s^2, a wrist joint saturated in simulation). ``reach(start) -> float`` replaces the
     reach fraction in both comparisons (the sequential baseline: whether the first waypoint is reached).
+    ``follow_many(grasps, demos) -> [Start or None]``, when given, makes all the new guesses in one call
+    (:func:`follow_grasps`) instead of ``follow`` once per start.
     """
     reach = reach or (lambda s: s.reach_fraction)
     out = []
     bad = [i for i, s in enumerate(starts) if not bool(grasp_geometry.satisfied(s.X_OG[None])[0])]
     seated = dict(zip(bad, zip(*grasp_geometry.seat_search(np.stack([starts[i].X_OG for i in bad]))))) if bad else {}
+    todo = [i for i in bad if seated[i][1] and grasp_valid(seated[i][0])]
+    if follow_many is not None and todo:
+        new_of = dict(zip(todo, follow_many([seated[i][0] for i in todo], [starts[i].demo for i in todo])))
+    else:
+        new_of = {i: follow(seated[i][0], starts[i].demo) for i in todo}
     for i, s in enumerate(starts):
-        if i in seated and seated[i][1] and grasp_valid(seated[i][0]):
-            new = follow(seated[i][0], s.demo)
-            if new is not None and reach(new) >= min_reach_ratio * reach(s):
-                new.grasp_index, new.source = s.grasp_index, f"{s.source}+seated"
-                out.append(new)
-                continue
+        new = new_of.get(i)
+        if new is not None and reach(new) >= min_reach_ratio * reach(s):
+            new.grasp_index, new.source = s.grasp_index, f"{s.source}+seated"
+            out.append(new)
+            continue
         out.append(s)
     if not out:
         return out
