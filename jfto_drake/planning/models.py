@@ -353,9 +353,9 @@ def grasp_validity_cached(X_OG: np.ndarray, demos, gripper, cache_dir: str | Pat
 def grasp_geometry_rank_cached(geometry, X_OG: np.ndarray, cache_dir: str | Path | None = None) -> np.ndarray:
     """(K,) :meth:`GraspGeometry.rank <jfto_drake.planning.grasp_geometry.GraspGeometry.rank>` of every
     candidate (0 within every bound of the smooth grasp tests, 1 all but flushness, 2 else), stored in
-    ``cache_dir`` keyed by the poses, the tests' points, normals, gripper boxes and settings, and the
-    source of the modules that compute them (0.6-3.1 s for ~600 grasps: the planner's second pass ranks
-    its starts by it)."""
+    ``cache_dir`` keyed by the poses, the tests' points, normals, gripper boxes, settings and grasp
+    criteria (friction cone, contact tolerance and count), and the source of the modules that compute
+    them (0.6-3.1 s for ~600 grasps: the planner's second pass ranks its starts by it)."""
     import jfto_drake.planning.flushness as FL
     import jfto_drake.planning.grasp_geometry as GGm
 
@@ -366,7 +366,8 @@ def grasp_geometry_rank_cached(geometry, X_OG: np.ndarray, cache_dir: str | Path
     for a in (X, geometry.points_O.numpy(), None if geometry.normals_O is None else geometry.normals_O.numpy(),
               geometry.boxes.numpy(), geometry.region.numpy()):
         h.update(b"-" if a is None else np.ascontiguousarray(a).tobytes())
-    h.update(repr(geometry.cfg).encode())
+    h.update(repr((geometry.cfg, geometry.cos_cone, geometry.contact_tol, geometry.min_contact_points,
+                   geometry.count_scale)).encode())                 # the grasp criteria the tests take
     f = None if cache_dir is None else Path(cache_dir) / f"grasp_geometry_rank_{source_hash(GGm, FL)}_{h.hexdigest()[:12]}.npy"
     if f is not None and f.is_file():
         try:
