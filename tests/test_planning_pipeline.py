@@ -19,7 +19,8 @@ from jfto_drake.planning.planner import PlannerCfg, plan
 from jfto_drake.planning.problem import PlanningContext, ProblemCfg
 from jfto_drake.planning.starts import Start, make_starts
 from jfto_drake.planning.report import build_report, write_outputs
-from jfto_drake.planning.verify import GraspCheck, PathCheck, VerifyCfg, trajectory_errors, verify_plan
+from jfto_drake.planning.verify import (GraspCheck, PathCheck, VerifyCfg, executed_object_trajectory,
+                                        trajectory_errors, verify_plan)
 
 from test_planning_objective import ToyFK, floor_collision_score, make_gaussian_log_prob
 
@@ -391,3 +392,67 @@ def test_sequential_baseline_hands_its_target_to_stage_two(toy_ctx, monkeypatch,
 
     with pytest.raises(JftoError, match="sequential_target"):
         PlannerCfg(method="sequential", sequential_target="nearest")
+
+
+def test_verification_rejects_a_plan_that_does_not_reach_the_demonstrated_motion(toy_ctx):
+    """Planted fault: the plan is feasible, but from some phase on every demonstration lies
+    farther than ``reach_tol_m`` from the carried object (a grasp that cannot follow, a task
+    out of reach): the plan fails and the phases are named. Closed form on a straight line."""
+    from jfto_drake.planning.verify import unreached_phases
+
+    ctx, q_star, X_OG_true = toy_ctx
+    lo, hi, vm = ctx.piper.q_lower, ctx.piper.q_upper, ctx.piper.v_max
+    checker, gc = floor_checker(ctx.piper), ctx.grasp_checker()
+    X_WG = np.asarray(ctx.piper.X_WG_batch(q_star))
+    X_OG, X_WO = executed_object_trajectory(X_WG, ctx.X_WO_demos[0, 0])
+    n = len(X_WO)
+    args = (q_star, X_OG, lo, hi, vm, ctx.dt, checker, lambda X: 1.0)
+    ok = verify_plan(*args, grasp_check=gc, X_WO_exec=X_WO, X_WO_demos=ctx.X_WO_demos, phase=ctx.phase)
+    assert ok.success and ok.unreached_phases == [] and ok.max_phase_dist_m < 0.02, ok.failures
+    # demonstrations moved away linearly in phase: 0 at the start, 0.3 m at the end, so the
+    # phases past 1/3 (distance > 0.10 m) are unreached
+    demos = np.array(ctx.X_WO_demos, float)
+    shift = 0.3 * np.arange(n) / (n - 1)
+    far_demos = demos.copy()
+    far_demos[:, :, 1, 3] += shift[None, :]
+    d_expected = np.linalg.norm(far_demos[:, :, :3, 3] - X_WO[None, :, :3, 3], axis=-1).min(0)
+    v = verify_plan(*args, grasp_check=gc, X_WO_exec=X_WO, X_WO_demos=far_demos, phase=ctx.phase)
+    expected = [float(ctx.phase[t]) for t in np.flatnonzero(d_expected > 0.10)]
+    assert not v.success and len(expected) > 0 and v.unreached_phases == expected
+    assert v.max_phase_dist_m == pytest.approx(d_expected.max(), abs=1e-12)
+    assert abs(v.max_phase_dist_m - 0.3) < 0.05
+    assert any("does not follow the demonstrations" in f for f in v.failures)
+    # every other check still passes: the reach check alone failed the plan
+    assert len(v.failures) == 1 and v.grasp_valid and not v.in_collision
+    # a wider tolerance or the check switched off accepts it
+    wide = verify_plan(*args, VerifyCfg(reach_tol_m=0.5), grasp_check=gc, X_WO_exec=X_WO, X_WO_demos=far_demos)
+    off = verify_plan(*args, VerifyCfg(reach_tol_m=None), grasp_check=gc, X_WO_exec=X_WO, X_WO_demos=far_demos)
+    assert wide.success and off.success and off.unreached_phases == []
+    # the nearest demonstration counts, per phase: one demonstration left in place suffices
+    far_demos[0] = demos[0]
+    assert unreached_phases(X_WO, far_demos, ctx.phase, 0.10)[0] == []
+    with pytest.raises(ValueError, match="phase grid|one entry per waypoint|must be"):
+        unreached_phases(X_WO, demos[:, :-1], None, 0.1)
+
+
+def test_planner_fails_a_plan_whose_grasp_cannot_follow_the_demonstrations(toy_ctx):
+    """End to end through ``plan``: the toy objective still pulls the object along its own
+    motion, but the demonstrations the verification compares with are moved 25 cm up after
+    t = 0, out of the plan's way: the feasible plan comes back with success False, every
+    phase after the first named, and the report carries it."""
+    import copy
+
+    ctx, q_star, X_OG_true = toy_ctx
+    cfg = PlannerCfg(method="joint", n_starts=1)
+    res = plan(ctx, cfg, path_checker=floor_checker(ctx.piper), starts=_starts(q_star, X_OG_true)[:1])
+    assert res.success and res.best.verification.unreached_phases == []
+    far = copy.copy(ctx)
+    demos = np.array(ctx.X_WO_demos, float)
+    demos[:, 1:, 2, 3] += 0.25
+    far.X_WO_demos = demos
+    res_far = plan(far, cfg, path_checker=floor_checker(ctx.piper), starts=_starts(q_star, X_OG_true)[:1])
+    v = res_far.best.verification
+    assert not res_far.success and v.unreached_phases == [float(p) for p in ctx.phase[1:]]
+    assert [f for f in v.failures if "does not follow" in f] and v.max_phase_dist_m > 0.15
+    rep = build_report(res_far, task="toy", method="joint", solver="snopt", seed=0)
+    assert rep["success"] is False and rep["verification"]["unreached_phases"] == v.unreached_phases

@@ -743,8 +743,9 @@ def _plan_pass(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | No
                                        "their place and is not a plan"]
             return False
         X_WG = np.asarray(ctx.piper.X_WG_batch(c.q))
-        X_OG, _ = executed_object_trajectory(X_WG, ctx.X_WO_demos[c.demo, 0])
-        c.verification = verify_plan(c.q, X_OG, lo, hi, vmax, ctx.dt, checker, gf, cfg.verify, gcheck)
+        X_OG, X_WO = executed_object_trajectory(X_WG, ctx.X_WO_demos[c.demo, 0])
+        c.verification = verify_plan(c.q, X_OG, lo, hi, vmax, ctx.dt, checker, gf, cfg.verify, gcheck,
+                                     X_WO_exec=X_WO, X_WO_demos=ctx.X_WO_demos, phase=ctx.phase)
         return bool(c.verification.success)
 
     best = None

@@ -35,13 +35,21 @@ from jfto_drake import geometry as G
 @dataclass
 class VerifyCfg:
     """Tolerances of the checks. ``follow_tube_m``: the tube (max position deviation from
-    the closest demonstration, m) inside which a plan 'follows' that demonstration."""
+    the closest demonstration, m) inside which a plan 'follows' that demonstration (reported,
+    not a check). ``reach_tol_m``: at every phase the carried object must come within this
+    distance (m) of some demonstration's object position at that phase, else the plan did not
+    do the demonstrated task (a grasp that cannot follow the motion, an unreachable task) and
+    fails; None switches the check off. 0.10 m is twice the follow tube; the joint plans of the
+    eight benchmark tasks (and of Table I's three seeds) come within 0.021 m of some
+    demonstration at every phase, the sequential baseline's fixed grasp left hammer's and
+    solder's plans 0.14-1.02 m away (stop 21)."""
 
     joint_tol_rad: float = 1e-6
     velocity_tol: float = 1e-3
     min_clearance_m: float = 0.0
     feasibility_threshold: float = 0.5
     follow_tube_m: float = 0.05
+    reach_tol_m: float | None = 0.10
 
 
 @dataclass
@@ -116,6 +124,10 @@ class Verification:
     grasp_seat_rotation_deg: float = float("nan")      # flushness, reported only (GraspCheck)
     grasp_flush_tilt_deg: float = float("nan")
     grasp_contact_offset_m: float = float("nan")
+    # phases (of the plan's grid) where the object is farther than VerifyCfg.reach_tol_m from
+    # every demonstration, and the largest such nearest-demonstration distance over all phases
+    unreached_phases: list = field(default_factory=list)
+    max_phase_dist_m: float = float("nan")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -136,13 +148,18 @@ def max_velocity_ratio(q: np.ndarray, v_max: np.ndarray, dt: float) -> float:
 def verify_plan(q: np.ndarray, X_OG: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray, v_max: np.ndarray,
                 dt: float, path_checker: Callable[[np.ndarray, np.ndarray], PathCheck],
                 grasp_feasibility: Callable[[np.ndarray], float], cfg: VerifyCfg | None = None,
-                grasp_check: Callable[[np.ndarray], GraspCheck] | None = None) -> Verification:
+                grasp_check: Callable[[np.ndarray], GraspCheck] | None = None,
+                X_WO_exec: np.ndarray | None = None, X_WO_demos: np.ndarray | None = None,
+                phase: np.ndarray | None = None) -> Verification:
     """Run every check on plan ``q`` (T+1, n) rad with grasp ``X_OG`` (4, 4).
 
     ``path_checker(q, X_OG) -> PathCheck`` checks the densely interpolated path;
     ``grasp_feasibility(X_OG) -> float`` in [0, 1]; ``grasp_check(X_OG) -> GraspCheck`` the
     geometric grasp check (e.g. :func:`geometric_grasp_checker`). Without a ``grasp_check``
     the grasp is unverified and the plan fails (``success`` needs the geometric check).
+    With ``X_WO_exec`` (T+1, 4, 4), the executed object poses, and ``X_WO_demos``
+    (n_demos, T+1, 4, 4) on the same phase grid ``phase`` (T+1,), the object must also reach
+    the demonstrated motion at every phase (:func:`unreached_phases`, ``cfg.reach_tol_m``).
     """
     cfg = cfg or VerifyCfg()
     q = np.asarray(q, float)
@@ -172,6 +189,14 @@ def verify_plan(q: np.ndarray, X_OG: np.ndarray, q_lower: np.ndarray, q_upper: n
         if not gc.valid:
             failures.append(f"grasp rejected by the geometric check: failed {', '.join(gc.failed_tests)} "
                             f"(G {gc.grasp_to_object_m:.4f} m from the nearest object point)")
+    unreached, max_phase_dist = [], float("nan")
+    if X_WO_exec is not None and X_WO_demos is not None:
+        unreached, max_phase_dist = unreached_phases(X_WO_exec, X_WO_demos, phase, cfg.reach_tol_m)
+        if unreached:
+            failures.append(f"the object does not follow the demonstrations: at {len(unreached)} phases it is "
+                            f"farther than {cfg.reach_tol_m} m from every demonstration (first "
+                            f"{[round(p, 4) for p in unreached[:5]]}, up to {max_phase_dist:.3f} m); the grasp "
+                            f"cannot carry it along the demonstrated motion or the task is out of reach")
     return Verification(success=not failures, joint_limit_violation_rad=jl, max_velocity_ratio=vr,
                         min_clearance_m=float(pc.min_clearance_m), in_collision=bool(pc.in_collision),
                         self_collision=bool(pc.self_collision), collision_where=pc.where,
@@ -179,7 +204,26 @@ def verify_plan(q: np.ndarray, X_OG: np.ndarray, q_lower: np.ndarray, q_upper: n
                         grasp_failed_tests=list(gc.failed_tests), grasp_to_object_m=float(gc.grasp_to_object_m),
                         grasp_seat_rotation_deg=float(getattr(gc, "seat_rotation_deg", np.nan)),
                         grasp_flush_tilt_deg=float(getattr(gc, "flush_tilt_deg", np.nan)),
-                        grasp_contact_offset_m=float(getattr(gc, "contact_offset_m", np.nan)))
+                        grasp_contact_offset_m=float(getattr(gc, "contact_offset_m", np.nan)),
+                        unreached_phases=unreached, max_phase_dist_m=max_phase_dist)
+
+
+def unreached_phases(X_WO_exec: np.ndarray, X_WO_demos: np.ndarray, phase: np.ndarray | None,
+                     tol_m: float | None) -> tuple[list, float]:
+    """Phases where the object position of ``X_WO_exec`` (T+1, 4, 4) is farther than ``tol_m``
+    from that of every demonstration in ``X_WO_demos`` (n, T+1, 4, 4) at the same index, and
+    the largest nearest-demonstration distance (m) over the phases. ``phase`` (T+1,) names the
+    phases (None: the indices / T); ``tol_m`` None: no phase is reported."""
+    X = np.asarray(X_WO_exec, float)
+    D = np.asarray(X_WO_demos, float)
+    if D.ndim != 4 or X.ndim != 3 or D.shape[1:] != X.shape:
+        raise ValueError(f"X_WO_demos {D.shape} must be (n_demos, T+1, 4, 4) on the grid of X_WO_exec {X.shape}")
+    d = np.linalg.norm(D[:, :, :3, 3] - X[None, :, :3, 3], axis=-1).min(axis=0)   # (T+1,)
+    ph = np.linspace(0.0, 1.0, len(d)) if phase is None else np.asarray(phase, float).reshape(-1)
+    if ph.shape != d.shape:
+        raise ValueError(f"phase {ph.shape} must have one entry per waypoint ({len(d)})")
+    far = [] if tol_m is None else [float(ph[t]) for t in np.flatnonzero(d > tol_m)]
+    return far, float(d.max()) if d.size else float("nan")
 
 
 def executed_object_trajectory(X_WG: np.ndarray, X_WO_ref0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
