@@ -336,15 +336,25 @@ def grasp_validity_cached(X_OG: np.ndarray, demos, gripper, cache_dir: str | Pat
         return np.zeros(0, bool)
     key = hashlib.sha256(np.ascontiguousarray(X).tobytes()).hexdigest()[:12]
     f = None if cache_dir is None else Path(cache_dir) / f"grasp_valid_{source_hash(GP)}_{key}.npy"
+
+    def compute():
+        P_O, N_O = object_normals_O(demos)
+        return check_grasp(X, P_O, gripper, normals_O=N_O).valid
+
+    return _per_grasp_cached(f, len(X), compute, bool)
+
+
+def _per_grasp_cached(f: Path | None, n: int, compute, dtype) -> np.ndarray:
+    """(n,) per-grasp values from the ``.npy`` file ``f`` when it holds n of them, else
+    ``compute()`` stored there (``f`` None: computed, not stored)."""
     if f is not None and f.is_file():
         try:
             v = np.load(f)
-            if v.shape == (len(X),):
-                return v.astype(bool)
+            if v.shape == (n,):
+                return v.astype(dtype)
         except Exception:
             pass
-    P_O, N_O = object_normals_O(demos)
-    v = np.asarray(check_grasp(X, P_O, gripper, normals_O=N_O).valid, bool)
+    v = np.asarray(compute(), dtype)
     if f is not None:
         _atomic_save(f, lambda t: np.save(t, v))
     return v
@@ -369,17 +379,7 @@ def grasp_geometry_rank_cached(geometry, X_OG: np.ndarray, cache_dir: str | Path
     h.update(repr((geometry.cfg, geometry.cos_cone, geometry.contact_tol, geometry.min_contact_points,
                    geometry.count_scale)).encode())                 # the grasp criteria the tests take
     f = None if cache_dir is None else Path(cache_dir) / f"grasp_geometry_rank_{source_hash(GGm, FL)}_{h.hexdigest()[:12]}.npy"
-    if f is not None and f.is_file():
-        try:
-            r = np.load(f)
-            if r.shape == (len(X),):
-                return r.astype(float)
-        except Exception:
-            pass
-    r = np.asarray(geometry.rank(X), float)
-    if f is not None:
-        _atomic_save(f, lambda t: np.save(t, r))
-    return r
+    return _per_grasp_cached(f, len(X), lambda: geometry.rank(X), float)
 
 
 def carry_opening(demos, piper, clearance_m: float = 0.005) -> float:
