@@ -246,3 +246,20 @@ def test_self_collision_constraint_uses_drakes_geometry(piper):
     qv = prog.NewContinuousVariables(3, 6, "q")
     bindings = sc.add_to(prog, qv)
     assert len(bindings) == 3 and all(b.variables().size == 6 for b in bindings)
+
+
+def test_offsets_from_given_distances_equal_the_computed_ones(piper, fk, grid):
+    """``_offsets`` with the field's distances handed in (the numpy route's reuse) equals the one that
+    computes them, on a resting object whose lift-off and set-down windows both have offsets."""
+    from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+
+    q0, X_OG, obj_O = _resting_object_on_table(piper, depth=0.004)
+    q = torch.tensor(np.repeat(q0[None, None], 10, axis=1))
+    rc = RobotSceneCollision(piper, grid, obj_O, config=CollisionConfig(liftoff_fraction=0.3), fk=fk)
+    pts = rc.points_and_offsets_W(q, torch.tensor(X_OG))[0]
+    obj = pts[:, :, rc.n_spheres:].detach()
+    d = grid.distance_torch(obj.reshape(-1, 3)).reshape(obj.shape[:3]).numpy()
+    ref = rc._offsets(obj, torch.float64)
+    got = rc._offsets(obj, torch.float64, d)
+    assert float(ref.min()) < 0  # the planted rest gives offsets to compare
+    np.testing.assert_array_equal(got.numpy(), ref.numpy())

@@ -243,3 +243,20 @@ def test_wrapped_human_distance_is_continuous_at_angle_pi_and_keeps_the_paper_va
     for tau in (None, 0.05):
         np.testing.assert_allclose(human_distance(Xs, Hs, 0.5, tau, True), human_distance(Xs, Hs, 0.5, tau, False),
                                    atol=1e-15)
+
+
+def test_human_grasp_vectors_are_remembered_by_value():
+    """The human grasps' 6-vectors are cached by value: the same array gives the same D_H, and an
+    array changed in place (or a new one) is computed afresh, never a stale entry."""
+    from jfto_drake.grasp import score as S
+
+    rng = np.random.default_rng(11)
+    X = G.make_pose(G.random_rotations(3, rng), rng.normal(size=(3, 3)) * 0.05)
+    H = G.make_pose(G.random_rotations(4, rng), rng.normal(size=(4, 3)) * 0.05)
+    d1, g1 = S.human_distance_grad(X, H, 0.5, 0.05)
+    np.testing.assert_allclose(d1, S.human_distance(X, H, 0.5, 0.05), atol=1e-12)
+    H[2, :3, 3] += 0.1  # in place
+    d2, _ = S.human_distance_grad(X, H, 0.5, 0.05)
+    np.testing.assert_allclose(d2, S.human_distance(X, H, 0.5, 0.05), atol=1e-12)
+    assert not np.allclose(d1, d2)
+    np.testing.assert_array_equal(S._human_vec6(H), G.pose_to_vec6(H))

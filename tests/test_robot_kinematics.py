@@ -156,3 +156,20 @@ def test_torch_bad_input_raises(fk: PiperTorchFK):
         fk.X_WG(torch.zeros(3, 5, dtype=torch.float64))
     with pytest.raises(ValueError, match="opening"):
         fk.link_poses(torch.zeros(2, 6, dtype=torch.float64), opening=0.2)
+
+
+def test_numpy_link_poses_and_joint_axes_equal_the_torch_form(piper: Piper, fk: PiperTorchFK):
+    """The numpy twin (the planner's cost evaluates it once per SNOPT evaluation) gives the torch
+    form's link poses, joint axes and joint origins, which match Drake (above), at any opening."""
+    Q = _random_q(piper, 50, seed=3)
+    for opening in (0.0, 0.5 * piper.max_opening, piper.max_opening):
+        Xt, wt, pt = (a.numpy() for a in fk.link_poses_and_joint_axes(torch.as_tensor(Q), opening))
+        Xn, wn, pn = fk.link_poses_and_joint_axes_np(Q, opening)
+        assert Xn.shape == Xt.shape and wn.shape == wt.shape and pn.shape == pt.shape
+        np.testing.assert_allclose(Xn, Xt, atol=1e-13)
+        np.testing.assert_allclose(wn, wt, atol=1e-13)
+        np.testing.assert_allclose(pn, pt, atol=1e-13)
+    with pytest.raises(ValueError, match="opening"):
+        fk.link_poses_and_joint_axes_np(Q, piper.max_opening + 0.01)
+    with pytest.raises(ValueError, match=r"\(B,6\)"):
+        fk.link_poses_and_joint_axes_np(Q[:, :5], 0.0)

@@ -287,11 +287,11 @@ class GridDistanceField(DistanceField):
         p = check_points(p_W, "p_W")
         i0, f, out = self._locate(p)
         v = self.values
-        c = np.empty((2, 2, 2, len(p)))
-        for a in (0, 1):
-            for b in (0, 1):
-                for e in (0, 1):
-                    c[a, b, e] = v[i0[:, 0] + a, i0[:, 1] + b, i0[:, 2] + e]
+        sy, sz = v.shape[1] * v.shape[2], v.shape[2]
+        # the 8 cell corners, (a, b, e) in C order, as one gather from the flat grid
+        corner = np.array([a * sy + b * sz + e for a in (0, 1) for b in (0, 1) for e in (0, 1)], np.int64)
+        flat0 = i0[:, 0] * sy + i0[:, 1] * sz + i0[:, 2]
+        c = v.reshape(-1).take(corner[:, None] + flat0[None]).reshape(2, 2, 2, len(p))
         fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
         cx = c[0] * (1 - fx) + c[1] * fx            # (2, 2, N) over (y, z)
         cxy = cx[0] * (1 - fy) + cx[1] * fy          # (2, N) over z

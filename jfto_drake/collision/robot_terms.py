@@ -226,8 +226,10 @@ class RobotSceneCollision:
             off = self._offsets(obj.detach(), pts.dtype)
         return pts, self.radii, active, off
 
-    def _offsets(self, obj: "torch.Tensor", dtype) -> "torch.Tensor":  # noqa: ANN001
-        """(B, T+1, P) hinge offsets from the object points obj (B, T+1, N, 3) in W."""
+    def _offsets(self, obj: "torch.Tensor", dtype, d_obj: "np.ndarray | None" = None) -> "torch.Tensor":  # noqa: ANN001
+        """(B, T+1, P) hinge offsets from the object points obj (B, T+1, N, 3) in W. ``d_obj``
+        (B, T+1, N): the field's distances at those points when the caller has them (the numpy
+        route), so that only the first and last waypoints' are read instead of computed again."""
         import torch
 
         B, T1, N = obj.shape[:3]
@@ -238,7 +240,9 @@ class RobotSceneCollision:
                 n = liftoff_waypoints(frac, T1)
                 if n == 0:
                     continue
-                o = torch.clamp(self.field.distance_torch(obj[:, t_ref]) - l, max=0.0)  # (B, N)
+                d_ref = self.field.distance_torch(obj[:, t_ref]) if d_obj is None else \
+                    torch.as_tensor(d_obj[:, t_ref], dtype=obj.dtype, device=obj.device)
+                o = torch.clamp(d_ref - l, max=0.0)  # (B, N)
                 ts = slice(0, n) if first else slice(T1 - n, T1)
                 off[:, ts, ns:] = torch.minimum(off[:, ts, ns:], o[:, None].to(dtype))
             if self.windows is None or not self.contact_depths_m:
@@ -311,7 +315,8 @@ class RobotSceneCollision:
         d, g = self.field.distance_and_gradient(pts.reshape(-1, 3))
         clear = d.reshape(T1, P) - r
         if self.object_points_O is not None:
-            clear = clear - self._offsets(torch.as_tensor(obj[None]), torch.float64)[0].numpy()
+            d_obj = d.reshape(T1, P)[None, :, n_s:]
+            clear = clear - self._offsets(torch.as_tensor(obj[None]), torch.float64, d_obj)[0].numpy()
         l = self.cfg.margin
         norm = max(T1 - 1, 1)
         score = float(np.maximum(l - clear, 0.0).sum() / (l * norm))

@@ -106,6 +106,22 @@ def human_distance(X_OG: np.ndarray, X_OG_human: np.ndarray, gamma: float = 0.5,
     return (m - tau * np.log(np.exp(-(D - m) / tau).sum(1, keepdims=True)))[:, 0]
 
 
+_HUMAN_VEC6: dict = {}
+
+
+def _human_vec6(H: np.ndarray) -> np.ndarray:
+    """``pose_to_vec6`` of the human grasps (K, 4, 4), remembered by value (a solver evaluates S_G's
+    gradient hundreds of times against the same few human grasps); at most 16 sets kept."""
+    key = (H.shape, H.tobytes())
+    u = _HUMAN_VEC6.get(key)
+    if u is None:
+        if len(_HUMAN_VEC6) >= 16:
+            _HUMAN_VEC6.clear()
+        u = _HUMAN_VEC6[key] = G.pose_to_vec6(H)
+        u.setflags(write=False)
+    return u
+
+
 def human_distance_grad(X_OG: np.ndarray, X_OG_human: np.ndarray, gamma: float = 0.5,
                         tau: float | None = None, wrap: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(D_H (N,), d D_H(X exp(xi)) / d xi at 0 (N, 6)), xi = (rho, phi) in G, numpy in closed form.
@@ -120,7 +136,7 @@ def human_distance_grad(X_OG: np.ndarray, X_OG_human: np.ndarray, gamma: float =
     _check_human(H)
     if tau is not None and not tau > 0:
         raise ValueError(f"smooth-min temperature tau must be > 0 (or None for the hard min), got {tau}")
-    u, uh = G.pose_to_vec6(X), G.pose_to_vec6(H)
+    u, uh = G.pose_to_vec6(X), _human_vec6(H)
     dt = u[:, None, :3] - uh[None, :, :3]                                 # (N, K, 3)
     n = np.sqrt((dt * dt).sum(-1) + 1e-24)
     dphi, r = _rotvec_pairs(u[:, 3:], uh[:, 3:], wrap)                    # (N, K, 3) each

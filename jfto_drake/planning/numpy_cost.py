@@ -81,8 +81,11 @@ class NumpyCost:
     def kinematics(self, q: np.ndarray):
         """Link poses (T+1, L, 4, 4), joint axes and origins (T+1, 6, 3), X_WG (T+1, 4, 4) and G's
         body Jacobians (T+1, 6, 6) at ``q`` (T+1, 6)."""
-        with torch.no_grad():
-            X, w, p_J = (a.numpy() for a in self.fk.link_poses_and_joint_axes(torch.as_tensor(q), self.opening))
+        if hasattr(self.fk, "link_poses_and_joint_axes_np"):
+            X, w, p_J = self.fk.link_poses_and_joint_axes_np(q, self.opening)
+        else:
+            with torch.no_grad():
+                X, w, p_J = (a.numpy() for a in self.fk.link_poses_and_joint_axes(torch.as_tensor(q), self.opening))
         X_WG = X[:, self.i6] @ self.X_6G
         R, p_G = X_WG[:, :3, :3], X_WG[:, :3, 3]
         J_w = np.swapaxes(w, 1, 2)                                           # (T1, 3, 6) omega columns

@@ -166,6 +166,57 @@ class PiperTorchFK:
         w, p_J = self._joint_axes(R, p)
         return self._to_pose(R, p), w, p_J
 
+    def link_poses_and_joint_axes_np(self, q: np.ndarray, opening: float = 0.0):
+        """:meth:`link_poses_and_joint_axes` in float64 numpy for one batch ``q`` (B, 6) and one scalar
+        ``opening`` (no autograd): the same chain, without torch's per-operation overhead (a solver
+        calls it once per cost evaluation; ``tests/test_robot_torch_fk.py`` checks it against the torch
+        form)."""
+        q = np.asarray(q, np.float64)
+        if q.ndim != 2 or q.shape[1] != 6:
+            raise ValueError(f"q must be a (B,6) array of arm joint angles (rad), got shape {q.shape}")
+        o = float(opening)
+        if not 0.0 <= o <= self.max_opening + 1e-12:
+            raise ValueError(f"gripper opening must be in [0, {self.max_opening}] m")
+        k = self._np_constants()
+        B = q.shape[0]
+        s, c = np.sin(q)[..., None, None], np.cos(q)[..., None, None]
+        R_m = np.eye(3) + s * k["K"] + (1 - c) * k["K2"]                       # (B,6,3,3)
+        R_PC = k["R_PJ"][:6] @ R_m @ k["R_JC"][:6]
+        p_PC = k["p_PJ"][:6] + (k["R_PJ"][:6] @ (R_m @ k["p_JC"][:6, :, None]))[..., 0]
+        L = len(self.link_names)
+        R = np.empty((B, L, 3, 3))
+        p = np.empty((B, L, 3))
+        R[:, 0], p[:, 0] = k["R_WB"], k["p_WB"]
+        par = self._parents
+        for i in range(6):
+            Rp = R[:, par[i]]
+            R[:, i + 1] = Rp @ R_PC[:, i]
+            p[:, i + 1] = p[:, par[i]] + (Rp @ p_PC[:, i, :, None])[..., 0]
+        for f, d in ((0, -o / 2), (1, o / 2)):
+            Rp = R[:, par[6 + f]]
+            R[:, 7 + f] = Rp @ k["R_f"][f]
+            p[:, 7 + f] = p[:, par[6 + f]] + Rp @ (k["p_f0"][f] + k["p_f1"][f] * d)
+        R_par, p_par = R[:, par[:6]], p[:, par[:6]]
+        w = (R_par @ k["w_J"][:, :, None])[..., 0]
+        p_J = p_par + (R_par @ k["p_PJ"][:6, :, None])[..., 0]
+        X = np.zeros((B, L, 4, 4))
+        X[..., :3, :3], X[..., :3, 3], X[..., 3, 3] = R, p, 1.0
+        return X, w, p_J
+
+    def _np_constants(self) -> dict:
+        k = getattr(self, "_np_k", None)
+        if k is None:
+            n = lambda a: a.detach().cpu().numpy().astype(np.float64)  # noqa: E731
+            R_PJ, p_PJ, R_JC, p_JC, axes = n(self._R_PJ), n(self._p_PJ), n(self._R_JC), n(self._p_JC), n(self._axes)
+            k = {"K": n(self._K), "K2": n(self._K2), "R_PJ": R_PJ, "p_PJ": p_PJ, "R_JC": R_JC, "p_JC": p_JC,
+                 "R_WB": n(self._X_WBase)[:3, :3], "p_WB": n(self._X_WBase)[:3, 3],
+                 "R_f": R_PJ[6:] @ R_JC[6:],                                       # finger links' rotations
+                 "p_f0": p_PJ[6:] + (R_PJ[6:] @ p_JC[6:, :, None])[..., 0],        # at opening 0
+                 "p_f1": (R_PJ[6:] @ axes[6:, :, None])[..., 0],                   # per metre of joint travel
+                 "w_J": (R_PJ[:6] @ axes[:6, :, None])[..., 0]}                    # axes in the parents' frames
+            self._np_k = k
+        return k
+
     def X_WG_and_jacobian(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(B,4,4) X_WG and (B,6,6) spatial Jacobian J_V_WG (rows omega; v of G's origin,
         in W, as Drake's CalcJacobianSpatialVelocity), columns joint1..joint6."""
