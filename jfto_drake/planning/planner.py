@@ -23,7 +23,7 @@ from .adam import AdamCfg, solve_adam
 from .bspline import BsplineCfg  # the B-spline variant (bench engineer): parameterization='bspline'
 from .problem import SEQUENTIAL_TARGETS, PlanningContext, ProblemCfg
 from .program import add_cost, add_vector_constraint, build_trajectory_program
-from .solvers import NONFINITE_NOTE, IpoptCfg, NloptCfg, SnoptCfg, solve_program
+from .solvers import NONFINITE_NOTE, IpoptCfg, NloptCfg, SnoptCfg, apply_variable_scaling, solve_program
 from .starts import Start, follow_grasps, make_starts, make_starts_batched, reseat_starts
 from .verify import PathCheck, VerifyCfg, executed_object_trajectory, trajectory_errors, verify_plan
 
@@ -64,6 +64,34 @@ class PlannerCfg:
     #: 19.5): the smooth grasp tests had pushed the grasp somewhere worse, one solve from a better
     #: plan. It costs a solve only where it applies.
     first_verified_max_loss: float | None = 0.05
+    #: SNOPT solves of the joint and distance methods first without the constraints on q_0 (grasp
+    #: feasibility, grasp on object, grasp clearance, the smooth grasp tests); where the solution
+    #: satisfies every one of them (the same functions and bounds, within SNOPT's major
+    #: feasibility tolerance) it is the candidate, otherwise the program with them is solved from
+    #: that solution (both solves' evaluations, time and history count). Why: any nonlinear
+    #: constraint makes each SNOPT iteration dearer at 198 variables (stop 22, a toy quadratic
+    #: with the velocity rows: 0.9 ms per evaluation without, 2.8-3.3 ms with one constraint on 6
+    #: variables; cup: 5.5 -> 2.9 ms per evaluation), and from the planner's starts (seated,
+    #: feasible grasps) the q_0 constraints rarely bind. False: always solve with them.
+    lazy_q0_constraints: bool = True
+    #: SNOPT's variable scaling (Drake's ``SetVariableScaling``: SNOPT works on ``q / scale``) in the
+    #: joint and distance methods' waypoint programs (``solvers.variable_scales``): ``q_0``'s row by
+    #: ``q0_scale`` times ``joint_scales``, every other row by ``joint_scales``; None switches either
+    #: off. Why: SNOPT starts its quasi-Newton Hessian as a multiple of the identity, and the
+    #: objective's curvature is far from uniform. Measured (stop 22, full models, T = 32, the
+    #: planner's first start, finite-difference Hessian diagonal of the joint cost): ``q_0``'s
+    #: entries 83-1219 on cup, 1158-5938 on hammer, 1270-24308 on metertape, against per-joint
+    #: medians over the other waypoints of 3.7-23 (cup), 5.7-30 (hammer), 2.3-16 (metertape):
+    #: ``q_0`` moves the grasp, so every waypoint's object pose and the grasp terms at once.
+    #: ``joint_scales`` is ``1 / sqrt`` of cup's per-joint medians (16.4, 14.0, 23.3, 8.5, 14.4,
+    #: 3.7), normalised to median 1; hammer's and metertape's medians have the same shape within a
+    #: factor 1.5. The wrist roll (joint 6) moves the object least, so it gets the largest step.
+    #: Effect on SNOPT alone (seven tasks, one start, no smooth grasp tests): it reaches Adam's final
+    #: objective on 7 of 7 tasks instead of 5 (saw -9.92 -> -11.10, figure8 -10.27 -> -10.39) and
+    #: in fewer evaluations on hammer (14 -> 7) and cup (16 -> 11); README, "SNOPT vs Adam". A property of
+    #: this objective, not of SNOPT: a toy of uniform curvature solves worse with it (the machinery tests).
+    q0_scale: float | None = 0.1
+    joint_scales: tuple | None = (0.93, 1.01, 0.78, 1.29, 0.99, 1.96)
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
     reach_rot_tol_rad: float = 0.1
     snopt: SnoptCfg = field(default_factory=SnoptCfg)
@@ -126,6 +154,13 @@ class PlannerCfg:
             raise PlannerConfigError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.n_starts < 1:
             raise PlannerConfigError(f"n_starts must be >= 1, got {self.n_starts}")
+        if self.q0_scale is not None and not (np.isfinite(self.q0_scale) and self.q0_scale > 0):
+            raise PlannerConfigError(f"q0_scale must be a positive number or None, got {self.q0_scale}")
+        if self.joint_scales is not None:
+            js = np.asarray(self.joint_scales, float).reshape(-1)
+            if js.size == 0 or not np.all(np.isfinite(js) & (js > 0)):
+                raise PlannerConfigError(f"joint_scales must be positive numbers, one per joint, or None; "
+                                         f"got {self.joint_scales}")
         if self.first_verified_max_loss is not None and not self.first_verified_max_loss >= 0:
             raise PlannerConfigError(f"first_verified_max_loss must be >= 0 or None, got {self.first_verified_max_loss}")
         if self.method == "sequential" and self.solver == "adam":
@@ -436,6 +471,49 @@ def lost_against_start(c: Candidate, max_loss: float | None) -> bool:
     return bool(c.objective > h[0] + max_loss * max(1.0, abs(h[0])))
 
 
+def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj, q_init: np.ndarray,
+                        q0_constraints: bool = True):
+    """The joint or distance method's waypoint program for ``start`` (objective ``obj``, initial guess
+    ``q_init``): the cost, the constraints on q_0 (unless ``q0_constraints`` is False; the
+    grasp-on-object bound is taken at ``start``'s grasp either way), the optional scene clearance and
+    self-collision, and, for SNOPT, the variable scaling (``PlannerCfg.q0_scale``)."""
+    lo, hi, vmax, amax = _limits(ctx, cfg)
+    tp = build_trajectory_program(len(start.q), lo, hi, vmax, ctx.dt, a_max=amax, q_init=q_init)
+    add_cost(tp, obj.flat_cost(), f"jfto_{cfg.method}")
+    if q0_constraints:
+        _add_grasp_constraint(tp, ctx, obj)
+        _add_grasp_on_object_constraint(tp, ctx, obj, start.q[0])
+        _add_grasp_geometry_constraint(tp, ctx, obj, cfg)
+        _add_grasp_clearance_constraint(tp, ctx)
+    _add_clearance_constraint(tp, ctx, obj)
+    _add_self_collision(tp, ctx)
+    if cfg.solver == "snopt":
+        apply_variable_scaling(tp, cfg.q0_scale, cfg.joint_scales)
+    return tp
+
+
+#: the constraints on q_0 that ``PlannerCfg.lazy_q0_constraints`` leaves out of the first solve
+Q0_CONSTRAINTS = ("grasp_feasibility", "grasp_on_object", "grasp_geometry", "grasp_clearance")
+
+
+def q0_constraint_violations(tp, q: np.ndarray, tol: float) -> list[str]:
+    """Names of ``tp``'s q_0 constraints (:data:`Q0_CONSTRAINTS`) that ``q`` (T+1, n_j) violates by more
+    than ``tol`` (absolute, in each constraint's own units; the bindings' own bounds). A constraint
+    whose evaluation fails counts as violated."""
+    x = np.asarray(q, float).reshape(-1)
+    out = []
+    for a in tp.constraints:
+        if a.name not in Q0_CONSTRAINTS:
+            continue
+        b = tp.bindings[a.name].evaluator()
+        n_err = len(a.errors)
+        g, _ = a.evaluate(x[:a.n])
+        excess = np.maximum(np.asarray(b.lower_bound()) - g, g - np.asarray(b.upper_bound()))
+        if len(a.errors) > n_err or not np.all(excess <= tol):
+            out.append(a.name)
+    return out
+
+
 def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int) -> Candidate:
     """Solve one start with a Drake solver (snopt/ipopt/nlopt) for ``cfg.method``."""
     if cfg.parameterization == "bspline":  # control points instead of waypoints (bspline.py)
@@ -446,17 +524,28 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
     scfg = cfg.solver_cfg()
     if cfg.method in ("joint", "distance"):
         obj = ctx.objective(cfg.method, ref_demo=start.demo)
-        tp = build_trajectory_program(len(start.q), lo, hi, vmax, ctx.dt, a_max=amax, q_init=start.q)
-        add_cost(tp, obj.flat_cost(), f"jfto_{cfg.method}")
-        _add_grasp_constraint(tp, ctx, obj)
-        _add_grasp_on_object_constraint(tp, ctx, obj, start.q[0])
-        _add_grasp_geometry_constraint(tp, ctx, obj, cfg)
-        _add_grasp_clearance_constraint(tp, ctx)
-        _add_clearance_constraint(tp, ctx, obj)
-        _add_self_collision(tp, ctx)
-        r = solve_program(tp, scfg)
-        return Candidate(r.q, r.objective, r.solver_status, r.success, r.solve_s, r.evaluations, index,
-                         start.demo, r.history, r.cost_errors)
+
+        def program(q_init, q0_constraints: bool):
+            return build_start_program(ctx, cfg, start, obj, q_init, q0_constraints)
+
+        if not (cfg.lazy_q0_constraints and cfg.solver == "snopt"):
+            r = solve_program(program(start.q, True), scfg)
+            return Candidate(r.q, r.objective, r.solver_status, r.success, r.solve_s, r.evaluations, index,
+                             start.demo, r.history, r.cost_errors)
+        t0 = time.perf_counter()
+        r1 = solve_program(program(start.q, False), scfg)
+        tp = program(r1.q, True)  # the same q_0 constraints as the eager program, bounds from the start
+        violated = q0_constraint_violations(tp, r1.q, scfg.major_feasibility_tolerance)
+        if not violated:
+            return Candidate(r1.q, r1.objective, f"{r1.solver_status}; q_0 constraints held unimposed",
+                             r1.success, r1.solve_s, r1.evaluations, index, start.demo, r1.history, r1.cost_errors)
+        offset = time.perf_counter() - t0
+        r2 = solve_program(tp, scfg)
+        history = list(r1.history) + [(offset + t, v) for t, v in r2.history]
+        status = f"{r1.solver_status} without the q_0 constraints ({', '.join(violated)} violated); " \
+                 f"{r2.solver_status} with them"
+        return Candidate(r2.q, r2.objective, status, r2.success, time.perf_counter() - t0,
+                         r1.evaluations + r2.evaluations, index, start.demo, history, r1.cost_errors + r2.cost_errors)
     # sequential: stage 1 grasp at q_0, stage 2 trajectory with q_0 fixed
     obj1 = ctx.objective("sequential", ref_demo=start.demo, stage=1)
     tp1 = build_trajectory_program(1, lo, hi, None, ctx.dt, q_init=start.q[:1])

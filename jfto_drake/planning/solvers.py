@@ -85,7 +85,6 @@ class SnoptCfg:
             raise ValueError(f"SnoptCfg.max_blocks must be >= 1, got {self.max_blocks}")
         if self.continue_if_improving is not None and not self.continue_if_improving >= 0:
             raise ValueError(f"SnoptCfg.continue_if_improving must be >= 0 or None, got {self.continue_if_improving}")
-
     def options(self) -> SolverOptions:
         o = SolverOptions()
         sid = SnoptSolver.id()
@@ -196,6 +195,36 @@ def _still_improving(history: list, start: int, rel: float) -> bool:
     best = np.minimum.accumulate(vals)
     mid, fin = best[(len(best) - 1) // 2], best[-1]
     return bool(mid - fin > rel * max(1.0, abs(fin)))
+
+
+def variable_scales(tp: TrajectoryProgram, q0_scale: float | None, joint_scales) -> np.ndarray | None:
+    """(T+1, n_joints) scales of ``tp``'s waypoint variables (``PlannerCfg.q0_scale``): ``q_0``'s row
+    ``q0_scale`` times ``joint_scales``, the others ``joint_scales``; or None where
+    they do not apply: a program of other variables (the B-spline view's control points), a single
+    waypoint (the sequential grasp stage), ``q_0`` pinned (its trajectory stage), or both switched off.
+    ``joint_scales`` applies to programs of as many joints as it has entries (the Piper's six)."""
+    if type(tp) is not TrajectoryProgram or tp.n_waypoints < 2 or "fixed_q0" in tp.bindings:
+        return None
+    if q0_scale is None and joint_scales is None:
+        return None
+    n_j = tp.q_vars.shape[1]
+    S = np.ones(tp.q_vars.shape)
+    if joint_scales is not None:
+        js = np.asarray(joint_scales, float).reshape(-1)
+        if js.shape == (n_j,):  # the Piper's six joints; another program (a test's toy) keeps 1
+            S[:] = js
+    if q0_scale is not None:
+        S[0] *= float(q0_scale)
+    return S
+
+
+def apply_variable_scaling(tp: TrajectoryProgram, q0_scale: float | None, joint_scales) -> np.ndarray | None:
+    """Set :func:`variable_scales` on ``tp.prog`` (``SetVariableScaling``); returns them (None: unchanged)."""
+    S = variable_scales(tp, q0_scale, joint_scales)
+    if S is not None:
+        for v, s in zip(tp.q_vars.reshape(-1), S.reshape(-1)):
+            tp.prog.SetVariableScaling(v, float(s))
+    return S
 
 
 def solve_program(tp: TrajectoryProgram, cfg=None) -> SolveResult:

@@ -1,0 +1,173 @@
+"""SNOPT's variable scaling of the waypoint program and the lazily imposed constraints on q_0.
+
+Closed forms for the scales, a badly scaled quadratic where the scaling must save SNOPT
+evaluations, the violation check against hand-computed constraint values, and the lazy solve
+on the toy task of ``test_planning_pipeline``: same optimum as the eager solve where the q_0
+constraints do not bind, and a planted binding constraint that the lazy solve must still hold.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from jfto_drake.planning import planner as PL
+from jfto_drake.planning.planner import (PlannerCfg, PlannerConfigError, build_start_program,
+                                         q0_constraint_violations, solve_start)
+from jfto_drake.planning.program import add_cost, add_vector_constraint, build_trajectory_program
+from jfto_drake.planning.solvers import SnoptCfg, apply_variable_scaling, solve_program, variable_scales
+from jfto_drake.planning.starts import Start
+
+from test_planning_pipeline import make_toy_context
+
+JS = (0.93, 1.01, 0.78, 1.29, 0.99, 1.96)
+
+
+def _program(n_wp=5, n_j=6, fix_q0=None):
+    return build_trajectory_program(n_wp, -np.ones(n_j), np.ones(n_j), v_max=None, dt=0.1,
+                                    q_init=np.zeros((n_wp, n_j)), fix_q0=fix_q0)
+
+
+def test_variable_scales_closed_form():
+    S = variable_scales(_program(), 0.1, JS)
+    np.testing.assert_allclose(S[0], 0.1 * np.array(JS))
+    np.testing.assert_allclose(S[1:], np.tile(JS, (4, 1)))
+    np.testing.assert_allclose(variable_scales(_program(), 0.1, None), np.r_[[np.full(6, 0.1)], np.ones((4, 6))])
+    np.testing.assert_allclose(variable_scales(_program(), None, JS), np.tile(JS, (5, 1)))
+    # where it does not apply: one waypoint, q_0 pinned, both off
+    assert variable_scales(_program(n_wp=1), 0.1, JS) is None
+    assert variable_scales(_program(fix_q0=np.zeros(6)), 0.1, JS) is None
+    assert variable_scales(_program(), None, None) is None
+    # another number of joints keeps 1 per joint, q_0's factor stays
+    np.testing.assert_allclose(variable_scales(_program(n_j=3), 0.1, JS), np.r_[[np.full(3, 0.1)], np.ones((4, 3))])
+
+
+def test_apply_variable_scaling_sets_drakes_scaling():
+    tp = _program()
+    S = apply_variable_scaling(tp, 0.1, JS)
+    got = tp.prog.GetVariableScaling()
+    idx = tp.prog.FindDecisionVariableIndices(tp.flat_vars)
+    assert sorted(got) == sorted(idx)
+    np.testing.assert_allclose([got[i] for i in idx], S.reshape(-1))
+
+
+def _stiff_q0_quadratic(n_wp=8, n_j=6, k0=1e4, seed=0):
+    """sum_t k_t |q_t - c_t|^2 with k_0 = k0 and k_t = 1 otherwise, plus a coupling of q_0 to
+    every waypoint (as the grasp couples them): optimum c (the coupling vanishes there)."""
+    rng = np.random.default_rng(seed)
+    c = rng.uniform(-0.5, 0.5, size=(n_wp, n_j))
+    k = np.ones((n_wp, 1))
+    k[0] = k0
+
+    def f(x):
+        d = x.reshape(n_wp, n_j) - c
+        e = d[1:] - d[:1]                        # every waypoint relative to q_0
+        v = float((k * d * d).sum() + 0.5 * (e * e).sum())
+        g = 2 * k * d
+        g[1:] += e
+        g[0] -= e.sum(0)
+        return v, g.reshape(-1)
+
+    tp = build_trajectory_program(n_wp, -np.ones(n_j), np.ones(n_j), v_max=None, dt=0.1, q_init=np.zeros((n_wp, n_j)))
+    add_cost(tp, f, "stiff_q0")
+    return tp, c
+
+
+def test_q0_scaling_saves_snopt_evaluations_on_a_stiff_q0():
+    cfg = SnoptCfg(major_optimality_tolerance=1e-8, major_iterations_limit=500, continue_if_improving=None)
+    tp, c = _stiff_q0_quadratic()
+    plain = solve_program(tp, cfg)
+    tp, c = _stiff_q0_quadratic()
+    apply_variable_scaling(tp, 0.01, None)  # 1 / sqrt(k0)
+    scaled = solve_program(tp, cfg)
+    for r in (plain, scaled):
+        np.testing.assert_allclose(r.q, c, atol=1e-4)
+
+    def evals_to(r, tol=1e-6):  # first evaluation within tol of the optimum (0)
+        return next(i for i, (_, v) in enumerate(r.history) if v <= tol) + 1
+
+    assert evals_to(scaled) < evals_to(plain), (evals_to(scaled), evals_to(plain))
+
+
+def test_planner_cfg_rejects_bad_scales():
+    with pytest.raises(PlannerConfigError, match="q0_scale"):
+        PlannerCfg(q0_scale=0.0)
+    with pytest.raises(PlannerConfigError, match="joint_scales"):
+        PlannerCfg(joint_scales=(1.0, -1.0))
+
+
+def test_q0_constraint_violations_closed_form():
+    tp = _program()
+    # grasp_feasibility: q_0[0] >= 0.5 (over q_0 only); grasp_on_object: q_0[1] <= 0.2;
+    # an unrelated constraint over all variables that is violated but not a q_0 constraint
+    add_vector_constraint(tp, lambda x: (x[:1].copy(), np.eye(6)[:1]), 1, [0.5], [np.inf], "grasp_feasibility", n_vars=6)
+    add_vector_constraint(tp, lambda x: (x[1:2].copy(), np.eye(6)[1:2]), 1, [-np.inf], [0.2], "grasp_on_object", n_vars=6)
+    add_vector_constraint(tp, lambda x: (x[-1:].copy(), np.eye(30)[-1:]), 1, [5.0], [np.inf], "scene_clearance")
+    q = np.zeros((5, 6))
+    q[0, 0] = 0.5
+    assert q0_constraint_violations(tp, q, 1e-6) == []
+    q[0, 0] = 0.5 - 2e-6
+    assert q0_constraint_violations(tp, q, 1e-6) == ["grasp_feasibility"]
+    q[0, 0], q[0, 1] = 0.6, 0.2 + 1e-3
+    assert q0_constraint_violations(tp, q, 1e-6) == ["grasp_on_object"]
+    assert q0_constraint_violations(tp, q, 2e-3) == []
+
+
+def test_q0_constraint_violations_counts_a_failing_constraint():
+    tp = _program()
+
+    def boom(x):
+        raise RuntimeError("planted")
+
+    add_vector_constraint(tp, boom, 1, [0.0], [np.inf], "grasp_clearance", n_vars=6)
+    assert q0_constraint_violations(tp, np.zeros((5, 6)), 1e-6) == ["grasp_clearance"]
+
+
+@pytest.fixture(scope="module")
+def toy():
+    ctx, q_star, X_OG_true = make_toy_context()
+    start = Start(q=q_star + 0.02, X_OG=X_OG_true, demo=0, grasp_index=0, reached=np.ones(len(q_star), bool))
+    return ctx, start
+
+
+def test_lazy_solve_matches_the_eager_solve_where_the_q0_constraints_hold(toy):
+    ctx, start = toy
+    cfg = PlannerCfg(n_starts=1)
+    lazy = solve_start(ctx, cfg, start, 0)
+    eager = solve_start(ctx, replace(cfg, lazy_q0_constraints=False), start, 0)
+    assert "held unimposed" in lazy.solver_status, lazy.solver_status
+    # the lazy candidate satisfies the eager program's constraints on q_0 (there are some)
+    tp = build_start_program(ctx, cfg, start, ctx.objective("joint", ref_demo=0), start.q)
+    assert any(a.name in PL.Q0_CONSTRAINTS for a in tp.constraints)
+    assert q0_constraint_violations(tp, lazy.q, 1e-6) == []
+    assert lazy.objective == pytest.approx(eager.objective, abs=1e-3 * max(1.0, abs(eager.objective)))
+    np.testing.assert_allclose(lazy.q, eager.q, atol=5e-3)
+
+
+def test_lazy_solve_imposes_a_binding_q0_constraint(toy, monkeypatch):
+    ctx, start = toy
+    bound = float(start.q[0, 0]) + 0.05  # planted: joint 1 of q_0 at least 5 cm-rad past the start
+
+    def planted(tp, ctx_, obj):
+        add_vector_constraint(tp, lambda x: (x[:1].copy(), np.eye(6)[:1]), 1, [bound], [np.inf],
+                              "grasp_feasibility", n_vars=6)
+
+    monkeypatch.setattr(PL, "_add_grasp_constraint", planted)
+    cfg = PlannerCfg(n_starts=1)
+    free = solve_start(ctx, replace(cfg, lazy_q0_constraints=True), start, 0)
+    assert "grasp_feasibility violated" in free.solver_status, free.solver_status
+    assert free.q[0, 0] >= bound - 1e-6
+    eager = solve_start(ctx, replace(cfg, lazy_q0_constraints=False), start, 0)
+    assert eager.q[0, 0] >= bound - 1e-6
+    assert free.objective == pytest.approx(eager.objective, abs=1e-3 * max(1.0, abs(eager.objective)))
+    # both solves count: the history runs on past the first solve's last entry
+    assert free.evaluations > 0 and len(free.history) == free.evaluations
+    t = [h[0] for h in free.history]
+    assert all(b >= a for a, b in zip(t, t[1:]))
+
+
+def test_lazy_is_snopt_only(toy):
+    ctx, start = toy
+    c = solve_start(ctx, PlannerCfg(n_starts=1, solver="ipopt"), start, 0)
+    assert "unimposed" not in c.solver_status and "violated" not in c.solver_status
