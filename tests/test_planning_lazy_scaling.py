@@ -171,3 +171,36 @@ def test_lazy_is_snopt_only(toy):
     ctx, start = toy
     c = solve_start(ctx, PlannerCfg(n_starts=1, solver="ipopt"), start, 0)
     assert "unimposed" not in c.solver_status and "violated" not in c.solver_status
+
+
+class _StubGraspGeometry:
+    """Smooth grasp tests that always hold (one row, value 0 in [-1, 1])."""
+
+    def bounds(self):
+        return np.array([-1.0]), np.array([1.0])
+
+    def values(self, X_OG):
+        return X_OG[:, :1, 3] * 0.0, None
+
+
+def test_lazy_is_off_in_a_solve_that_holds_the_smooth_grasp_tests(toy, monkeypatch):
+    ctx, start = toy
+    monkeypatch.setattr(PL, "_grasp_geometry", lambda ctx_, cfg_: None if cfg_.grasp_geometry == "never"
+                        else _StubGraspGeometry())
+    c = solve_start(ctx, PlannerCfg(n_starts=1, grasp_geometry="always"), start, 0)
+    assert "unimposed" not in c.solver_status and "violated" not in c.solver_status, c.solver_status
+    c = solve_start(ctx, PlannerCfg(n_starts=1, grasp_geometry="never"), start, 0)
+    assert "unimposed" in c.solver_status or "violated" in c.solver_status, c.solver_status
+
+
+def test_scaling_is_off_where_the_smooth_grasp_tests_are_held(toy, monkeypatch):
+    ctx, start = toy
+    obj = ctx.objective("joint", ref_demo=0)
+    tp = build_start_program(ctx, PlannerCfg(grasp_geometry="never"), start, obj, start.q)
+    assert len(tp.prog.GetVariableScaling()) == tp.flat_vars.size
+    assert len(build_start_program(ctx, PlannerCfg(grasp_geometry="never", solver="ipopt"), start, obj,
+                                   start.q).prog.GetVariableScaling()) == 0
+    monkeypatch.setattr(PL, "_grasp_geometry", lambda ctx_, cfg_: None if cfg_.grasp_geometry == "never"
+                        else _StubGraspGeometry())
+    tp = build_start_program(ctx, PlannerCfg(grasp_geometry="always"), start, obj, start.q)
+    assert len(tp.prog.GetVariableScaling()) == 0

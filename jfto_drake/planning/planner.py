@@ -72,7 +72,11 @@ class PlannerCfg:
     #: constraint makes each SNOPT iteration dearer at 198 variables (stop 22, a toy quadratic
     #: with the velocity rows: 0.9 ms per evaluation without, 2.8-3.3 ms with one constraint on 6
     #: variables; cup: 5.5 -> 2.9 ms per evaluation), and from the planner's starts (seated,
-    #: feasible grasps) the q_0 constraints rarely bind. False: always solve with them.
+    #: feasible grasps) the q_0 constraints rarely bind. Not in a solve that holds the smooth grasp
+    #: tests (the plan's second pass, ``grasp_geometry``): that pass exists to solve with them, and
+    #: solder's second-pass plans, solved lazily, held their tests yet slipped 7.9 and 6.7 deg in
+    #: ``jfto simulate`` (seeds 0, 1; not held), where the eager solves' plans slipped 3.9 and 2.1
+    #: (held). False: always solve with them.
     lazy_q0_constraints: bool = True
     #: SNOPT's variable scaling (Drake's ``SetVariableScaling``: SNOPT works on ``q / scale``) in the
     #: joint and distance methods' waypoint programs (``solvers.variable_scales``): ``q_0``'s row by
@@ -90,6 +94,9 @@ class PlannerCfg:
     #: objective on 7 of 7 tasks instead of 5 (saw -9.92 -> -11.10, figure8 -10.27 -> -10.39) and
     #: in fewer evaluations on hammer (14 -> 7) and cup (16 -> 11); README, "SNOPT vs Adam". A property of
     #: this objective, not of SNOPT: a toy of uniform curvature solves worse with it (the machinery tests).
+    #: As ``lazy_q0_constraints``, not in a solve that holds the smooth grasp tests: with it there,
+    #: figure8's second-pass plan (seed 0) verified but dropped the object in ``jfto simulate``
+    #: (slip 4.6 cm / 29 deg), where the unscaled solve's plan held (2.3 deg).
     q0_scale: float | None = 0.1
     joint_scales: tuple | None = (0.93, 1.01, 0.78, 1.29, 0.99, 1.96)
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
@@ -476,7 +483,8 @@ def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj
     """The joint or distance method's waypoint program for ``start`` (objective ``obj``, initial guess
     ``q_init``): the cost, the constraints on q_0 (unless ``q0_constraints`` is False; the
     grasp-on-object bound is taken at ``start``'s grasp either way), the optional scene clearance and
-    self-collision, and, for SNOPT, the variable scaling (``PlannerCfg.q0_scale``)."""
+    self-collision, and, for SNOPT without the smooth grasp tests, the variable scaling
+    (``PlannerCfg.q0_scale``)."""
     lo, hi, vmax, amax = _limits(ctx, cfg)
     tp = build_trajectory_program(len(start.q), lo, hi, vmax, ctx.dt, a_max=amax, q_init=q_init)
     add_cost(tp, obj.flat_cost(), f"jfto_{cfg.method}")
@@ -487,7 +495,7 @@ def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj
         _add_grasp_clearance_constraint(tp, ctx)
     _add_clearance_constraint(tp, ctx, obj)
     _add_self_collision(tp, ctx)
-    if cfg.solver == "snopt":
+    if cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None:
         apply_variable_scaling(tp, cfg.q0_scale, cfg.joint_scales)
     return tp
 
@@ -528,7 +536,7 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         def program(q_init, q0_constraints: bool):
             return build_start_program(ctx, cfg, start, obj, q_init, q0_constraints)
 
-        if not (cfg.lazy_q0_constraints and cfg.solver == "snopt"):
+        if not (cfg.lazy_q0_constraints and cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None):
             r = solve_program(program(start.q, True), scfg)
             return Candidate(r.q, r.objective, r.solver_status, r.success, r.solve_s, r.evaluations, index,
                              start.demo, r.history, r.cost_errors)
