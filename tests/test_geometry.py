@@ -178,3 +178,13 @@ def test_project_to_so3():
     assert G.orthonormality_error(P).max() < 1e-12
     assert np.abs(P - R).max() < 5e-3
     assert G.orthonormality_error(noisy).min() > 1e-5
+
+
+def test_cross3_equals_numpy_cross_with_broadcasting():
+    from jfto_drake.geometry import cross3
+
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(size=(4, 7, 3)), rng.normal(size=(7, 3))
+    np.testing.assert_allclose(cross3(a, b), np.cross(a, b), atol=1e-15)
+    np.testing.assert_allclose(cross3(b[:1], a), np.cross(b[:1], a), atol=1e-15)
+    np.testing.assert_array_equal(cross3([1.0, 0, 0], [0, 1.0, 0]), [0, 0, 1.0])

@@ -37,8 +37,8 @@ import numpy as np
 
 from jfto_drake.collision.score import DEFAULT_MARGIN_M, check_margin, collision_score_torch
 from jfto_drake.collision.solid import SceneCloudError
-
 from jfto_drake.collision.windows import LIFTOFF_FRACTION, CollisionWindows, liftoff_waypoints  # noqa: F401
+from jfto_drake.geometry import cross3
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
@@ -323,14 +323,14 @@ class RobotSceneCollision:
         G = -(g.reshape(T1, P, 3) * ((l - clear) > 0)[..., None]) / (l * norm)   # dS/dpoint (T1, P, 3)
         # dS/dq_tj = sum_p m_pj G_tp . (w_tj x (c_tp - p_tj)) = w_tj . (sum_p m_pj c_tp x G_tp - p_tj x sum_p m_pj G_tp)
         m = k["moves"]                                                            # (P, 6): joint j moves point p
-        CxG = np.swapaxes(np.cross(pts, G), 1, 2) @ m                             # (T1, 3, 6)
+        CxG = np.swapaxes(cross3(pts, G), 1, 2) @ m                             # (T1, 3, 6)
         Gm = np.swapaxes(G, 1, 2) @ m                                             # (T1, 3, 6)
-        dq = (w * (np.swapaxes(CxG, 1, 2) - np.cross(p_J, np.swapaxes(Gm, 1, 2)))).sum(-1)
+        dq = (w * (np.swapaxes(CxG, 1, 2) - cross3(p_J, np.swapaxes(Gm, 1, 2)))).sum(-1)
         dxi = np.zeros(6)
         if self.object_points_O is not None:
             Gb = G[:, n_s:] @ R_WG                                                 # R_WG^T G (T1, N, 3)
             dxi[:3] = -Gb.sum(axis=(0, 1))
-            dxi[3:] = np.cross(Gb, p_G[None]).sum(axis=(0, 1))
+            dxi[3:] = cross3(Gb, p_G[None]).sum(axis=(0, 1))
         return score, dq, dxi
 
     def _numpy_constants(self) -> dict:

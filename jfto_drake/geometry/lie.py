@@ -60,6 +60,19 @@ def so3_exp(phi: np.ndarray) -> np.ndarray:
     return I + A[..., None, None] * K + B[..., None, None] * (K @ K)
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of broadcastable (..., 3) arrays, without its axis handling (a solver's cost calls it
+    a few times per evaluation on small arrays, where ``np.cross``'s overhead dominates)."""
+    a, b = np.asarray(a), np.asarray(b)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     """Rotation matrix (..., 3, 3) -> unit quaternion (..., 4) as (w, x, y, z), w >= 0."""
     R = np.asarray(R, dtype=float)

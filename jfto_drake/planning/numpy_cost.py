@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from jfto_drake.geometry import hat, se3_inverse
+from jfto_drake.geometry import cross3, hat, se3_inverse
 
 from .q0_terms import grasp_distance_and_grad
 
@@ -89,7 +89,7 @@ class NumpyCost:
         X_WG = X[:, self.i6] @ self.X_6G
         R, p_G = X_WG[:, :3, :3], X_WG[:, :3, 3]
         J_w = np.swapaxes(w, 1, 2)                                           # (T1, 3, 6) omega columns
-        J_v = np.swapaxes(np.cross(w, p_G[:, None] - p_J), 1, 2)              # (T1, 3, 6)
+        J_v = np.swapaxes(cross3(w, p_G[:, None] - p_J), 1, 2)              # (T1, 3, 6)
         Rt = np.swapaxes(R, 1, 2)
         Jb = np.concatenate([Rt @ J_v, Rt @ J_w], axis=1)                     # (T1, 6, 6) rows rho; phi
         return (X, w, p_J), X_WG, Jb
