@@ -14,7 +14,7 @@ import pytest
 
 from jfto_drake.planning import planner as PL
 from jfto_drake.planning.planner import (PlannerCfg, PlannerConfigError, build_start_program,
-                                         q0_constraint_violations, solve_start)
+                                         lazy_constraint_violations, solve_start)
 from jfto_drake.planning.program import add_cost, add_vector_constraint, build_trajectory_program
 from jfto_drake.planning.solvers import SnoptCfg, apply_variable_scaling, solve_program, variable_scales
 from jfto_drake.planning.starts import Start
@@ -97,7 +97,7 @@ def test_planner_cfg_rejects_bad_scales():
         PlannerCfg(joint_scales=(1.0, -1.0))
 
 
-def test_q0_constraint_violations_closed_form():
+def test_lazy_constraint_violations_closed_form():
     tp = _program()
     # grasp_feasibility: q_0[0] >= 0.5 (over q_0 only); grasp_on_object: q_0[1] <= 0.2;
     # an unrelated constraint over all variables that is violated but not a q_0 constraint
@@ -106,22 +106,22 @@ def test_q0_constraint_violations_closed_form():
     add_vector_constraint(tp, lambda x: (x[-1:].copy(), np.eye(30)[-1:]), 1, [5.0], [np.inf], "scene_clearance")
     q = np.zeros((5, 6))
     q[0, 0] = 0.5
-    assert q0_constraint_violations(tp, q, 1e-6) == []
+    assert lazy_constraint_violations(tp, q, 1e-6) == []
     q[0, 0] = 0.5 - 2e-6
-    assert q0_constraint_violations(tp, q, 1e-6) == ["grasp_feasibility"]
+    assert lazy_constraint_violations(tp, q, 1e-6) == ["grasp_feasibility"]
     q[0, 0], q[0, 1] = 0.6, 0.2 + 1e-3
-    assert q0_constraint_violations(tp, q, 1e-6) == ["grasp_on_object"]
-    assert q0_constraint_violations(tp, q, 2e-3) == []
+    assert lazy_constraint_violations(tp, q, 1e-6) == ["grasp_on_object"]
+    assert lazy_constraint_violations(tp, q, 2e-3) == []
 
 
-def test_q0_constraint_violations_counts_a_failing_constraint():
+def test_lazy_constraint_violations_counts_a_failing_constraint():
     tp = _program()
 
     def boom(x):
         raise RuntimeError("planted")
 
     add_vector_constraint(tp, boom, 1, [0.0], [np.inf], "grasp_clearance", n_vars=6)
-    assert q0_constraint_violations(tp, np.zeros((5, 6)), 1e-6) == ["grasp_clearance"]
+    assert lazy_constraint_violations(tp, np.zeros((5, 6)), 1e-6) == ["grasp_clearance"]
 
 
 @pytest.fixture(scope="module")
@@ -135,12 +135,12 @@ def test_lazy_solve_matches_the_eager_solve_where_the_q0_constraints_hold(toy):
     ctx, start = toy
     cfg = PlannerCfg(n_starts=1)
     lazy = solve_start(ctx, cfg, start, 0)
-    eager = solve_start(ctx, replace(cfg, lazy_q0_constraints=False), start, 0)
+    eager = solve_start(ctx, replace(cfg, lazy_constraints=False), start, 0)
     assert "held unimposed" in lazy.solver_status, lazy.solver_status
     # the lazy candidate satisfies the eager program's constraints on q_0 (there are some)
-    tp = build_start_program(ctx, cfg, start, ctx.objective("joint", ref_demo=0), start.q)
-    assert any(a.name in PL.Q0_CONSTRAINTS for a in tp.constraints)
-    assert q0_constraint_violations(tp, lazy.q, 1e-6) == []
+    tp = build_start_program(ctx, cfg, start, ctx.objective("joint", ref_demo=0), start.q, lazy=False)
+    assert any(a.name in PL.LAZY_CONSTRAINTS for a in tp.constraints)
+    assert lazy_constraint_violations(tp, lazy.q, 1e-6) == []
     assert lazy.objective == pytest.approx(eager.objective, abs=1e-3 * max(1.0, abs(eager.objective)))
     np.testing.assert_allclose(lazy.q, eager.q, atol=5e-3)
 
@@ -155,10 +155,10 @@ def test_lazy_solve_imposes_a_binding_q0_constraint(toy, monkeypatch):
 
     monkeypatch.setattr(PL, "_add_grasp_constraint", planted)
     cfg = PlannerCfg(n_starts=1)
-    free = solve_start(ctx, replace(cfg, lazy_q0_constraints=True), start, 0)
+    free = solve_start(ctx, replace(cfg, lazy_constraints=True), start, 0)
     assert "grasp_feasibility violated" in free.solver_status, free.solver_status
     assert free.q[0, 0] >= bound - 1e-6
-    eager = solve_start(ctx, replace(cfg, lazy_q0_constraints=False), start, 0)
+    eager = solve_start(ctx, replace(cfg, lazy_constraints=False), start, 0)
     assert eager.q[0, 0] >= bound - 1e-6
     assert free.objective == pytest.approx(eager.objective, abs=1e-3 * max(1.0, abs(eager.objective)))
     # both solves count: the history runs on past the first solve's last entry
@@ -204,3 +204,28 @@ def test_scaling_is_off_where_the_smooth_grasp_tests_are_held(toy, monkeypatch):
                         else _StubGraspGeometry())
     tp = build_start_program(ctx, PlannerCfg(grasp_geometry="always"), start, obj, start.q)
     assert len(tp.prog.GetVariableScaling()) == 0
+
+
+def test_lazy_violations_read_the_velocity_rows_closed_form():
+    # v_max dt = 0.1 rad per step on every joint
+    tp = build_trajectory_program(3, -np.ones(6), np.ones(6), v_max=np.full(6, 1.0), dt=0.1, q_init=np.zeros((3, 6)))
+    q = np.zeros((3, 6))
+    q[1, 2] = 0.1
+    assert lazy_constraint_violations(tp, q, 1e-6) == []
+    q[2, 2] = 0.1 - 0.1 - 2e-6  # step 1 -> 2 of joint 3: -0.100002
+    assert lazy_constraint_violations(tp, q, 1e-6) == ["velocity_limits"]
+    assert lazy_constraint_violations(tp, q, 1e-5) == []
+
+
+def test_lazy_solve_imposes_binding_velocity_limits(toy, monkeypatch):
+    ctx, start = toy
+    orig = PL._limits
+
+    def slow(ctx_, cfg_):  # 0.09 rad/s: 0.045 rad per step, below the demonstration's 0.05 on joint 5
+        lo, hi, v, a = orig(ctx_, cfg_)
+        return lo, hi, np.full_like(v, 0.09), a
+
+    monkeypatch.setattr(PL, "_limits", slow)
+    c = solve_start(ctx, PlannerCfg(n_starts=1), start, 0)
+    assert "velocity_limits" in c.solver_status and "violated" in c.solver_status, c.solver_status
+    assert np.abs(np.diff(c.q, axis=0)).max() <= 0.09 * ctx.dt + 1e-6

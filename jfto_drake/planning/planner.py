@@ -65,19 +65,21 @@ class PlannerCfg:
     #: plan. It costs a solve only where it applies.
     first_verified_max_loss: float | None = 0.05
     #: SNOPT solves of the joint and distance methods first without the constraints on q_0 (grasp
-    #: feasibility, grasp on object, grasp clearance, the smooth grasp tests); where the solution
-    #: satisfies every one of them (the same functions and bounds, within SNOPT's major
-    #: feasibility tolerance) it is the candidate, otherwise the program with them is solved from
-    #: that solution (both solves' evaluations, time and history count). Why: any nonlinear
-    #: constraint makes each SNOPT iteration dearer at 198 variables (stop 22, a toy quadratic
-    #: with the velocity rows: 0.9 ms per evaluation without, 2.8-3.3 ms with one constraint on 6
-    #: variables; cup: 5.5 -> 2.9 ms per evaluation), and from the planner's starts (seated,
-    #: feasible grasps) the q_0 constraints rarely bind. Not in a solve that holds the smooth grasp
-    #: tests (the plan's second pass, ``grasp_geometry``): that pass exists to solve with them, and
-    #: solder's second-pass plans, solved lazily, held their tests yet slipped 7.9 and 6.7 deg in
-    #: ``jfto simulate`` (seeds 0, 1; not held), where the eager solves' plans slipped 3.9 and 2.1
-    #: (held). False: always solve with them.
-    lazy_q0_constraints: bool = True
+    #: feasibility, grasp on object, grasp clearance) and without the velocity (and acceleration)
+    #: limits' linear rows; where the solution satisfies every one of them (the same functions,
+    #: rows and bounds, within SNOPT's major feasibility tolerance) it is the candidate, otherwise
+    #: the program with all of them is solved from that solution (both solves' evaluations, time
+    #: and history count). Why: any nonlinear constraint makes each SNOPT iteration dearer at 198
+    #: variables (stop 22, a toy quadratic with the velocity rows: 0.9 ms per evaluation without,
+    #: 2.8-3.3 ms with one constraint on 6 variables; cup: 5.5 -> 2.9 ms per evaluation), and the
+    #: 192 velocity rows cost SNOPT ~8 ms before its first steps (cup: the same 11 evaluations to
+    #: Adam's final objective in 0.024 s without them, 0.032 s with); from the planner's starts
+    #: (seated, feasible grasps along a demonstration) these constraints rarely bind. Not in a solve
+    #: that holds the smooth grasp tests (the plan's second pass, ``grasp_geometry``): that pass
+    #: exists to solve with them, and solder's second-pass plans, solved lazily, held their tests
+    #: yet slipped 7.9 and 6.7 deg in ``jfto simulate`` (seeds 0, 1; not held), where the eager
+    #: solves' plans slipped 3.9 and 2.1 (held). False: always solve with every constraint.
+    lazy_constraints: bool = True
     #: SNOPT's variable scaling (Drake's ``SetVariableScaling``: SNOPT works on ``q / scale``) in the
     #: joint and distance methods' waypoint programs (``solvers.variable_scales``): ``q_0``'s row by
     #: ``q0_scale`` times ``joint_scales``, every other row by ``joint_scales``; None switches either
@@ -94,7 +96,7 @@ class PlannerCfg:
     #: objective on 7 of 7 tasks instead of 5 (saw -9.92 -> -11.10, figure8 -10.27 -> -10.39) and
     #: in fewer evaluations on hammer (14 -> 7) and cup (16 -> 11); README, "SNOPT vs Adam". A property of
     #: this objective, not of SNOPT: a toy of uniform curvature solves worse with it (the machinery tests).
-    #: As ``lazy_q0_constraints``, not in a solve that holds the smooth grasp tests: with it there,
+    #: As ``lazy_constraints``, not in a solve that holds the smooth grasp tests: with it there,
     #: figure8's second-pass plan (seed 0) verified but dropped the object in ``jfto simulate``
     #: (slip 4.6 cm / 29 deg), where the unscaled solve's plan held (2.3 deg).
     q0_scale: float | None = 0.1
@@ -479,16 +481,17 @@ def lost_against_start(c: Candidate, max_loss: float | None) -> bool:
 
 
 def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj, q_init: np.ndarray,
-                        q0_constraints: bool = True):
+                        lazy: bool = False):
     """The joint or distance method's waypoint program for ``start`` (objective ``obj``, initial guess
-    ``q_init``): the cost, the constraints on q_0 (unless ``q0_constraints`` is False; the
-    grasp-on-object bound is taken at ``start``'s grasp either way), the optional scene clearance and
-    self-collision, and, for SNOPT without the smooth grasp tests, the variable scaling
-    (``PlannerCfg.q0_scale``)."""
+    ``q_init``): the joint limits, the cost, the optional scene clearance and self-collision, and
+    unless ``lazy`` (:data:`LAZY_CONSTRAINTS`) the velocity and acceleration limits and the
+    constraints on q_0 (the grasp-on-object bound taken at ``start``'s grasp); for SNOPT without the
+    smooth grasp tests, the variable scaling (``PlannerCfg.q0_scale``)."""
     lo, hi, vmax, amax = _limits(ctx, cfg)
-    tp = build_trajectory_program(len(start.q), lo, hi, vmax, ctx.dt, a_max=amax, q_init=q_init)
+    tp = build_trajectory_program(len(start.q), lo, hi, None if lazy else vmax, ctx.dt,
+                                  a_max=None if lazy else amax, q_init=q_init)
     add_cost(tp, obj.flat_cost(), f"jfto_{cfg.method}")
-    if q0_constraints:
+    if not lazy:
         _add_grasp_constraint(tp, ctx, obj)
         _add_grasp_on_object_constraint(tp, ctx, obj, start.q[0])
         _add_grasp_geometry_constraint(tp, ctx, obj, cfg)
@@ -500,18 +503,28 @@ def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj
     return tp
 
 
-#: the constraints on q_0 that ``PlannerCfg.lazy_q0_constraints`` leaves out of the first solve
-Q0_CONSTRAINTS = ("grasp_feasibility", "grasp_on_object", "grasp_geometry", "grasp_clearance")
+#: the constraints that ``PlannerCfg.lazy_constraints`` leaves out of the first solve: the linear rows
+#: of the velocity and acceleration limits and the (nonlinear) constraints on q_0
+LAZY_CONSTRAINTS = ("velocity_limits", "acceleration_limits",
+                    "grasp_feasibility", "grasp_on_object", "grasp_geometry", "grasp_clearance")
 
 
-def q0_constraint_violations(tp, q: np.ndarray, tol: float) -> list[str]:
-    """Names of ``tp``'s q_0 constraints (:data:`Q0_CONSTRAINTS`) that ``q`` (T+1, n_j) violates by more
-    than ``tol`` (absolute, in each constraint's own units; the bindings' own bounds). A constraint
-    whose evaluation fails counts as violated."""
+def lazy_constraint_violations(tp, q: np.ndarray, tol: float) -> list[str]:
+    """Names of ``tp``'s constraints in :data:`LAZY_CONSTRAINTS` that ``q`` (T+1, n_j) violates by more
+    than ``tol`` (absolute, in each constraint's own units: rad for the limits' rows; the bindings'
+    own bounds). A constraint whose evaluation fails counts as violated."""
     x = np.asarray(q, float).reshape(-1)
     out = []
+    for name in ("velocity_limits", "acceleration_limits"):
+        b = tp.bindings.get(name)
+        if b is None:
+            continue
+        e = b.evaluator()
+        v = e.get_sparse_A() @ x  # the rows were added over tp.flat_vars (row-major q)
+        if not np.all((v >= e.lower_bound() - tol) & (v <= e.upper_bound() + tol)):
+            out.append(name)
     for a in tp.constraints:
-        if a.name not in Q0_CONSTRAINTS:
+        if a.name not in LAZY_CONSTRAINTS:
             continue
         b = tp.bindings[a.name].evaluator()
         n_err = len(a.errors)
@@ -533,24 +546,21 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
     if cfg.method in ("joint", "distance"):
         obj = ctx.objective(cfg.method, ref_demo=start.demo)
 
-        def program(q_init, q0_constraints: bool):
-            return build_start_program(ctx, cfg, start, obj, q_init, q0_constraints)
-
-        if not (cfg.lazy_q0_constraints and cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None):
-            r = solve_program(program(start.q, True), scfg)
+        if not (cfg.lazy_constraints and cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None):
+            r = solve_program(build_start_program(ctx, cfg, start, obj, start.q, lazy=False), scfg)
             return Candidate(r.q, r.objective, r.solver_status, r.success, r.solve_s, r.evaluations, index,
                              start.demo, r.history, r.cost_errors)
         t0 = time.perf_counter()
-        r1 = solve_program(program(start.q, False), scfg)
-        tp = program(r1.q, True)  # the same q_0 constraints as the eager program, bounds from the start
-        violated = q0_constraint_violations(tp, r1.q, scfg.major_feasibility_tolerance)
+        r1 = solve_program(build_start_program(ctx, cfg, start, obj, start.q, lazy=True), scfg)
+        tp = build_start_program(ctx, cfg, start, obj, r1.q, lazy=False)  # every constraint, as the eager solve
+        violated = lazy_constraint_violations(tp, r1.q, scfg.major_feasibility_tolerance)
         if not violated:
-            return Candidate(r1.q, r1.objective, f"{r1.solver_status}; q_0 constraints held unimposed",
+            return Candidate(r1.q, r1.objective, f"{r1.solver_status}; lazy constraints held unimposed",
                              r1.success, r1.solve_s, r1.evaluations, index, start.demo, r1.history, r1.cost_errors)
         offset = time.perf_counter() - t0
         r2 = solve_program(tp, scfg)
         history = list(r1.history) + [(offset + t, v) for t, v in r2.history]
-        status = f"{r1.solver_status} without the q_0 constraints ({', '.join(violated)} violated); " \
+        status = f"{r1.solver_status} without the lazy constraints ({', '.join(violated)} violated); " \
                  f"{r2.solver_status} with them"
         return Candidate(r2.q, r2.objective, status, r2.success, time.perf_counter() - t0,
                          r1.evaluations + r2.evaluations, index, start.demo, history, r1.cost_errors + r2.cost_errors)
