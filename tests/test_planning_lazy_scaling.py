@@ -147,19 +147,21 @@ def test_lazy_solve_matches_the_eager_solve_where_the_q0_constraints_hold(toy):
 
 def test_lazy_solve_imposes_a_binding_q0_constraint(toy, monkeypatch):
     ctx, start = toy
-    bound = float(start.q[0, 0]) + 0.05  # planted: joint 1 of q_0 at least 5 cm-rad past the start
+    # planted: joint 2 of q_0 at least its start's value less 0.01 rad; the start holds it, the free
+    # optimum (near the demonstration's q_0, 0.02 rad below the start) does not
+    bound = float(start.q[0, 1]) - 0.01
 
     def planted(tp, ctx_, obj):
-        add_vector_constraint(tp, lambda x: (x[:1].copy(), np.eye(6)[:1]), 1, [bound], [np.inf],
+        add_vector_constraint(tp, lambda x: (x[1:2].copy(), np.eye(6)[1:2]), 1, [bound], [np.inf],
                               "grasp_feasibility", n_vars=6)
 
     monkeypatch.setattr(PL, "_add_grasp_constraint", planted)
     cfg = PlannerCfg(n_starts=1)
     free = solve_start(ctx, replace(cfg, lazy_constraints=True), start, 0)
     assert "grasp_feasibility violated" in free.solver_status, free.solver_status
-    assert free.q[0, 0] >= bound - 1e-6
+    assert free.q[0, 1] >= bound - 1e-6
     eager = solve_start(ctx, replace(cfg, lazy_constraints=False), start, 0)
-    assert eager.q[0, 0] >= bound - 1e-6
+    assert eager.q[0, 1] >= bound - 1e-6
     assert free.objective == pytest.approx(eager.objective, abs=1e-3 * max(1.0, abs(eager.objective)))
     # both solves count: the history runs on past the first solve's last entry
     assert free.evaluations > 0 and len(free.history) == free.evaluations
@@ -226,6 +228,23 @@ def test_lazy_solve_imposes_binding_velocity_limits(toy, monkeypatch):
         return lo, hi, np.full_like(v, 0.09), a
 
     monkeypatch.setattr(PL, "_limits", slow)
-    c = solve_start(ctx, PlannerCfg(n_starts=1), start, 0)
+    still = replace(start, q=np.repeat(start.q[:1], len(start.q), axis=0))  # at rest: holds every limit
+    c = solve_start(ctx, PlannerCfg(n_starts=1), still, 0)
     assert "velocity_limits" in c.solver_status and "violated" in c.solver_status, c.solver_status
     assert np.abs(np.diff(c.q, axis=0)).max() <= 0.09 * ctx.dt + 1e-6
+
+
+def test_a_start_that_breaks_a_lazy_constraint_is_solved_with_every_constraint(toy, monkeypatch):
+    ctx, start = toy
+    orig = PL._limits
+
+    def slow(ctx_, cfg_):  # 0.05 rad/s: 0.025 rad per step, the start (the demonstration's pace) breaks it
+        lo, hi, v, a = orig(ctx_, cfg_)
+        return lo, hi, np.full_like(v, 0.05), a
+
+    monkeypatch.setattr(PL, "_limits", slow)
+    c = solve_start(ctx, PlannerCfg(n_starts=1), start, 0)
+    assert "the start breaks velocity_limits" in c.solver_status, c.solver_status
+    assert np.abs(np.diff(c.q, axis=0)).max() <= 0.05 * ctx.dt + 1e-6
+    # the check of the start counts: the first history entry comes after it
+    assert c.history[0][0] > 0 and c.solve_s >= c.history[-1][0]

@@ -78,7 +78,13 @@ class PlannerCfg:
     #: that holds the smooth grasp tests (the plan's second pass, ``grasp_geometry``): that pass
     #: exists to solve with them, and solder's second-pass plans, solved lazily, held their tests
     #: yet slipped 7.9 and 6.7 deg in ``jfto simulate`` (seeds 0, 1; not held), where the eager
-    #: solves' plans slipped 3.9 and 2.1 (held). False: always solve with every constraint.
+    #: solves' plans slipped 3.9 and 2.1 (held). Nor from a start that breaks one of them (the
+    #: multimodality study's blended starts, most in collision or too fast): those are solved with
+    #: every constraint and without the variable scaling below, as before stop 22. Measured on the
+    #: full multimodality study (40 starts): 36 of 40 flow plans in a mode with the fast path on every
+    #: start, 37 with the lazy constraints alone, 38 with the scaling alone, 40 with neither. The
+    #: check of the start and the program built for it count in the candidate's history and time.
+    #: False: always solve with every constraint.
     lazy_constraints: bool = True
     #: SNOPT's variable scaling (Drake's ``SetVariableScaling``: SNOPT works on ``q / scale``) in the
     #: joint and distance methods' waypoint programs (``solvers.variable_scales``): ``q_0``'s row by
@@ -98,7 +104,8 @@ class PlannerCfg:
     #: this objective, not of SNOPT: a toy of uniform curvature solves worse with it (the machinery tests).
     #: As ``lazy_constraints``, not in a solve that holds the smooth grasp tests: with it there,
     #: figure8's second-pass plan (seed 0) verified but dropped the object in ``jfto simulate``
-    #: (slip 4.6 cm / 29 deg), where the unscaled solve's plan held (2.3 deg).
+    #: (slip 4.6 cm / 29 deg), where the unscaled solve's plan held (2.3 deg). In the joint and
+    #: distance solves it comes with the lazy constraints' fast path (on from a start that holds them).
     q0_scale: float | None = 0.1
     joint_scales: tuple | None = (0.93, 1.01, 0.78, 1.29, 0.99, 1.96)
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
@@ -481,12 +488,13 @@ def lost_against_start(c: Candidate, max_loss: float | None) -> bool:
 
 
 def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj, q_init: np.ndarray,
-                        lazy: bool = False):
+                        lazy: bool = False, scale: bool | None = None):
     """The joint or distance method's waypoint program for ``start`` (objective ``obj``, initial guess
     ``q_init``): the joint limits, the cost, the optional scene clearance and self-collision, and
     unless ``lazy`` (:data:`LAZY_CONSTRAINTS`) the velocity and acceleration limits and the
     constraints on q_0 (the grasp-on-object bound taken at ``start``'s grasp); for SNOPT without the
-    smooth grasp tests, the variable scaling (``PlannerCfg.q0_scale``)."""
+    smooth grasp tests, the variable scaling (``PlannerCfg.q0_scale``; ``scale`` True / False overrides
+    that rule)."""
     lo, hi, vmax, amax = _limits(ctx, cfg)
     tp = build_trajectory_program(len(start.q), lo, hi, None if lazy else vmax, ctx.dt,
                                   a_max=None if lazy else amax, q_init=q_init)
@@ -498,7 +506,7 @@ def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj
         _add_grasp_clearance_constraint(tp, ctx)
     _add_clearance_constraint(tp, ctx, obj)
     _add_self_collision(tp, ctx)
-    if cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None:
+    if (cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None) if scale is None else scale:
         apply_variable_scaling(tp, cfg.q0_scale, cfg.joint_scales)
     return tp
 
@@ -550,16 +558,32 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
             r = solve_program(build_start_program(ctx, cfg, start, obj, start.q, lazy=False), scfg)
             return Candidate(r.q, r.objective, r.solver_status, r.success, r.solve_s, r.evaluations, index,
                              start.demo, r.history, r.cost_errors)
+        # the lazy constraints' check of the start and the program built for it count in the history
         t0 = time.perf_counter()
-        r1 = solve_program(build_start_program(ctx, cfg, start, obj, start.q, lazy=True), scfg)
-        tp = build_start_program(ctx, cfg, start, obj, r1.q, lazy=False)  # every constraint, as the eager solve
-        violated = lazy_constraint_violations(tp, r1.q, scfg.major_feasibility_tolerance)
+        tp = build_start_program(ctx, cfg, start, obj, start.q, lazy=False, scale=False)  # every constraint
+        tol = scfg.major_feasibility_tolerance
+        at_start = lazy_constraint_violations(tp, start.q, tol)
+        if at_start:  # the start breaks some: they may well bind; solved as without the fast path
+            pre = time.perf_counter() - t0
+            r = solve_program(tp, scfg)
+            return Candidate(r.q, r.objective, f"{r.solver_status} (the start breaks {', '.join(at_start)}: "
+                             "solved with every constraint)", r.success, time.perf_counter() - t0, r.evaluations,
+                             index, start.demo, [(pre + t, v) for t, v in r.history], r.cost_errors)
+        free = build_start_program(ctx, cfg, start, obj, start.q, lazy=True, scale=True)
+        pre = time.perf_counter() - t0
+        r1 = solve_program(free, scfg)
+        history = [(pre + t, v) for t, v in r1.history]
+        violated = lazy_constraint_violations(tp, r1.q, tol)
         if not violated:
             return Candidate(r1.q, r1.objective, f"{r1.solver_status}; lazy constraints held unimposed",
-                             r1.success, r1.solve_s, r1.evaluations, index, start.demo, r1.history, r1.cost_errors)
+                             r1.success, time.perf_counter() - t0, r1.evaluations, index, start.demo, history,
+                             r1.cost_errors)
+        tp.q_init = np.asarray(r1.q, float).copy()  # within the joint limits (SNOPT keeps its bounds)
+        tp.prog.SetInitialGuess(tp.q_vars, tp.q_init)
+        apply_variable_scaling(tp, cfg.q0_scale, cfg.joint_scales)  # on from where the scaled solve ended
         offset = time.perf_counter() - t0
         r2 = solve_program(tp, scfg)
-        history = list(r1.history) + [(offset + t, v) for t, v in r2.history]
+        history += [(offset + t, v) for t, v in r2.history]
         status = f"{r1.solver_status} without the lazy constraints ({', '.join(violated)} violated); " \
                  f"{r2.solver_status} with them"
         return Candidate(r2.q, r2.objective, status, r2.success, time.perf_counter() - t0,
