@@ -78,13 +78,15 @@ class PlannerCfg:
     #: that holds the smooth grasp tests (the plan's second pass, ``grasp_geometry``): that pass
     #: exists to solve with them, and solder's second-pass plans, solved lazily, held their tests
     #: yet slipped 7.9 and 6.7 deg in ``jfto simulate`` (seeds 0, 1; not held), where the eager
-    #: solves' plans slipped 3.9 and 2.1 (held). Nor from a start that breaks one of them (the
-    #: multimodality study's blended starts, most in collision or too fast): those are solved with
-    #: every constraint and without the variable scaling below, as before stop 22. Measured on the
-    #: full multimodality study (40 starts): 36 of 40 flow plans in a mode with the fast path on every
-    #: start, 37 with the lazy constraints alone, 38 with the scaling alone, 40 with neither. The
-    #: check of the start and the program built for it count in the candidate's history and time.
-    #: False: always solve with every constraint.
+    #: solves' plans slipped 3.9 and 2.1 (held). Nor from a start that breaks one of them (hammer's
+    #: and saw's first starts break grasp_feasibility and grasp_clearance; the multimodality study's
+    #: blended starts, most in collision or too fast): those are solved with every constraint from
+    #: the first step (still scaled). Measured on the full multimodality study (40 starts, stop 22's
+    #: cost): 38 of 40 flow plans in a mode so, 36 with the lazy first solve from every start, 37 with
+    #: neither the lazy solve nor the scaling (the same three mid-way starts, w = 0.45-0.52, miss
+    #: either way: rounding-level changes of the cost move them; stop 21's cost gave 40). The check of
+    #: the start and the program built for it count in the candidate's history and time. False:
+    #: always solve with every constraint.
     lazy_constraints: bool = True
     #: SNOPT's variable scaling (Drake's ``SetVariableScaling``: SNOPT works on ``q / scale``) in the
     #: joint and distance methods' waypoint programs (``solvers.variable_scales``): ``q_0``'s row by
@@ -104,8 +106,7 @@ class PlannerCfg:
     #: this objective, not of SNOPT: a toy of uniform curvature solves worse with it (the machinery tests).
     #: As ``lazy_constraints``, not in a solve that holds the smooth grasp tests: with it there,
     #: figure8's second-pass plan (seed 0) verified but dropped the object in ``jfto simulate``
-    #: (slip 4.6 cm / 29 deg), where the unscaled solve's plan held (2.3 deg). In the joint and
-    #: distance solves it comes with the lazy constraints' fast path (on from a start that holds them).
+    #: (slip 4.6 cm / 29 deg), where the unscaled solve's plan held (2.3 deg).
     q0_scale: float | None = 0.1
     joint_scales: tuple | None = (0.93, 1.01, 0.78, 1.29, 0.99, 1.96)
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
@@ -488,13 +489,12 @@ def lost_against_start(c: Candidate, max_loss: float | None) -> bool:
 
 
 def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj, q_init: np.ndarray,
-                        lazy: bool = False, scale: bool | None = None):
+                        lazy: bool = False):
     """The joint or distance method's waypoint program for ``start`` (objective ``obj``, initial guess
     ``q_init``): the joint limits, the cost, the optional scene clearance and self-collision, and
     unless ``lazy`` (:data:`LAZY_CONSTRAINTS`) the velocity and acceleration limits and the
     constraints on q_0 (the grasp-on-object bound taken at ``start``'s grasp); for SNOPT without the
-    smooth grasp tests, the variable scaling (``PlannerCfg.q0_scale``; ``scale`` True / False overrides
-    that rule)."""
+    smooth grasp tests, the variable scaling (``PlannerCfg.q0_scale``)."""
     lo, hi, vmax, amax = _limits(ctx, cfg)
     tp = build_trajectory_program(len(start.q), lo, hi, None if lazy else vmax, ctx.dt,
                                   a_max=None if lazy else amax, q_init=q_init)
@@ -506,7 +506,7 @@ def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj
         _add_grasp_clearance_constraint(tp, ctx)
     _add_clearance_constraint(tp, ctx, obj)
     _add_self_collision(tp, ctx)
-    if (cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None) if scale is None else scale:
+    if cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None:
         apply_variable_scaling(tp, cfg.q0_scale, cfg.joint_scales)
     return tp
 
@@ -560,16 +560,16 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
                              start.demo, r.history, r.cost_errors)
         # the lazy constraints' check of the start and the program built for it count in the history
         t0 = time.perf_counter()
-        tp = build_start_program(ctx, cfg, start, obj, start.q, lazy=False, scale=False)  # every constraint
+        tp = build_start_program(ctx, cfg, start, obj, start.q, lazy=False)  # every constraint, scaled
         tol = scfg.major_feasibility_tolerance
         at_start = lazy_constraint_violations(tp, start.q, tol)
-        if at_start:  # the start breaks some: they may well bind; solved as without the fast path
+        if at_start:  # the start breaks some: they may well bind, so impose them from the first step
             pre = time.perf_counter() - t0
             r = solve_program(tp, scfg)
             return Candidate(r.q, r.objective, f"{r.solver_status} (the start breaks {', '.join(at_start)}: "
                              "solved with every constraint)", r.success, time.perf_counter() - t0, r.evaluations,
                              index, start.demo, [(pre + t, v) for t, v in r.history], r.cost_errors)
-        free = build_start_program(ctx, cfg, start, obj, start.q, lazy=True, scale=True)
+        free = build_start_program(ctx, cfg, start, obj, start.q, lazy=True)
         pre = time.perf_counter() - t0
         r1 = solve_program(free, scfg)
         history = [(pre + t, v) for t, v in r1.history]
@@ -580,7 +580,6 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
                              r1.cost_errors)
         tp.q_init = np.asarray(r1.q, float).copy()  # within the joint limits (SNOPT keeps its bounds)
         tp.prog.SetInitialGuess(tp.q_vars, tp.q_init)
-        apply_variable_scaling(tp, cfg.q0_scale, cfg.joint_scales)  # on from where the scaled solve ended
         offset = time.perf_counter() - t0
         r2 = solve_program(tp, scfg)
         history += [(offset + t, v) for t, v in r2.history]
