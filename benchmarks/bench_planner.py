@@ -48,7 +48,8 @@ def main() -> int:
     ap.add_argument("--eager-q0", action="store_true",
                     help="the q_0 constraints in their earlier form (bound to all variables, one backward "
                          "pass per row) for an A/B against the fast form on the same tree and load; "
-                         "in-process measurements only (the `jfto plan` subprocess keeps the fast form)")
+                         "in-process measurements only (the `jfto plan` subprocess keeps the fast form); "
+                         "implies --eager-constraints")
     ap.add_argument("--solve-grasp-geometry", choices=("never", "always"), default="never",
                     help="the smooth grasp tests in the in-process solves and Adam: never (default: what the "
                          "plan's first pass solves, PlannerCfg.grasp_geometry='retry') or always")
@@ -120,7 +121,9 @@ def _main(args) -> int:
     print(f"models: {'trained' if info['trained'] else 'loaded'} in {out['load_models_s']:.1f} s ({info['cache_dir']})")
 
     # 1. one SNOPT solve at T = 32 from the best initial guess
-    cfg = PlannerCfg(n_starts=1, grasp_geometry=args.solve_grasp_geometry, lazy_constraints=not args.eager_constraints,
+    # --eager-q0 compares forms of the q_0 constraints inside the solve, so it solves with them from the start
+    cfg = PlannerCfg(n_starts=1, grasp_geometry=args.solve_grasp_geometry,
+                     lazy_constraints=not (args.eager_constraints or args.eager_q0),
                      **({"q0_scale": None, "joint_scales": None} if args.no_scaling else {}))
     out["lazy_constraints"], out["variable_scaling"] = cfg.lazy_constraints, cfg.q0_scale is not None
     start = _first_start(ctx, cfg)

@@ -488,6 +488,11 @@ def lost_against_start(c: Candidate, max_loss: float | None) -> bool:
     return bool(c.objective > h[0] + max_loss * max(1.0, abs(h[0])))
 
 
+def _snopt_without_grasp_tests(ctx: PlanningContext, cfg: PlannerCfg) -> bool:
+    """Where the variable scaling and the lazy constraints apply: SNOPT, without the smooth grasp tests."""
+    return cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None
+
+
 def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj, q_init: np.ndarray,
                         lazy: bool = False):
     """The joint or distance method's waypoint program for ``start`` (objective ``obj``, initial guess
@@ -506,7 +511,7 @@ def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj
         _add_grasp_clearance_constraint(tp, ctx)
     _add_clearance_constraint(tp, ctx, obj)
     _add_self_collision(tp, ctx)
-    if cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None:
+    if _snopt_without_grasp_tests(ctx, cfg):
         apply_variable_scaling(tp, cfg.q0_scale, cfg.joint_scales)
     return tp
 
@@ -553,8 +558,7 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
     scfg = cfg.solver_cfg()
     if cfg.method in ("joint", "distance"):
         obj = ctx.objective(cfg.method, ref_demo=start.demo)
-
-        if not (cfg.lazy_constraints and cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None):
+        if not (cfg.lazy_constraints and _snopt_without_grasp_tests(ctx, cfg)):
             r = solve_program(build_start_program(ctx, cfg, start, obj, start.q, lazy=False), scfg)
             return Candidate(r.q, r.objective, r.solver_status, r.success, r.solve_s, r.evaluations, index,
                              start.demo, r.history, r.cost_errors)

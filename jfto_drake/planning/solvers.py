@@ -85,6 +85,7 @@ class SnoptCfg:
             raise ValueError(f"SnoptCfg.max_blocks must be >= 1, got {self.max_blocks}")
         if self.continue_if_improving is not None and not self.continue_if_improving >= 0:
             raise ValueError(f"SnoptCfg.continue_if_improving must be >= 0 or None, got {self.continue_if_improving}")
+
     def options(self) -> SolverOptions:
         o = SolverOptions()
         sid = SnoptSolver.id()

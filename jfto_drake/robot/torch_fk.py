@@ -169,7 +169,7 @@ class PiperTorchFK:
     def link_poses_and_joint_axes_np(self, q: np.ndarray, opening: float = 0.0):
         """:meth:`link_poses_and_joint_axes` in float64 numpy for one batch ``q`` (B, 6) and one scalar
         ``opening`` (no autograd): the same chain, without torch's per-operation overhead (a solver
-        calls it once per cost evaluation; ``tests/test_robot_torch_fk.py`` checks it against the torch
+        calls it once per cost evaluation; ``tests/test_robot_kinematics.py`` checks it against the torch
         form)."""
         q = np.asarray(q, np.float64)
         if q.ndim != 2 or q.shape[1] != 6:
