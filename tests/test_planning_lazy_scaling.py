@@ -14,8 +14,9 @@ import pytest
 
 from jfto_drake.planning import planner as PL
 from jfto_drake.planning.planner import (PlannerCfg, PlannerConfigError, build_start_program,
-                                         lazy_constraint_violations, solve_start)
-from jfto_drake.planning.program import add_cost, add_vector_constraint, build_trajectory_program
+                                         lazy_constraint_violations, solve_start, unbind_lazy_constraints)
+from jfto_drake.planning.program import (_difference_matrix, _difference_matrix_sparse, add_cost,
+                                         add_vector_constraint, build_trajectory_program)
 from jfto_drake.planning.solvers import SnoptCfg, apply_variable_scaling, solve_program, variable_scales
 from jfto_drake.planning.starts import Start
 
@@ -248,3 +249,81 @@ def test_a_start_that_breaks_a_lazy_constraint_is_solved_with_every_constraint(t
     assert np.abs(np.diff(c.q, axis=0)).max() <= 0.05 * ctx.dt + 1e-6
     # the check of the start counts: the first history entry comes after it
     assert c.history[0][0] > 0 and c.solve_s >= c.history[-1][0]
+
+
+def test_difference_matrices_closed_form():
+    # 4 waypoints, 2 joints: rows (t, joint), columns (waypoint, joint) row-major
+    D1 = _difference_matrix(4, 2, 1)
+    want = np.zeros((6, 8))
+    for t in range(3):
+        for j in range(2):
+            want[2 * t + j, 2 * t + j], want[2 * t + j, 2 * (t + 1) + j] = -1.0, 1.0
+    np.testing.assert_array_equal(D1, want)
+    q = np.arange(8.0) ** 2
+    np.testing.assert_array_equal(_difference_matrix(4, 2, 2) @ q,
+                                  np.diff(q.reshape(4, 2), n=2, axis=0).reshape(-1))
+    S = _difference_matrix_sparse(4, 2, 1)
+    assert S is _difference_matrix_sparse(4, 2, 1) and S.nnz == 12  # built once per shape
+    # the program's velocity rows are these, with bounds v_max dt
+    tp = build_trajectory_program(4, -np.ones(2), np.ones(2), v_max=np.array([1.0, 2.0]), dt=0.1)
+    e = tp.bindings["velocity_limits"].evaluator()
+    np.testing.assert_array_equal(e.GetDenseA(), want)
+    np.testing.assert_allclose(e.upper_bound(), np.tile([0.1, 0.2], 3))
+
+
+def _lazy_program(ctx, start, cfg=None):
+    cfg = cfg or PlannerCfg(n_starts=1)
+    return build_start_program(ctx, cfg, start, ctx.objective("joint", ref_demo=0), start.q, lazy=False)
+
+
+def test_unbinding_the_lazy_constraints_leaves_the_free_program(toy):
+    ctx, start = toy
+    cfg = PlannerCfg(n_starts=1)
+    tp = _lazy_program(ctx, start, cfg)
+    lazy_names = [n for n in tp.bindings if n in PL.LAZY_CONSTRAINTS]
+    assert "velocity_limits" in lazy_names and len(lazy_names) >= 2
+    n_all = len(tp.prog.GetAllConstraints())
+    unbound = unbind_lazy_constraints(tp)
+    assert [b.evaluator().get_description() for b in unbound] == lazy_names
+    assert len(tp.prog.GetAllConstraints()) == n_all - len(lazy_names)
+    assert not any(b.evaluator().get_description() in PL.LAZY_CONSTRAINTS for b in tp.prog.GetAllConstraints())
+    # what is left solves as the program built without them: same evaluations, same optimum
+    free = build_start_program(ctx, cfg, start, ctx.objective("joint", ref_demo=0), start.q, lazy=True)
+    assert len(free.prog.GetAllConstraints()) == len(tp.prog.GetAllConstraints())
+    r_free, r_unbound = solve_program(free, cfg.solver_cfg()), solve_program(tp, cfg.solver_cfg())
+    assert r_unbound.evaluations == r_free.evaluations
+    np.testing.assert_allclose(r_unbound.q, r_free.q, atol=1e-9)
+    # the check still reads them, and binding them again restores the program
+    assert lazy_constraint_violations(tp, r_unbound.q, 1e-6) == []
+    for b in unbound:
+        tp.prog.AddConstraint(b)
+    assert len(tp.prog.GetAllConstraints()) == n_all
+    assert unbind_lazy_constraints(tp) and len(tp.prog.GetAllConstraints()) == n_all - len(lazy_names)
+
+
+def test_a_fallback_solve_counts_each_error_once(toy, monkeypatch):
+    ctx, start = toy
+    bound = float(start.q[0, 1]) - 0.01  # binding at the free optimum (test above): forces the second solve
+    calls = {"n": 0}
+
+    def planted(tp, ctx_, obj):
+        add_vector_constraint(tp, lambda x: (x[1:2].copy(), np.eye(6)[1:2]), 1, [bound], [np.inf],
+                              "grasp_feasibility", n_vars=6)
+
+    def flaky_clearance(tp, ctx_, obj):  # a constraint of both solves that fails once, in the first
+        n = tp.flat_vars.shape[0]
+
+        def f(x):
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise RuntimeError("planted")
+            return np.array([1.0]), np.zeros((1, n))
+
+        add_vector_constraint(tp, f, 1, [0.0], [np.inf], "scene_clearance")
+
+    monkeypatch.setattr(PL, "_add_grasp_constraint", planted)
+    monkeypatch.setattr(PL, "_add_clearance_constraint", flaky_clearance)
+    c = solve_start(ctx, PlannerCfg(n_starts=1), start, 0)
+    assert "grasp_feasibility violated" in c.solver_status, c.solver_status
+    assert calls["n"] > 3
+    assert [e.message for e in c.cost_errors] == ["RuntimeError: planted"]

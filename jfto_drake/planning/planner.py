@@ -307,17 +307,19 @@ def _add_grasp_on_object_constraint(tp, ctx: PlanningContext, obj, q0_start: np.
     if not ctx.cfg.grasp_on_object_constraint or obj.grasp_points_O is None or len(obj.grasp_points_O) == 0:
         return
     n_j = tp.q_vars.shape[1]
+    q0g = _q0_grasp(tp, ctx, obj)
+    if q0g is not None:  # numpy: d_start from the same function as the constraint's value
+        from .q0_terms import grasp_distance_value_and_jac
+
+        f = grasp_distance_value_and_jac(q0g, obj.grasp_points_O, obj.cfg.grasp_contact_softmin_m)
+        d0 = float(f(np.asarray(q0_start, float).reshape(n_j))[0][0])
+        ub = max(ctx.cfg.grasp_on_object_tol_m, d0 + ctx.cfg.grasp_on_object_slack_m)
+        add_vector_constraint(tp, f, 1, [-np.inf], [ub], "grasp_on_object", n_vars=n_j)
+        return
     with torch.no_grad():
         q0 = torch.as_tensor(np.asarray(q0_start, float).reshape(1, 1, n_j))
         d0 = float(obj.grasp_distance(obj.grasp_and_object(q0)[1])[0])
     ub = max(ctx.cfg.grasp_on_object_tol_m, d0 + ctx.cfg.grasp_on_object_slack_m)
-    q0g = _q0_grasp(tp, ctx, obj)
-    if q0g is not None:
-        from .q0_terms import grasp_distance_value_and_jac
-
-        add_vector_constraint(tp, grasp_distance_value_and_jac(q0g, obj.grasp_points_O, obj.cfg.grasp_contact_softmin_m),
-                              1, [-np.inf], [ub], "grasp_on_object", n_vars=n_j)
-        return
     _add_q0_constraint(tp, lambda q0: obj.grasp_distance(obj.grasp_and_object(q0)[1])[:1], [-np.inf], [ub],
                        "grasp_on_object")
 
@@ -522,6 +524,21 @@ LAZY_CONSTRAINTS = ("velocity_limits", "acceleration_limits",
                     "grasp_feasibility", "grasp_on_object", "grasp_geometry", "grasp_clearance")
 
 
+def unbind_lazy_constraints(tp) -> list:
+    """Remove ``tp``'s bindings of :data:`LAZY_CONSTRAINTS` from its program (``tp.bindings`` and
+    ``tp.constraints`` keep them, so :func:`lazy_constraint_violations` still checks them) and return
+    them, in the order they were added, for ``tp.prog.AddConstraint(b)`` to impose them again. The
+    program left is :func:`build_start_program`'s ``lazy=True`` one (the same variables, bounds, cost,
+    other constraints and scaling) without a second build (~0.5 ms per start)."""
+    out = []
+    for name, b in list(tp.bindings.items()):
+        if name in LAZY_CONSTRAINTS:
+            if tp.prog.RemoveConstraint(b) != 1:
+                raise RuntimeError(f"constraint {name!r} was not in the program it was bound to")
+            out.append(b)
+    return out
+
+
 def lazy_constraint_violations(tp, q: np.ndarray, tol: float) -> list[str]:
     """Names of ``tp``'s constraints in :data:`LAZY_CONSTRAINTS` that ``q`` (T+1, n_j) violates by more
     than ``tol`` (absolute, in each constraint's own units: rad for the limits' rows; the bindings'
@@ -562,9 +579,11 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
             r = solve_program(build_start_program(ctx, cfg, start, obj, start.q, lazy=False), scfg)
             return Candidate(r.q, r.objective, r.solver_status, r.success, r.solve_s, r.evaluations, index,
                              start.demo, r.history, r.cost_errors)
-        # the lazy constraints' check of the start and the program built for it count in the history
-        t0 = time.perf_counter()
         tp = build_start_program(ctx, cfg, start, obj, start.q, lazy=False)  # every constraint, scaled
+        # what this path does beyond a plain solve (checking the start and the free solution, unbinding
+        # and binding the lazy constraints) counts in the history and solve time; building the program
+        # does not, as in a plain solve (``solve_program`` times from its first cost evaluation) and Adam
+        t0 = time.perf_counter()
         tol = scfg.major_feasibility_tolerance
         at_start = lazy_constraint_violations(tp, start.q, tol)
         if at_start:  # the start breaks some: they may well bind, so impose them from the first step
@@ -573,24 +592,27 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
             return Candidate(r.q, r.objective, f"{r.solver_status} (the start breaks {', '.join(at_start)}: "
                              "solved with every constraint)", r.success, time.perf_counter() - t0, r.evaluations,
                              index, start.demo, [(pre + t, v) for t, v in r.history], r.cost_errors)
-        free = build_start_program(ctx, cfg, start, obj, start.q, lazy=True)
+        unbound = unbind_lazy_constraints(tp)  # the same program without them: one build, one cost
         pre = time.perf_counter() - t0
-        r1 = solve_program(free, scfg)
+        r1 = solve_program(tp, scfg)
         history = [(pre + t, v) for t, v in r1.history]
         violated = lazy_constraint_violations(tp, r1.q, tol)
         if not violated:
             return Candidate(r1.q, r1.objective, f"{r1.solver_status}; lazy constraints held unimposed",
                              r1.success, time.perf_counter() - t0, r1.evaluations, index, start.demo, history,
                              r1.cost_errors)
+        cost_errors_1 = [e for c in tp.costs for e in c.errors]  # the next solve resets the costs' counters
+        for b in unbound:
+            tp.prog.AddConstraint(b)
         tp.q_init = np.asarray(r1.q, float).copy()  # within the joint limits (SNOPT keeps its bounds)
         tp.prog.SetInitialGuess(tp.q_vars, tp.q_init)
         offset = time.perf_counter() - t0
-        r2 = solve_program(tp, scfg)
+        r2 = solve_program(tp, scfg)  # its errors: the costs' in this solve and every constraint's so far
         history += [(offset + t, v) for t, v in r2.history]
         status = f"{r1.solver_status} without the lazy constraints ({', '.join(violated)} violated); " \
                  f"{r2.solver_status} with them"
         return Candidate(r2.q, r2.objective, status, r2.success, time.perf_counter() - t0,
-                         r1.evaluations + r2.evaluations, index, start.demo, history, r1.cost_errors + r2.cost_errors)
+                         r1.evaluations + r2.evaluations, index, start.demo, history, cost_errors_1 + r2.cost_errors)
     # sequential: stage 1 grasp at q_0, stage 2 trajectory with q_0 fixed
     obj1 = ctx.objective("sequential", ref_demo=start.demo, stage=1)
     tp1 = build_trajectory_program(1, lo, hi, None, ctx.dt, q_init=start.q[:1])
