@@ -327,3 +327,26 @@ def test_a_fallback_solve_counts_each_error_once(toy, monkeypatch):
     assert "grasp_feasibility violated" in c.solver_status, c.solver_status
     assert calls["n"] > 3
     assert [e.message for e in c.cost_errors] == ["RuntimeError: planted"]
+
+
+@pytest.mark.parametrize("name, free_first", [("grasp_feasibility", True), ("grasp_clearance", False)])
+def test_a_start_may_break_grasp_feasibility_and_still_be_solved_free_first(toy, monkeypatch, name, free_first):
+    """A q_0 row that the start breaks (0.01 rad above a ceiling) and the free optimum holds (0.02 rad
+    below the start): named grasp_feasibility (``LAZY_DESPITE_START``) the start is solved without it
+    first and the solution checked; under any other lazy name, with every constraint from the start."""
+    ctx, start = toy
+    ceiling = float(start.q[0, 1]) - 0.01
+
+    def planted(tp, ctx_, obj):
+        add_vector_constraint(tp, lambda x: (x[1:2].copy(), np.eye(6)[1:2]), 1, [-np.inf], [ceiling], name, n_vars=6)
+
+    monkeypatch.setattr(PL, "_add_grasp_constraint", planted)
+    assert name in PL.LAZY_CONSTRAINTS and (name in PL.LAZY_DESPITE_START) == free_first
+    c = solve_start(ctx, PlannerCfg(n_starts=1), start, 0)
+    if free_first:
+        assert c.solver_status.endswith(f"held unimposed (the start broke {name})"), c.solver_status
+    else:
+        assert f"the start breaks {name}: solved with every constraint" in c.solver_status, c.solver_status
+    assert c.q[0, 1] <= ceiling + 1e-6
+    eager = solve_start(ctx, PlannerCfg(n_starts=1, lazy_constraints=False), start, 0)
+    assert c.objective == pytest.approx(eager.objective, abs=1e-3 * max(1.0, abs(eager.objective)))

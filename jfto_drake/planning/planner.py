@@ -524,6 +524,16 @@ LAZY_CONSTRAINTS = ("velocity_limits", "acceleration_limits",
                     "grasp_feasibility", "grasp_on_object", "grasp_geometry", "grasp_clearance")
 
 
+#: lazy constraints that a start may break and still be solved without them first: the objective itself
+#: pushes the same way. ``grasp_feasibility`` is a floor on the classifier's logit, and S_G = sigma(logit)
+#: - lam D_H rises with the logit (beta > 0). Measured (full models, T = 32, one start, seed 0-2 of
+#: hammer, whose first starts break it): the free solve held every constraint on all three
+#: (objective -11.3710 / -11.3710 / -11.3698 against -11.3702 / -11.3702 / -11.3730 with every
+#: constraint from the first step), and reached Adam's final objective 6.9-9.6x sooner than Adam
+#: instead of 4.6-7.9x. The solution is checked against it like any other lazy constraint.
+LAZY_DESPITE_START = ("grasp_feasibility",)
+
+
 def unbind_lazy_constraints(tp) -> list:
     """Remove ``tp``'s bindings of :data:`LAZY_CONSTRAINTS` from its program (``tp.bindings`` and
     ``tp.constraints`` keep them, so :func:`lazy_constraint_violations` still checks them) and return
@@ -585,7 +595,8 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         # does not, as in a plain solve (``solve_program`` times from its first cost evaluation) and Adam
         t0 = time.perf_counter()
         tol = scfg.major_feasibility_tolerance
-        at_start = lazy_constraint_violations(tp, start.q, tol)
+        broken = lazy_constraint_violations(tp, start.q, tol)
+        at_start = [n for n in broken if n not in LAZY_DESPITE_START]
         if at_start:  # the start breaks some: they may well bind, so impose them from the first step
             pre = time.perf_counter() - t0
             r = solve_program(tp, scfg)
@@ -597,8 +608,9 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         r1 = solve_program(tp, scfg)
         history = [(pre + t, v) for t, v in r1.history]
         violated = lazy_constraint_violations(tp, r1.q, tol)
+        note = f" (the start broke {', '.join(broken)})" if broken else ""
         if not violated:
-            return Candidate(r1.q, r1.objective, f"{r1.solver_status}; lazy constraints held unimposed",
+            return Candidate(r1.q, r1.objective, f"{r1.solver_status}; lazy constraints held unimposed{note}",
                              r1.success, time.perf_counter() - t0, r1.evaluations, index, start.demo, history,
                              r1.cost_errors)
         cost_errors_1 = [e for c in tp.costs for e in c.errors]  # the next solve resets the costs' counters
@@ -609,7 +621,7 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         offset = time.perf_counter() - t0
         r2 = solve_program(tp, scfg)  # its errors: the costs' in this solve and every constraint's so far
         history += [(offset + t, v) for t, v in r2.history]
-        status = f"{r1.solver_status} without the lazy constraints ({', '.join(violated)} violated); " \
+        status = f"{r1.solver_status} without the lazy constraints{note} ({', '.join(violated)} violated); " \
                  f"{r2.solver_status} with them"
         return Candidate(r2.q, r2.objective, status, r2.success, time.perf_counter() - t0,
                          r1.evaluations + r2.evaluations, index, start.demo, history, cost_errors_1 + r2.cost_errors)
