@@ -14,7 +14,8 @@ import pytest
 
 from jfto_drake.planning import planner as PL
 from jfto_drake.planning.planner import (PlannerCfg, PlannerConfigError, build_start_program,
-                                         lazy_constraint_violations, solve_start, unbind_lazy_constraints)
+                                         bind_lazy_constraints, lazy_constraint_violations, solve_start,
+                                         unbind_lazy_constraints)
 from jfto_drake.planning.program import (_difference_matrix, _difference_matrix_sparse, add_cost,
                                          add_vector_constraint, build_trajectory_program)
 from jfto_drake.planning.solvers import SnoptCfg, apply_variable_scaling, solve_program, variable_scales
@@ -293,12 +294,37 @@ def test_unbinding_the_lazy_constraints_leaves_the_free_program(toy):
     r_free, r_unbound = solve_program(free, cfg.solver_cfg()), solve_program(tp, cfg.solver_cfg())
     assert r_unbound.evaluations == r_free.evaluations
     np.testing.assert_allclose(r_unbound.q, r_free.q, atol=1e-9)
-    # the check still reads them, and binding them again restores the program
+    # the check still reads them, and binding them again restores the program, in its order
     assert lazy_constraint_violations(tp, r_unbound.q, 1e-6) == []
-    for b in unbound:
-        tp.prog.AddConstraint(b)
-    assert len(tp.prog.GetAllConstraints()) == n_all
+    bind_lazy_constraints(tp, unbound)
+    assert _constraint_names(tp) == _constraint_names(_lazy_program(ctx, start, cfg))
     assert unbind_lazy_constraints(tp) and len(tp.prog.GetAllConstraints()) == n_all - len(lazy_names)
+
+
+def _constraint_names(tp):
+    return [b.evaluator().get_description() for b in tp.prog.GetAllConstraints()]
+
+
+def test_binding_again_restores_the_order_and_the_solve(toy, monkeypatch):
+    """A constraint added after the lazy ones (the scene clearance) stays behind them when they are
+    bound again, and the restored program solves exactly as the one built with every constraint."""
+    ctx, start = toy
+
+    def clearance(tp, ctx_, obj):
+        n = tp.flat_vars.shape[0]
+        add_vector_constraint(tp, lambda x: (np.array([x[-1] + 10.0]), np.eye(n)[-1:]), 1, [0.0], [np.inf],
+                              "scene_clearance")
+
+    monkeypatch.setattr(PL, "_add_clearance_constraint", clearance)
+    cfg = PlannerCfg(n_starts=1)
+    tp, built = _lazy_program(ctx, start, cfg), _lazy_program(ctx, start, cfg)
+    names = _constraint_names(built)
+    assert "scene_clearance" in names and names.index("scene_clearance") > names.index("grasp_on_object")
+    bind_lazy_constraints(tp, unbind_lazy_constraints(tp))
+    assert _constraint_names(tp) == names
+    r, r_built = solve_program(tp, cfg.solver_cfg()), solve_program(built, cfg.solver_cfg())
+    assert r.evaluations == r_built.evaluations
+    np.testing.assert_array_equal(r.q, r_built.q)
 
 
 def test_a_fallback_solve_counts_each_error_once(toy, monkeypatch):

@@ -46,20 +46,6 @@ def test_torch_X_WG_and_jacobian_match_drake(piper: Piper, fk: PiperTorchFK):
     np.testing.assert_allclose(piper.X_WG_batch(Q[:5]), X[:5].numpy(), atol=1e-9, rtol=0)
 
 
-def test_numpy_X_WG_and_jacobian_equal_the_torch_form(piper: Piper, fk: PiperTorchFK):
-    """The numpy twin that the planner's q_0 constraints evaluate: the torch form's pose and spatial
-    Jacobian (which match Drake, above) to rounding, and the same shape errors."""
-    Q = _random_q(piper, 50, seed=6)
-    Xt, Jt = (a.numpy() for a in fk.X_WG_and_jacobian(torch.as_tensor(Q)))
-    Xn, Jn = fk.X_WG_and_jacobian_np(Q)
-    assert Xn.shape == (50, 4, 4) and Jn.shape == (50, 6, 6)
-    np.testing.assert_allclose(Xn, Xt, atol=1e-13, rtol=0)
-    np.testing.assert_allclose(Jn, Jt, atol=1e-13, rtol=0)
-    np.testing.assert_allclose(Jn[0], piper.jacobian_G(Q[0]), atol=1e-9, rtol=0)
-    with pytest.raises(ValueError, match=r"\(B,6\)"):
-        fk.X_WG_and_jacobian_np(Q[:, :5])
-
-
 @pytest.mark.parametrize("frame", ["G", "link4", "link7"])
 def test_drake_jacobian_matches_finite_differences(piper: Piper, frame: str):
     """J_V_WF rows (omega; v): columns are the spatial velocity of F per unit joint rate."""

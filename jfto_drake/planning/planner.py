@@ -307,19 +307,17 @@ def _add_grasp_on_object_constraint(tp, ctx: PlanningContext, obj, q0_start: np.
     if not ctx.cfg.grasp_on_object_constraint or obj.grasp_points_O is None or len(obj.grasp_points_O) == 0:
         return
     n_j = tp.q_vars.shape[1]
-    q0g = _q0_grasp(tp, ctx, obj)
-    if q0g is not None:  # numpy: d_start from the same function as the constraint's value
-        from .q0_terms import grasp_distance_value_and_jac
-
-        f = grasp_distance_value_and_jac(q0g, obj.grasp_points_O, obj.cfg.grasp_contact_softmin_m)
-        d0 = float(f(np.asarray(q0_start, float).reshape(n_j))[0][0])
-        ub = max(ctx.cfg.grasp_on_object_tol_m, d0 + ctx.cfg.grasp_on_object_slack_m)
-        add_vector_constraint(tp, f, 1, [-np.inf], [ub], "grasp_on_object", n_vars=n_j)
-        return
     with torch.no_grad():
         q0 = torch.as_tensor(np.asarray(q0_start, float).reshape(1, 1, n_j))
         d0 = float(obj.grasp_distance(obj.grasp_and_object(q0)[1])[0])
     ub = max(ctx.cfg.grasp_on_object_tol_m, d0 + ctx.cfg.grasp_on_object_slack_m)
+    q0g = _q0_grasp(tp, ctx, obj)
+    if q0g is not None:
+        from .q0_terms import grasp_distance_value_and_jac
+
+        add_vector_constraint(tp, grasp_distance_value_and_jac(q0g, obj.grasp_points_O, obj.cfg.grasp_contact_softmin_m),
+                              1, [-np.inf], [ub], "grasp_on_object", n_vars=n_j)
+        return
     _add_q0_constraint(tp, lambda q0: obj.grasp_distance(obj.grasp_and_object(q0)[1])[:1], [-np.inf], [ub],
                        "grasp_on_object")
 
@@ -537,7 +535,7 @@ LAZY_DESPITE_START = ("grasp_feasibility",)
 def unbind_lazy_constraints(tp) -> list:
     """Remove ``tp``'s bindings of :data:`LAZY_CONSTRAINTS` from its program (``tp.bindings`` and
     ``tp.constraints`` keep them, so :func:`lazy_constraint_violations` still checks them) and return
-    them, in the order they were added, for ``tp.prog.AddConstraint(b)`` to impose them again. The
+    them, in the order they were added, for :func:`bind_lazy_constraints` to impose them again. The
     program left is :func:`build_start_program`'s ``lazy=True`` one (the same variables, bounds, cost,
     other constraints and scaling) without a second build (~0.5 ms per start)."""
     out = []
@@ -547,6 +545,28 @@ def unbind_lazy_constraints(tp) -> list:
                 raise RuntimeError(f"constraint {name!r} was not in the program it was bound to")
             out.append(b)
     return out
+
+
+def bind_lazy_constraints(tp, unbound: list) -> None:
+    """Impose the ``unbound`` constraints (:func:`unbind_lazy_constraints`) on ``tp.prog`` again, in the
+    program's original constraint order: the constraints added after the first of them are taken out
+    and added back behind them, so SNOPT sees the rows in the order of a program built with every
+    constraint (the order changes its iterates at rounding level)."""
+    if not unbound:
+        return
+    from pydrake.solvers import BoundingBoxConstraint, Constraint
+
+    out = {id(b) for b in unbound}
+    names = list(tp.bindings)
+    first = min(i for i, n in enumerate(names) if id(tp.bindings[n]) in out)
+    tail = [tp.bindings[n] for n in names[first:]
+            if isinstance(tp.bindings[n].evaluator(), Constraint)
+            and not isinstance(tp.bindings[n].evaluator(), BoundingBoxConstraint)]
+    for b in tail:
+        if id(b) not in out:
+            tp.prog.RemoveConstraint(b)
+    for b in tail:
+        tp.prog.AddConstraint(b)
 
 
 def lazy_constraint_violations(tp, q: np.ndarray, tol: float) -> list[str]:
@@ -614,8 +634,7 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
                              r1.success, time.perf_counter() - t0, r1.evaluations, index, start.demo, history,
                              r1.cost_errors)
         cost_errors_1 = [e for c in tp.costs for e in c.errors]  # the next solve resets the costs' counters
-        for b in unbound:
-            tp.prog.AddConstraint(b)
+        bind_lazy_constraints(tp, unbound)
         tp.q_init = np.asarray(r1.q, float).copy()  # within the joint limits (SNOPT keeps its bounds)
         tp.prog.SetInitialGuess(tp.q_vars, tp.q_init)
         offset = time.perf_counter() - t0

@@ -28,12 +28,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from jfto_drake.geometry import cross3, se3_inverse
+from jfto_drake.geometry import se3_inverse
 
 
 class Q0Grasp:
-    """``q_0 (6,) -> (X_OG (4, 4), d xi / d q_0 (6, 6))`` with the FK's numpy twin (else the torch FK without
-    autograd), cached on ``q_0``."""
+    """``q_0 (6,) -> (X_OG (4, 4), d xi / d q_0 (6, 6))`` with the torch FK (no autograd), cached on ``q_0``."""
 
     def __init__(self, fk, X_WO_ref0) -> None:
         self.fk = fk
@@ -44,11 +43,9 @@ class Q0Grasp:
         q0 = np.asarray(q0, float).reshape(-1)
         if self._last is not None and np.array_equal(q0, self._last[0]):
             return self._last[1], self._last[2]
-        if hasattr(self.fk, "X_WG_and_jacobian_np"):  # the numpy twin: no torch call per evaluation
-            X_WG, J = (a[0] for a in self.fk.X_WG_and_jacobian_np(q0[None]))
-        else:
-            with torch.no_grad():
-                X_WG, J = (a[0].numpy() for a in self.fk.X_WG_and_jacobian(torch.as_tensor(q0[None])))
+        with torch.no_grad():
+            X_WG, J = self.fk.X_WG_and_jacobian(torch.as_tensor(q0[None]))
+        X_WG, J = X_WG[0].numpy(), J[0].numpy()
         R_T = X_WG[:3, :3].T
         J_xi = np.concatenate([R_T @ J[3:], R_T @ J[:3]], axis=0)
         X_OG = self.X_OW @ X_WG
@@ -128,16 +125,13 @@ def robot_clearance_value_and_jac(fk, rsc, field, tau: float):
     opening = float(rsc.opening)
 
     def value_and_jac(q0: np.ndarray):
-        q0 = np.asarray(q0, float).reshape(1, 6)
-        if hasattr(fk, "link_poses_and_joint_axes_np"):
-            X, w, p_J = (a[0] for a in fk.link_poses_and_joint_axes_np(q0, opening))
-        else:
-            with torch.no_grad():
-                X, w, p_J = (a[0].numpy() for a in fk.link_poses_and_joint_axes(torch.as_tensor(q0), opening))
+        with torch.no_grad():
+            X, w, p_J = fk.link_poses_and_joint_axes(torch.as_tensor(np.asarray(q0, float).reshape(1, 6)), opening)
+        X, w, p_J = X[0].numpy(), w[0].numpy(), p_J[0].numpy()
         c = np.einsum("sij,sj->si", X[link, :3, :3], c_L) + X[link, :3, 3]     # (S, 3)
         d, g = field.distance_and_gradient(c)
         value, wts = smooth_min(d - radii, tau)
-        dc_dq = cross3(w[None], c[:, None, :] - p_J[None]) * moves            # (S, 6, 3)
+        dc_dq = np.cross(w[None], c[:, None, :] - p_J[None]) * moves          # (S, 6, 3)
         jac = np.einsum("s,sk,sjk->j", wts, g, dc_dq)
         return np.array([value]), jac[None]
 

@@ -12,8 +12,6 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from jfto_drake.geometry import cross3
-
 from .piper import ARM_JOINTS, FINGER_JOINTS, GRASP_FRAME, LINK_NAMES, Piper
 
 
@@ -205,18 +203,6 @@ class PiperTorchFK:
         X[..., :3, :3], X[..., :3, 3], X[..., 3, 3] = R, p, 1.0
         return X, w, p_J
 
-    def X_WG_and_jacobian_np(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`X_WG_and_jacobian` in float64 numpy for one batch ``q`` (B, 6): (B,4,4) X_WG and
-        (B,6,6) J_V_WG (rows omega; v), from :meth:`link_poses_and_joint_axes_np` (the planner checks
-        and evaluates its constraints on q_0 with it; no torch call per evaluation)."""
-        X, w, p_J = self.link_poses_and_joint_axes_np(q, 0.0)
-        k = self._np_constants()
-        X_WG = X[:, k["i6"]] @ k["X_6G"]
-        p_G = X_WG[:, :3, 3]
-        v = cross3(w, p_G[:, None, :] - p_J)
-        J = np.concatenate([w, v], axis=-1).transpose(0, 2, 1)  # (B,6,6)
-        return X_WG, J
-
     def _np_constants(self) -> dict:
         k = getattr(self, "_np_k", None)
         if k is None:
@@ -227,8 +213,7 @@ class PiperTorchFK:
                  "R_f": R_PJ[6:] @ R_JC[6:],                                       # finger links' rotations
                  "p_f0": p_PJ[6:] + (R_PJ[6:] @ p_JC[6:, :, None])[..., 0],        # at opening 0
                  "p_f1": (R_PJ[6:] @ axes[6:, :, None])[..., 0],                   # per metre of joint travel
-                 "w_J": (R_PJ[:6] @ axes[:6, :, None])[..., 0],                    # axes in the parents' frames
-                 "X_6G": self.X_6G, "i6": self.link_names.index("link6")}
+                 "w_J": (R_PJ[:6] @ axes[:6, :, None])[..., 0]}                    # axes in the parents' frames
             self._np_k = k
         return k
 
