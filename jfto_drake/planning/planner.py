@@ -524,11 +524,11 @@ LAZY_CONSTRAINTS = ("velocity_limits", "acceleration_limits",
 
 #: lazy constraints that a start may break and still be solved without them first: the objective itself
 #: pushes the same way. ``grasp_feasibility`` is a floor on the classifier's logit, and S_G = sigma(logit)
-#: - lam D_H rises with the logit (beta > 0). Measured (full models, T = 32, one start, seed 0-2 of
-#: hammer, whose first starts break it): the free solve held every constraint on all three
-#: (objective -11.3710 / -11.3710 / -11.3698 against -11.3702 / -11.3702 / -11.3730 with every
-#: constraint from the first step), and reached Adam's final objective 6.9-9.6x sooner than Adam
-#: instead of 4.6-7.9x. The solution is checked against it like any other lazy constraint.
+#: - lam D_H rises with the logit (beta > 0). Measured (``jfto bench --parts solvers --seeds 3``: full
+#: models, T = 32, one start, seeds 0-2 of hammer, whose first starts break it): the free solve held
+#: every constraint on all three (objective -11.3710 / -11.3710 / -11.3698 against -11.3702 / -11.3702 /
+#: -11.3730 with every constraint from the first step) and reached Adam's final objective 6.3-6.9x
+#: sooner than Adam instead of 4.2-6.8x (the same hour). The solution is checked like any lazy constraint.
 LAZY_DESPITE_START = ("grasp_feasibility",)
 
 
