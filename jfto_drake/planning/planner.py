@@ -78,14 +78,15 @@ class PlannerCfg:
     #: that holds the smooth grasp tests (the plan's second pass, ``grasp_geometry``): that pass
     #: exists to solve with them, and solder's second-pass plans, solved lazily, held their tests
     #: yet slipped 7.9 and 6.7 deg in ``jfto simulate`` (seeds 0, 1; not held), where the eager
-    #: solves' plans slipped 3.9 and 2.1 (held). Nor from a start that breaks one of them (hammer's
-    #: and saw's first starts break grasp_feasibility and grasp_clearance; the multimodality study's
-    #: blended starts, most in collision or too fast): those are solved with every constraint from
-    #: the first step (still scaled). Measured on the full multimodality study (40 starts, stop 22's
-    #: cost): 38 of 40 flow plans in a mode so, 36 with the lazy first solve from every start, 37 with
-    #: neither the lazy solve nor the scaling (the same three mid-way starts, w = 0.45-0.52, miss
-    #: either way: rounding-level changes of the cost move them; stop 21's cost gave 40). The check of
-    #: the start and the program built for it count in the candidate's history and time. False:
+    #: solves' plans slipped 3.9 and 2.1 (held). Nor from a start that breaks one of them other than
+    #: those in ``LAZY_DESPITE_START`` (saw's first start breaks grasp_clearance; the multimodality
+    #: study's blended starts all do): those are solved with every constraint from the first step
+    #: (still scaled). Measured on the full multimodality study (40 starts, stop 22's cost): 38 of 40
+    #: flow plans in a mode so, 36 with the lazy first solve from every start, 37 with neither the
+    #: lazy solve nor the scaling (the same three mid-way starts, w = 0.45-0.52, miss either way:
+    #: rounding-level changes of the cost move them; stop 21's cost gave 40). The check of the start
+    #: and of the solution, and the unbinding and binding of the lazy constraints, count in the
+    #: candidate's history and time; building the program does not (nor in a plain solve). False:
     #: always solve with every constraint.
     lazy_constraints: bool = True
     #: SNOPT's variable scaling (Drake's ``SetVariableScaling``: SNOPT works on ``q / scale``) in the
