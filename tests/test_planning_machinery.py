@@ -276,7 +276,7 @@ def test_still_improving_closed_form():
 
 
 def test_snopt_continues_in_blocks_while_improving_and_not_after():
-    """A smooth bowl from far away: 3 majors per block stop short; with the continuation the solve
+    """A smooth bowl from far away: 4 majors per block stop short; with the continuation the solve
     goes on in blocks (the cost keeps counting) and ends at the optimum; without it, it stops."""
     n_wp, n_j = 3, 2
     target = np.array([0.7, -0.4])
@@ -291,11 +291,39 @@ def test_snopt_continues_in_blocks_while_improving_and_not_after():
         add_cost(tp, vg, "bowl")
         return solve_program(tp, cfg)
 
-    stop = solve(SnoptCfg(major_iterations_limit=3, continue_if_improving=None))
-    go = solve(SnoptCfg(major_iterations_limit=3, continue_if_improving=0.0, max_blocks=40))
+    stop = solve(SnoptCfg(major_iterations_limit=4, continue_if_improving=None))
+    go = solve(SnoptCfg(major_iterations_limit=4, continue_if_improving=0.0, max_blocks=40))
     assert "blocks" not in stop.solver_status and stop.objective > 1.0
-    assert "blocks of 3 majors" in go.solver_status and go.objective < 1e-6
+    assert "blocks of 4 majors" in go.solver_status and go.objective < 1e-6
     assert go.evaluations > stop.evaluations and len(go.history) == go.evaluations
     np.testing.assert_allclose(go.q, np.tile(target, (n_wp, 1)), atol=1e-3)
     with pytest.raises(ValueError, match="max_blocks"):
         SnoptCfg(max_blocks=0)
+
+
+def test_snopt_without_its_derivative_check_takes_the_same_steps_one_evaluation_sooner():
+    """``SnoptCfg.verify_level`` -1 (the default) skips SNOPT's "cheap" gradient check, one evaluation at
+    a perturbed copy of the start: the solution is the same bit for bit and so is every later evaluation;
+    only that one entry of the history is missing. Bad levels are refused."""
+    n_wp, n_j = 4, 2
+    target = np.array([0.3, -0.2])
+
+    def vg(x):
+        d = x.reshape(n_wp, n_j) - target
+        return float(np.sum(d ** 4) + np.sum(d ** 2) + 0.1 * np.sum(np.sin(3 * d))), \
+            (4 * d ** 3 + 2 * d + 0.3 * np.cos(3 * d)).reshape(-1)
+
+    def solve(cfg):
+        tp = build_trajectory_program(n_wp, -np.ones(n_j) * 2, np.ones(n_j) * 2, v_max=np.ones(n_j) * 5, dt=0.1,
+                                      q_init=np.full((n_wp, n_j), 1.5))
+        add_cost(tp, vg, "bowl")
+        return solve_program(tp, cfg)
+
+    checked, plain = solve(SnoptCfg(verify_level=0)), solve(SnoptCfg())
+    assert SnoptCfg().verify_level == -1
+    assert np.array_equal(checked.q, plain.q) and checked.objective == plain.objective
+    assert checked.evaluations == plain.evaluations + 1
+    hc, hp = [v for _, v in checked.history], [v for _, v in plain.history]
+    assert hc[0] == hp[0] and hc[2:] == hp[1:] and hc[1] != hp[1]
+    with pytest.raises(ValueError, match="verify_level"):
+        SnoptCfg(verify_level=4)

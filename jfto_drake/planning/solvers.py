@@ -67,7 +67,16 @@ class SnoptCfg:
     Measured (stop 16): on the eight tasks' plans the second half of the 50-major block gained 0 to
     1.1% (cup 0.9%); from the multimodality study's blended starts (quick models, T = 16) 0.4-35%,
     and 50 majors alone left 17 of 20 flow plans in a demonstrated mode (85%) where 100 left 19
-    (95%). 2% separates the two; None switches the continuation off."""
+    (95%). 2% separates the two; None switches the continuation off.
+
+    ``verify_level`` (SNOPT's "Verify level"): SNOPT's default 0 spends one extra evaluation per solve
+    (and per continuation block) on a "cheap" check of the gradients at a perturbed copy of the start,
+    whose result only SNOPT's print file would show; -1 skips it. The iterates are the same bit for bit
+    (measured, stop 24: cup, drill, hammer and the constrained saw and solder solves give the same
+    joints, objective and history, one evaluation shorter); the gradients themselves are checked
+    against finite differences and the torch form in the tests (``tests/test_planning_machinery.py``,
+    ``tests/test_planning_numpy_cost.py``). Set 0 (or 1-3 for SNOPT's fuller checks) to have SNOPT check a
+    cost of your own."""
 
     major_optimality_tolerance: float = 1e-4
     major_feasibility_tolerance: float = 1e-6
@@ -77,12 +86,16 @@ class SnoptCfg:
     major_step_limit: float | None = None
     continue_if_improving: float | None = 0.02
     max_blocks: int = 3
+    verify_level: int = -1
 
     name = "snopt"
 
     def __post_init__(self) -> None:
         if self.max_blocks < 1:
             raise ValueError(f"SnoptCfg.max_blocks must be >= 1, got {self.max_blocks}")
+        if self.verify_level not in (-1, 0, 1, 2, 3):
+            raise ValueError(f"SnoptCfg.verify_level must be one of -1 (no check), 0, 1, 2, 3 (SNOPT's Verify "
+                             f"level), got {self.verify_level!r}")
         if self.continue_if_improving is not None and not self.continue_if_improving >= 0:
             raise ValueError(f"SnoptCfg.continue_if_improving must be >= 0 or None, got {self.continue_if_improving}")
 
@@ -97,6 +110,7 @@ class SnoptCfg:
             o.SetOption(sid, "Time limit", float(self.time_limit_s))
         if self.major_step_limit is not None:
             o.SetOption(sid, "Major step limit", float(self.major_step_limit))
+        o.SetOption(sid, "Verify level", int(self.verify_level))
         return o
 
 
