@@ -146,6 +146,41 @@ def test_cost_prices_only_what_goes_beyond_the_demonstrated_contact(piper, setup
         float(plain.score_torch(torch.tensor(q[None]), X)), rel=1e-12)
 
 
+def test_numpy_offsets_equal_the_torch_offsets_bit_for_bit(piper, setup):
+    """The numpy cost's hinge offsets (``_offsets_np``) are the torch route's (``_offsets``) to the bit,
+    with lift-off and set-down windows (a margin wide enough that the resting object's points lie
+    within it) and a contact phase, for plans on, near and away from the demonstrated contact;
+    planted: one offset changed is told apart."""
+    from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+
+    q, X_OG, obj_O, scene, X_WO_t = setup
+    grid = GridDistanceField.from_points(scene)
+    win = CollisionWindows(0.2, (_contact(X_WO_t, 0.3, 0.7, shift=(0.0, 0.0, 0.004)),), "test")  # lift-off 20%
+    m = 0.2
+    cfg = CollisionConfig(margin=m, liftoff_fraction=0.2, setdown_fraction=0.2)
+    rc = RobotSceneCollision(piper, grid, obj_O, config=cfg, windows=win)
+    n, N = rc.n_spheres, len(rc.object_points_O)
+    seen_contact, seen_ends = set(), set()
+    for dq in (0.0, 0.004, 0.3):
+        qq = q.copy()
+        qq[:, 1] += dq
+        pts, _, _, off_t = rc.points_and_offsets_W(torch.tensor(qq[None]), torch.tensor(X_OG))
+        obj = pts[0, :, n:].numpy()
+        d_obj = grid.distance_and_gradient(obj.reshape(-1, 3))[0].reshape(obj.shape[:2])
+        off_np = rc._offsets_np(obj, d_obj)
+        off_ref = rc._offsets(torch.as_tensor(obj[None]), torch.float64, d_obj[None])[0].numpy()
+        assert off_np.shape == off_ref.shape == (len(qq), n + N)
+        assert np.array_equal(off_np, off_ref) and np.array_equal(np.signbit(off_np), np.signbit(off_ref))
+        assert np.allclose(off_ref, off_t[0].numpy(), rtol=0, atol=1e-12)  # the route's own field distances
+        seen_contact.add(bool((off_np[3:8, n:] < -(m + 0.002)).any()))
+        seen_ends.add(bool((off_np[:3, n:] < 0).any() and (off_np[-3:, n:] < 0).any()))
+    assert seen_contact == {True, False}  # the contact floor applied to some plans' points, not to others'
+    assert True in seen_ends  # and the lift-off and set-down windows to the resting object's
+    planted = off_np.copy()
+    planted[0, n] = planted[0, n] - 1e-9
+    assert not np.array_equal(rc._offsets_np(obj, d_obj), planted)
+
+
 def test_task_windows_sources_and_validation(monkeypatch):
     import sys
 

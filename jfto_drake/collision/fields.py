@@ -289,7 +289,11 @@ class GridDistanceField(DistanceField):
         v = self.values
         sy, sz = v.shape[1] * v.shape[2], v.shape[2]
         # the 8 cell corners, (a, b, e) in C order, as one gather from the flat grid
-        corner = np.array([a * sy + b * sz + e for a in (0, 1) for b in (0, 1) for e in (0, 1)], np.int64)
+        corner = self.__dict__.get("_corner")
+        if corner is None or corner[0] != v.shape:
+            corner = self._corner = (v.shape, np.array([a * sy + b * sz + e for a in (0, 1) for b in (0, 1)
+                                                        for e in (0, 1)], np.int64))
+        corner = corner[1]
         flat0 = i0[:, 0] * sy + i0[:, 1] * sz + i0[:, 2]
         c = v.reshape(-1).take(corner[:, None] + flat0[None]).reshape(2, 2, 2, len(p))
         fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
@@ -301,8 +305,10 @@ class GridDistanceField(DistanceField):
         gy = (cx[1] - cx[0])
         gy = gy[0] * (1 - fz) + gy[1] * fz
         gz = cxy[1] - cxy[0]
-        g = np.stack([gx, gy, gz], axis=1) / self.spacing
-        r = np.linalg.norm(out, axis=1)
+        g = np.empty((len(p), 3))
+        g[:, 0], g[:, 1], g[:, 2] = gx, gy, gz
+        g /= self.spacing
+        r = np.sqrt(np.add.reduce(out * out, axis=1))  # np.linalg.norm(out, axis=1)'s own arithmetic, less overhead
         far = r > 0
         if far.any():  # beyond the grid: d(clamp) + |p - clamp|, gradient along the outward offset
             d = d + r

@@ -259,6 +259,34 @@ class RobotSceneCollision:
                 off[:, tt, ns:] = torch.where(torch.as_tensor(near, device=obj.device), torch.minimum(cur, floor), cur)
         return off
 
+    def _offsets_np(self, obj: np.ndarray, d_obj: np.ndarray) -> np.ndarray:
+        """:meth:`_offsets` of one trajectory in numpy, (T+1, P): the same operations on the object
+        points ``obj`` (T+1, N, 3) in W and the field's distances there ``d_obj`` (T+1, N), without
+        torch's per-operation overhead (the numpy cost calls it once per evaluation;
+        ``tests/test_collision_contacts.py`` checks it against :meth:`_offsets` bit for bit)."""
+        T1, N = obj.shape[:2]
+        ns, l = self.n_spheres, self.cfg.margin
+        off = np.zeros((T1, ns + N))
+        for frac, t_ref, first in ((self.liftoff_fraction, 0, True), (self.cfg.setdown_fraction, T1 - 1, False)):
+            n = liftoff_waypoints(frac, T1)
+            if n == 0:
+                continue
+            o = np.minimum(d_obj[t_ref] - l, 0.0)  # (N,)
+            ts = slice(0, n) if first else slice(T1 - n, T1)
+            off[ts, ns:] = np.minimum(off[ts, ns:], o[None])
+        if self.windows is None or not self.contact_depths_m:
+            return off
+        phase = np.linspace(0.0, 1.0, T1) if T1 > 1 else np.zeros(1)
+        for c, D, P in zip(self.windows.contacts, self.contact_depths_m, self._contact_points):
+            tt = np.flatnonzero(c.contains(phase))
+            if len(tt) == 0:
+                continue
+            p_demo = np.moveaxis(P[:, c.sample_index(phase[tt])], 0, 1)  # (nt, n_demos, N, 3)
+            near = c.within(p_demo[None], obj[None, tt])[0]                # (nt, N)
+            cur = off[tt, ns:]
+            off[tt, ns:] = np.where(near, np.minimum(cur, -(D + c.tolerance_m) - l), cur)
+        return off
+
     # ------------------------------------------------------------------ scores
     def score_torch(self, q: "torch.Tensor", X_OG: "torch.Tensor | None" = None) -> "torch.Tensor":
         """(B,) S_C of trajectories q (B, T+1, 6), differentiable w.r.t. q (and X_OG), with the
@@ -316,7 +344,7 @@ class RobotSceneCollision:
         clear = d.reshape(T1, P) - r
         if self.object_points_O is not None:
             d_obj = d.reshape(T1, P)[None, :, n_s:]
-            clear = clear - self._offsets(torch.as_tensor(obj[None]), torch.float64, d_obj)[0].numpy()
+            clear = clear - self._offsets_np(obj, d_obj[0])
         l = self.cfg.margin
         norm = max(T1 - 1, 1)
         score = float(np.maximum(l - clear, 0.0).sum() / (l * norm))

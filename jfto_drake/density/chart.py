@@ -77,6 +77,7 @@ class PhaseReference:
             raise ValueError("PhaseReference sigma_t and sigma_r must have shape (n,)")
         # geodesic increments between neighbouring grid rotations (n-1, 3)
         self._dphi = G.so3_log(np.swapaxes(self.R_ref[:-1], -1, -2) @ self.R_ref[1:])
+        self._at_cache: dict = {}
 
     @property
     def n(self) -> int:
@@ -100,8 +101,27 @@ class PhaseReference:
         return PhaseReference(R_ref, p_ref, s_t, s_r)
 
     def at(self, phase: np.ndarray):
-        """Interpolated reference at phases (N,) -> R_ref (N,3,3), p_ref (N,3), sigma_t (N,), sigma_r (N,)."""
+        """Interpolated reference at phases (N,) -> R_ref (N,3,3), p_ref (N,3), sigma_t (N,), sigma_r (N,).
+
+        Read-only arrays, remembered by the phases' value (a solver evaluates the density hundreds of
+        times on one phase grid; the interpolation was ~0.14 ms of a ~2.5 ms cost evaluation); at
+        most 8 grids are kept. The reference is not meant to change after construction (``_dphi``
+        is computed once too)."""
         phase = np.clip(np.asarray(phase, float), 0.0, 1.0)
+        key = (phase.shape, phase.tobytes())
+        cache = self.__dict__.setdefault("_at_cache", {})  # (a reference unpickled from before it existed)
+        hit = cache.get(key)
+        if hit is not None:
+            return hit
+        out = self._interpolate(phase)
+        for a in out:
+            a.flags.writeable = False
+        if len(cache) >= 8:
+            cache.clear()
+        cache[key] = out
+        return out
+
+    def _interpolate(self, phase: np.ndarray):
         u = phase * (self.n - 1)
         i0 = np.minimum(np.floor(u).astype(int), self.n - 2)
         a = u - i0
@@ -193,7 +213,7 @@ def chart_torch(ref: PhaseReference, X_WO: torch.Tensor, phase: np.ndarray):
 
     The reference depends on the phase only, so no gradient flows to the phase.
     """
-    R_ref, p_ref, st, sr = (torch.as_tensor(a, dtype=X_WO.dtype) for a in ref.at(phase))
+    R_ref, p_ref, st, sr = (torch.tensor(a, dtype=X_WO.dtype) for a in ref.at(phase))  # copies: at() is read-only
     R = X_WO[:, :3, :3]
     p = X_WO[:, :3, 3]
     R_refT = R_ref.transpose(-1, -2)

@@ -200,6 +200,21 @@ class FlowDensity:
         self._refresh()
 
     # ------------------------------------------------------------------ evaluation
+    def _phase_features(self, s: np.ndarray) -> np.ndarray:
+        """``phase_features_np(s, n_freq)`` (read-only), remembered by the phases' value like
+        :meth:`PhaseReference.at <jfto_drake.density.chart.PhaseReference.at>` (a solver asks on one grid
+        hundreds of times); at most 8 grids are kept."""
+        key = (s.shape, s.tobytes())
+        cache = self.__dict__.setdefault("_feature_cache", {})
+        f = cache.get(key)
+        if f is None:
+            f = phase_features_np(s, self.config.n_freq)
+            f.flags.writeable = False
+            if len(cache) >= 8:
+                cache.clear()
+            cache[key] = f
+        return f
+
     def _need_fast(self) -> None:
         if self.fnet is None:
             raise JftoError("this density was fitted with fast=False; pass exact=True or refit with fast=True")
@@ -214,7 +229,7 @@ class FlowDensity:
                 lq = self._exact_z(torch.as_tensor(z), s, n_steps).numpy()
             return lq + logjac
         self._need_fast()
-        f, _ = scalar_net_np(self._fw, z, phase_features_np(s, self.config.n_freq), need_grad=False)
+        f, _ = scalar_net_np(self._fw, z, self._phase_features(s), need_grad=False)
         return f + logjac
 
     def log_prob_and_grad(self, X_WO: np.ndarray, phase: np.ndarray, exact: bool = False, n_steps: int | None = None):
@@ -229,7 +244,7 @@ class FlowDensity:
             f, gz = lq.detach().numpy(), gz.numpy()
         else:
             self._need_fast()
-            f, gz = scalar_net_np(self._fw, z, phase_features_np(s, self.config.n_freq))
+            f, gz = scalar_net_np(self._fw, z, self._phase_features(s))
         return f + logjac, np.einsum("ni,nij->nj", gz, Jz) + dlogjac
 
     def grad_log_prob(self, X_WO: np.ndarray, phase: np.ndarray, exact: bool = False, n_steps: int | None = None) -> np.ndarray:

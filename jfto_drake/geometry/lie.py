@@ -26,11 +26,12 @@ _SMALL = 1e-6
 def hat(phi: np.ndarray) -> np.ndarray:
     """(..., 3) -> (..., 3, 3) skew-symmetric matrix with hat(a) @ b = a x b."""
     phi = np.asarray(phi, dtype=float)
-    z = np.zeros(phi.shape[:-1])
     x, y, w = phi[..., 0], phi[..., 1], phi[..., 2]
-    return np.stack(
-        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2
-    )
+    out = np.zeros(phi.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -w, y
+    out[..., 1, 0], out[..., 1, 2] = w, -x
+    out[..., 2, 0], out[..., 2, 1] = -y, x
+    return out
 
 
 def vee(Omega: np.ndarray) -> np.ndarray:
@@ -81,14 +82,17 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     # Shepperd: pick the largest of 4 candidates for the divisor.
     cand = np.stack([tr, m00, m11, m22], -1)
     k = np.argmax(cand, axis=-1)
-    q = np.empty(R.shape[:-2] + (4,))
     r = np.sqrt(np.maximum(1.0 + 2.0 * np.take_along_axis(cand, k[..., None], -1)[..., 0] - tr, 1e-300))
     s = 0.5 / r
-    q0 = np.stack([0.5 * r, (R[..., 2, 1] - R[..., 1, 2]) * s, (R[..., 0, 2] - R[..., 2, 0]) * s, (R[..., 1, 0] - R[..., 0, 1]) * s], -1)
-    q1 = np.stack([(R[..., 2, 1] - R[..., 1, 2]) * s, 0.5 * r, (R[..., 0, 1] + R[..., 1, 0]) * s, (R[..., 0, 2] + R[..., 2, 0]) * s], -1)
-    q2 = np.stack([(R[..., 0, 2] - R[..., 2, 0]) * s, (R[..., 0, 1] + R[..., 1, 0]) * s, 0.5 * r, (R[..., 1, 2] + R[..., 2, 1]) * s], -1)
-    q3 = np.stack([(R[..., 1, 0] - R[..., 0, 1]) * s, (R[..., 0, 2] + R[..., 2, 0]) * s, (R[..., 1, 2] + R[..., 2, 1]) * s, 0.5 * r], -1)
-    allq = np.stack([q0, q1, q2, q3], -2)
+    # the four candidates (rows: divisor from w, x, y, z), each distinct product computed once
+    h = 0.5 * r
+    a, b, c = (R[..., 2, 1] - R[..., 1, 2]) * s, (R[..., 0, 2] - R[..., 2, 0]) * s, (R[..., 1, 0] - R[..., 0, 1]) * s
+    xy, xz, yz = (R[..., 0, 1] + R[..., 1, 0]) * s, (R[..., 0, 2] + R[..., 2, 0]) * s, (R[..., 1, 2] + R[..., 2, 1]) * s
+    allq = np.empty(R.shape[:-2] + (4, 4))
+    allq[..., 0, 0], allq[..., 0, 1], allq[..., 0, 2], allq[..., 0, 3] = h, a, b, c
+    allq[..., 1, 0], allq[..., 1, 1], allq[..., 1, 2], allq[..., 1, 3] = a, h, xy, xz
+    allq[..., 2, 0], allq[..., 2, 1], allq[..., 2, 2], allq[..., 2, 3] = b, xy, h, yz
+    allq[..., 3, 0], allq[..., 3, 1], allq[..., 3, 2], allq[..., 3, 3] = c, xz, yz, h
     q = np.take_along_axis(allq, k[..., None, None].repeat(4, -1), -2)[..., 0, :]
     q = q * np.where(q[..., :1] < 0, -1.0, 1.0)
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
