@@ -374,7 +374,18 @@ class GraspModel:
         X = self._poses(X_OG)
         if self.enc.rotation not in ("matrix", "axes"):
             return self._grad_via_torch(X)
-        return self._blocks(self._logit_grad, X)
+        if len(X) > 4:
+            return self._blocks(self._logit_grad, X)
+        # a solver asks twice at one grasp (the cost's S_G, then the grasp_feasibility constraint):
+        # the last few poses' answer is kept, read-only
+        key = X.tobytes()
+        last = self.__dict__.get("_last_logit_grad")
+        if last is not None and last[0] == key:
+            return last[1], last[2]
+        z, g = self._blocks(self._logit_grad, X)
+        z.flags.writeable = g.flags.writeable = False
+        self._last_logit_grad = (key, z, g)
+        return z, g
 
     def _logit_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         enc = self.enc
