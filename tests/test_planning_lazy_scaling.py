@@ -236,7 +236,10 @@ def test_lazy_solve_imposes_binding_velocity_limits(toy, monkeypatch):
     assert np.abs(np.diff(c.q, axis=0)).max() <= 0.09 * ctx.dt + 1e-6
 
 
-def test_a_start_that_breaks_a_lazy_constraint_is_solved_with_every_constraint(toy, monkeypatch):
+def test_a_start_that_breaks_only_the_velocity_rows_keeps_them_and_the_rest_lazy(toy, monkeypatch):
+    """The velocity rows the start breaks are imposed from the first step (the solution holds them
+    without a second solve); the nonlinear q_0 constraints stay unbound in that solve (planted: one
+    that counts its evaluations is called only by the checks of the start and of the solution)."""
     ctx, start = toy
     orig = PL._limits
 
@@ -245,9 +248,21 @@ def test_a_start_that_breaks_a_lazy_constraint_is_solved_with_every_constraint(t
         return lo, hi, np.full_like(v, 0.05), a
 
     monkeypatch.setattr(PL, "_limits", slow)
+    calls = {"n": 0}
+
+    def counted(tp, ctx_, obj):
+        def f(x):
+            calls["n"] += 1
+            return np.array([1.0]), np.zeros((1, 6))
+
+        add_vector_constraint(tp, f, 1, [0.0], [np.inf], "grasp_feasibility", n_vars=6)
+
+    monkeypatch.setattr(PL, "_add_grasp_constraint", counted)
     c = solve_start(ctx, PlannerCfg(n_starts=1), start, 0)
-    assert "the start breaks velocity_limits" in c.solver_status, c.solver_status
+    assert c.solver_status.endswith("held unimposed (the start broke velocity_limits; velocity_limits imposed from "
+                                    "the first step)"), c.solver_status
     assert np.abs(np.diff(c.q, axis=0)).max() <= 0.05 * ctx.dt + 1e-6
+    assert calls["n"] == 2  # the start's check and the solution's: never inside the solve
     # the check of the start counts: the first history entry comes after it
     assert c.history[0][0] > 0 and c.solve_s >= c.history[-1][0]
 

@@ -81,7 +81,8 @@ class PlannerCfg:
     #: solves' plans slipped 3.9 and 2.1 (held). Nor from a start that breaks one of them other than
     #: those in ``LAZY_DESPITE_START`` (saw's first start breaks grasp_clearance; the multimodality
     #: study's blended starts all do): those are solved with every constraint from the first step
-    #: (still scaled). Measured on the full multimodality study (40 starts, stop 22's cost): 38 of 40
+    #: (still scaled); a start that breaks only the velocity or acceleration rows
+    #: (``LINEAR_LAZY_CONSTRAINTS``; solder's) keeps those rows imposed and the others lazy. Measured on the full multimodality study (40 starts, stop 22's cost): 38 of 40
     #: flow plans in a mode so, 36 with the lazy first solve from every start, 37 with neither the
     #: lazy solve nor the scaling (the same three mid-way starts, w = 0.45-0.52, miss either way:
     #: rounding-level changes of the cost move them; stop 21's cost gave 40). The check of the start
@@ -532,16 +533,24 @@ LAZY_CONSTRAINTS = ("velocity_limits", "acceleration_limits",
 #: sooner than Adam instead of 4.2-6.8x (the same hour). The solution is checked like any lazy constraint.
 LAZY_DESPITE_START = ("grasp_feasibility",)
 
+#: the lazy constraints that are linear rows. A start that breaks only these (and those of
+#: ``LAZY_DESPITE_START``) keeps them imposed from the first step, and the nonlinear ones lazy: the
+#: rows cost SNOPT little per iteration, the nonlinear constraints on q_0 most of it (stop 24, solder's
+#: seed-2 start of the solver comparison, which breaks the velocity limits: 6.1 ms per evaluation with
+#: every constraint, ~2 ms without the q_0 ones). Its solution is checked like any lazy one.
+LINEAR_LAZY_CONSTRAINTS = ("velocity_limits", "acceleration_limits")
 
-def unbind_lazy_constraints(tp) -> list:
-    """Remove ``tp``'s bindings of :data:`LAZY_CONSTRAINTS` from its program (``tp.bindings`` and
-    ``tp.constraints`` keep them, so :func:`lazy_constraint_violations` still checks them) and return
-    them, in the order they were added, for :func:`bind_lazy_constraints` to impose them again. The
-    program left is :func:`build_start_program`'s ``lazy=True`` one (the same variables, bounds, cost,
-    other constraints and scaling) without a second build (~0.5 ms per start)."""
+
+def unbind_lazy_constraints(tp, keep=()) -> list:
+    """Remove ``tp``'s bindings of :data:`LAZY_CONSTRAINTS` but those named in ``keep`` from its program
+    (``tp.bindings`` and ``tp.constraints`` keep them, so :func:`lazy_constraint_violations` still checks
+    them) and return them, in the order they were added, for :func:`bind_lazy_constraints` to impose
+    them again. The program left (``keep`` empty) is :func:`build_start_program`'s ``lazy=True`` one (the
+    same variables, bounds, cost, other constraints and scaling) without a second build (~0.5 ms per
+    start)."""
     out = []
     for name, b in list(tp.bindings.items()):
-        if name in LAZY_CONSTRAINTS:
+        if name in LAZY_CONSTRAINTS and name not in keep:
             if tp.prog.RemoveConstraint(b) != 1:
                 raise RuntimeError(f"constraint {name!r} was not in the program it was bound to")
             out.append(b)
@@ -618,18 +627,21 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         tol = scfg.major_feasibility_tolerance
         broken = lazy_constraint_violations(tp, start.q, tol)
         at_start = [n for n in broken if n not in LAZY_DESPITE_START]
-        if at_start:  # the start breaks some: they may well bind, so impose them from the first step
+        if not set(at_start) <= set(LINEAR_LAZY_CONSTRAINTS):
+            # the start breaks nonlinear ones: they may well bind, so impose every one from the first step
             pre = time.perf_counter() - t0
             r = solve_program(tp, scfg)
             return Candidate(r.q, r.objective, f"{r.solver_status} (the start breaks {', '.join(at_start)}: "
                              "solved with every constraint)", r.success, time.perf_counter() - t0, r.evaluations,
                              index, start.demo, [(pre + t, v) for t, v in r.history], r.cost_errors)
-        unbound = unbind_lazy_constraints(tp)  # the same program without them: one build, one cost
+        # the same program without them (one build, one cost); rows the start breaks stay imposed
+        unbound = unbind_lazy_constraints(tp, keep=at_start)
         pre = time.perf_counter() - t0
         r1 = solve_program(tp, scfg)
         history = [(pre + t, v) for t, v in r1.history]
         violated = lazy_constraint_violations(tp, r1.q, tol)
-        note = f" (the start broke {', '.join(broken)})" if broken else ""
+        note = f" (the start broke {', '.join(broken)}" + (f"; {', '.join(at_start)} imposed from the first step"
+                                                           if at_start else "") + ")" if broken else ""
         if not violated:
             return Candidate(r1.q, r1.objective, f"{r1.solver_status}; lazy constraints held unimposed{note}",
                              r1.success, time.perf_counter() - t0, r1.evaluations, index, start.demo, history,
