@@ -327,3 +327,31 @@ def test_snopt_without_its_derivative_check_takes_the_same_steps_one_evaluation_
     assert hc[0] == hp[0] and hc[2:] == hp[1:] and hc[1] != hp[1]
     with pytest.raises(ValueError, match="verify_level"):
         SnoptCfg(verify_level=4)
+
+
+@pytest.mark.parametrize("qp", ["cholesky", "cg", "cg_if_nonlinear"])
+def test_snopt_qp_solvers_reach_a_constrained_optimum(qp):
+    """Each of SNOPT's QP solvers that ``SnoptCfg.qp_solver`` names solves a bowl whose optimum lies
+    outside a disc on q_0 (the nearest point of the disc's circle: the closed form); the program is
+    "nonlinear" only with the disc (``has_nonlinear_constraints``)."""
+    from jfto_drake.planning.solvers import has_nonlinear_constraints
+
+    n_wp, n_j = 3, 2
+    target = np.array([0.9, 0.6])                       # every waypoint wants this point
+
+    def vg(x):
+        d = x.reshape(n_wp, n_j) - target
+        return float(np.sum(d ** 2)), (2 * d).reshape(-1)
+
+    tp = build_trajectory_program(n_wp, -np.ones(n_j) * 2, np.ones(n_j) * 2, v_max=np.ones(n_j) * 50, dt=0.1,
+                                  q_init=np.zeros((n_wp, n_j)))
+    add_cost(tp, vg, "bowl")
+    assert not has_nonlinear_constraints(tp.prog)
+    add_vector_constraint(tp, lambda x: (np.array([x @ x]), 2 * x[None]), 1, [-np.inf], [0.25], "disc", n_vars=n_j)
+    assert has_nonlinear_constraints(tp.prog)
+    r = solve_program(tp, SnoptCfg(qp_solver=qp))
+    want = np.tile(target, (n_wp, 1))
+    want[0] = 0.5 * target / np.linalg.norm(target)    # q_0 on the disc's edge, radius 0.5
+    np.testing.assert_allclose(r.q, want, atol=1e-4)
+    with pytest.raises(ValueError, match="qp_solver"):
+        SnoptCfg(qp_solver="qn")

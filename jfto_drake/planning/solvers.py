@@ -76,7 +76,22 @@ class SnoptCfg:
     joints, objective and history, one evaluation shorter); the gradients themselves are checked
     against finite differences and the torch form in the tests (``tests/test_planning_machinery.py``,
     ``tests/test_planning_numpy_cost.py``). Set 0 (or 1-3 for SNOPT's fuller checks) to have SNOPT check a
-    cost of your own."""
+    cost of your own.
+
+    ``qp_solver``: how SNOPT solves its QP subproblems. "cholesky" (SNOPT's default: a dense Cholesky
+    factor of the reduced Hessian; the default), "cg" (conjugate gradients on it), or "cg_if_nonlinear"
+    (CG where the program has a constraint other than linear rows and bounds, Cholesky otherwise).
+    Measured (stop 24, this 2-core machine): a 198-variable quadratic toy with the 192 velocity rows,
+    Cholesky 1.14 ms per evaluation and CG 1.49 without a nonlinear constraint, 3.0 and 1.37 with one
+    on 6 variables (the same 17 evaluations and optimum); on the solver comparison's starts that are
+    solved with their q_0 constraints (saw seeds 0-2, solder seed 2), 5.1-6.4 -> 3.4-4.3 ms per
+    evaluation with the same evaluations to Adam's final objective; the free solves (linear rows only)
+    keep Cholesky. Why it is not the default: every solve with q_0 constraints moves with it, the
+    baselines' too, and Table I's rotation wins fell from 6 to 5 of 7 ("cg_if_nonlinear", 3 seeds:
+    solder's sequential plans 0.0483 -> 0.0220 rad against joint's 0.0311 -> 0.0228; figure8's joint
+    0.0201 -> 0.0326 against 0.0339); the multimodality study stayed at 38 of 40 (two other mid-way
+    starts missing) at half the time per plan (2.4 -> 1.2 s). Stop 23 had measured CG on hammer's
+    constrained solve 25% later to Adam's objective (hammer's starts solve free since)."""
 
     major_optimality_tolerance: float = 1e-4
     major_feasibility_tolerance: float = 1e-6
@@ -87,12 +102,15 @@ class SnoptCfg:
     continue_if_improving: float | None = 0.02
     max_blocks: int = 3
     verify_level: int = -1
+    qp_solver: str = "cholesky"
 
     name = "snopt"
 
     def __post_init__(self) -> None:
         if self.max_blocks < 1:
             raise ValueError(f"SnoptCfg.max_blocks must be >= 1, got {self.max_blocks}")
+        if self.qp_solver not in ("cholesky", "cg", "cg_if_nonlinear"):
+            raise ValueError(f"SnoptCfg.qp_solver must be 'cholesky', 'cg' or 'cg_if_nonlinear', got {self.qp_solver!r}")
         if self.verify_level not in (-1, 0, 1, 2, 3):
             raise ValueError(f"SnoptCfg.verify_level must be one of -1 (no check), 0, 1, 2, 3 (SNOPT's Verify "
                              f"level), got {self.verify_level!r}")
@@ -242,6 +260,13 @@ def apply_variable_scaling(tp: TrajectoryProgram, q0_scale: float | None, joint_
     return S
 
 
+def has_nonlinear_constraints(prog) -> bool:
+    """Whether ``prog`` has a constraint other than linear rows and bounds (a Python or other generic one)."""
+    n_linear = len(prog.linear_constraints()) + len(prog.linear_equality_constraints()) + \
+        len(prog.bounding_box_constraints())
+    return len(prog.GetAllConstraints()) > n_linear
+
+
 def solve_program(tp: TrajectoryProgram, cfg=None) -> SolveResult:
     """Solve ``tp`` with the solver that ``cfg`` names (``SnoptCfg`` by default)."""
     cfg = cfg or SnoptCfg()
@@ -260,6 +285,9 @@ def solve_program(tp: TrajectoryProgram, cfg=None) -> SolveResult:
         x0[idx] = np.asarray(tp.q_init, float).reshape(-1)
     t0 = time.perf_counter()
     options = cfg.options()
+    if cfg.name == "snopt" and (cfg.qp_solver == "cg" or (cfg.qp_solver == "cg_if_nonlinear"
+                                                          and has_nonlinear_constraints(tp.prog))):
+        options.SetOption(SnoptSolver.id(), "QPSolver CG", 1)
     blocks = 0
     while True:
         start = len(tp.costs[0].history) if tp.costs else 0
