@@ -82,9 +82,10 @@ class PlannerCfg:
     #: those in ``LAZY_DESPITE_START`` (saw's first start breaks grasp_clearance; the multimodality
     #: study's blended starts all do): those are solved with every constraint from the first step
     #: (still scaled); a start that breaks only the velocity or acceleration rows
-    #: (``LINEAR_LAZY_CONSTRAINTS``; solder's) keeps those rows imposed and the others lazy. Measured on the full multimodality study (40 starts, stop 22's cost): 38 of 40
-    #: flow plans in a mode so, 36 with the lazy first solve from every start, 37 with neither the
-    #: lazy solve nor the scaling (the same three mid-way starts, w = 0.45-0.52, miss either way:
+    #: (``LINEAR_LAZY_CONSTRAINTS``; solder's) keeps those rows imposed and the others lazy.
+    #: Measured on the full multimodality study (40 starts, stop 22's cost): 38 of 40 flow plans in
+    #: a mode so, 36 with the lazy first solve from every start, 37 with neither the lazy solve nor
+    #: the scaling (the same three mid-way starts, w = 0.45-0.52, miss either way:
     #: rounding-level changes of the cost move them; stop 21's cost gave 40). The check of the start
     #: and of the solution, and the unbinding and binding of the lazy constraints, count in the
     #: candidate's history and time; building the program does not (nor in a plain solve). False:
@@ -537,7 +538,11 @@ LAZY_DESPITE_START = ("grasp_feasibility",)
 #: ``LAZY_DESPITE_START``) keeps them imposed from the first step, and the nonlinear ones lazy: the
 #: rows cost SNOPT little per iteration, the nonlinear constraints on q_0 most of it (stop 24, solder's
 #: seed-2 start of the solver comparison, which breaks the velocity limits: 6.1 ms per evaluation with
-#: every constraint, ~2 ms without the q_0 ones). Its solution is checked like any lazy one.
+#: every constraint, ~2 ms without the q_0 ones; SNOPT vs Adam on that pair 2.9x -> 7.5x and 3.9x -> 6.8x
+#: in two same-hour A/B runs). Its solution is checked like any lazy one. Measured effects (stop 24):
+#: Table I's solder joint row better (rotation 0.0311 -> 0.0231 rad over three seeds); ``jfto plan
+#: --task solder`` now takes two passes (its first pass's grasps fail the geometric check; 4.6 -> 8.5
+#: s) and gives a better plan (rotation 0.043 -> 0.019 rad, held in simulation).
 LINEAR_LAZY_CONSTRAINTS = ("velocity_limits", "acceleration_limits")
 
 
