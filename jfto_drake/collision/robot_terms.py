@@ -227,43 +227,28 @@ class RobotSceneCollision:
         return pts, self.radii, active, off
 
     def _offsets(self, obj: "torch.Tensor", dtype, d_obj: "np.ndarray | None" = None) -> "torch.Tensor":  # noqa: ANN001
-        """(B, T+1, P) hinge offsets from the object points obj (B, T+1, N, 3) in W. ``d_obj``
-        (B, T+1, N): the field's distances at those points when the caller has them (the numpy
-        route), so that only the first and last waypoints' are read instead of computed again."""
+        """(B, T+1, P) hinge offsets from the object points obj (B, T+1, N, 3) in W: :meth:`_offsets_np`
+        of each trajectory (constants: no gradient), computed in float64 and returned as ``dtype`` on
+        obj's device. ``d_obj`` (B, T+1, N): the field's distances at those points when the caller has
+        them, so that only the first and last waypoints' are read instead of computed again."""
         import torch
 
         B, T1, N = obj.shape[:3]
-        ns, l = self.n_spheres, self.cfg.margin
-        off = torch.zeros(B, T1, ns + N, dtype=dtype, device=obj.device)
         with torch.no_grad():
-            for frac, t_ref, first in ((self.liftoff_fraction, 0, True), (self.cfg.setdown_fraction, T1 - 1, False)):
-                n = liftoff_waypoints(frac, T1)
-                if n == 0:
-                    continue
-                d_ref = self.field.distance_torch(obj[:, t_ref]) if d_obj is None else \
-                    torch.as_tensor(d_obj[:, t_ref], dtype=obj.dtype, device=obj.device)
-                o = torch.clamp(d_ref - l, max=0.0)  # (B, N)
-                ts = slice(0, n) if first else slice(T1 - n, T1)
-                off[:, ts, ns:] = torch.minimum(off[:, ts, ns:], o[:, None].to(dtype))
-            if self.windows is None or not self.contact_depths_m:
-                return off
-            phase = np.linspace(0.0, 1.0, T1) if T1 > 1 else np.zeros(1)
-            for c, D, P in zip(self.windows.contacts, self.contact_depths_m, self._contact_points):
-                tt = np.flatnonzero(c.contains(phase))
-                if len(tt) == 0:
-                    continue
-                p_demo = np.moveaxis(P[:, c.sample_index(phase[tt])], 0, 1)  # (nt, n_demos, N, 3)
-                near = c.within(p_demo[None], obj[:, tt].cpu().numpy())      # (B, nt, N)
-                floor = torch.full_like(off[:, tt, ns:], -(D + c.tolerance_m) - l)
-                cur = off[:, tt, ns:]
-                off[:, tt, ns:] = torch.where(torch.as_tensor(near, device=obj.device), torch.minimum(cur, floor), cur)
-        return off
+            p = obj.detach().cpu().numpy()
+            if d_obj is None:
+                d_obj = np.zeros((B, T1, N))
+                for t in {0, T1 - 1}:
+                    d_obj[:, t] = self.field.distance_torch(obj[:, t].detach()).cpu().numpy()
+            off = np.stack([self._offsets_np(p[b], d_obj[b]) for b in range(B)])
+        return torch.as_tensor(off, dtype=dtype, device=obj.device)
 
     def _offsets_np(self, obj: np.ndarray, d_obj: np.ndarray) -> np.ndarray:
-        """:meth:`_offsets` of one trajectory in numpy, (T+1, P): the same operations on the object
-        points ``obj`` (T+1, N, 3) in W and the field's distances there ``d_obj`` (T+1, N), without
-        torch's per-operation overhead (the numpy cost calls it once per evaluation;
-        ``tests/test_collision_contacts.py`` checks it against :meth:`_offsets` bit for bit)."""
+        """(T+1, P) hinge offsets of one trajectory, from its object points ``obj`` (T+1, N, 3) in W and
+        the field's distances there ``d_obj`` (T+1, N; only the first and last waypoints' are read):
+        the lift-off and set-down windows' ``min(d_ref - l, 0)``, and in a contact phase the floor
+        ``-(D + tolerance) - l`` at the points near a demonstration. In numpy: the numpy cost calls it
+        once per evaluation (``tests/test_collision_contacts.py`` checks it against the torch route)."""
         T1, N = obj.shape[:2]
         ns, l = self.n_spheres, self.cfg.margin
         off = np.zeros((T1, ns + N))
@@ -274,18 +259,29 @@ class RobotSceneCollision:
             o = np.minimum(d_obj[t_ref] - l, 0.0)  # (N,)
             ts = slice(0, n) if first else slice(T1 - n, T1)
             off[ts, ns:] = np.minimum(off[ts, ns:], o[None])
-        if self.windows is None or not self.contact_depths_m:
-            return off
-        phase = np.linspace(0.0, 1.0, T1) if T1 > 1 else np.zeros(1)
-        for c, D, P in zip(self.windows.contacts, self.contact_depths_m, self._contact_points):
-            tt = np.flatnonzero(c.contains(phase))
-            if len(tt) == 0:
-                continue
-            p_demo = np.moveaxis(P[:, c.sample_index(phase[tt])], 0, 1)  # (nt, n_demos, N, 3)
-            near = c.within(p_demo[None], obj[None, tt])[0]                # (nt, N)
+        for c, tt, p_demo, floor in self._contact_refs(T1):
+            near = c.within(p_demo[None], obj[None, tt])[0]                 # (nt, N)
             cur = off[tt, ns:]
-            off[tt, ns:] = np.where(near, np.minimum(cur, -(D + c.tolerance_m) - l), cur)
+            off[tt, ns:] = np.where(near, np.minimum(cur, floor), cur)
         return off
+
+    def _contact_refs(self, T1: int) -> list:
+        """Per contact phase with waypoints in it, for a plan of ``T1`` waypoints on the phase grid
+        ``linspace(0, 1, T1)``: (the contact phase, its waypoints tt, the demonstrations' object points there
+        (nt, n_demos, N, 3), the offset floor ``-(D + tolerance) - l``); fixed by T1, so kept."""
+        cache = self.__dict__.setdefault("_contact_refs_cache", {})
+        refs = cache.get(T1)
+        if refs is None:
+            refs = []
+            if self.windows is not None and self.contact_depths_m:
+                phase = np.linspace(0.0, 1.0, T1) if T1 > 1 else np.zeros(1)
+                for c, D, P in zip(self.windows.contacts, self.contact_depths_m, self._contact_points):
+                    tt = np.flatnonzero(c.contains(phase))
+                    if len(tt):
+                        refs.append((c, tt, np.moveaxis(P[:, c.sample_index(phase[tt])], 0, 1),
+                                     -(D + c.tolerance_m) - self.cfg.margin))
+            cache[T1] = refs
+        return refs
 
     # ------------------------------------------------------------------ scores
     def score_torch(self, q: "torch.Tensor", X_OG: "torch.Tensor | None" = None) -> "torch.Tensor":
