@@ -313,3 +313,36 @@ def test_sequential_second_stage_follows_one_or_all_demonstrations(real_cup):
     assert float(d[1].mean()) != pytest.approx(float(d.mean()), rel=1e-3)   # the two targets differ here
     with pytest.raises(ValueError, match="stage2_demos"):
         ctx.objective("sequential", stage=2, stage2_demos="nearest")
+
+
+def test_adam_history_stamped_when_the_cost_is_known(monkeypatch):
+    """Adam's history times an iteration's cost when its forward pass has it, before the backward pass
+    and the step (as the Drake solvers' adapter stamps an evaluation): a planted clock that only the
+    backward pass advances, by 1 s, reads k - 1 at iteration k's entry (stamped after the backward it
+    would read k)."""
+    import types
+
+    import jfto_drake.planning.adam as adam_mod
+
+    clock = {"t": 0.0}
+
+    class _SlowBackward(torch.autograd.Function):
+        @staticmethod
+        def forward(ctx, q):  # noqa: ANN001, ANN205
+            return q
+
+        @staticmethod
+        def backward(ctx, g):  # noqa: ANN001, ANN205
+            clock["t"] += 1.0
+            return g
+
+    def score(q):  # noqa: ANN001, ANN202
+        q = _SlowBackward.apply(q)
+        return -((q - 0.3) ** 2).sum(dim=(1, 2))
+
+    monkeypatch.setattr(adam_mod, "time", types.SimpleNamespace(perf_counter=lambda: clock["t"]))
+    res = solve_adam(score, np.zeros((3, 2)), -np.ones(2), np.ones(2), None, 0.1, AdamCfg(lr=0.05, iterations=7))
+    assert [t for t, _ in res.history] == [float(k) for k in range(7)]
+    assert res.solve_s == 7.0  # the whole solve still counts every backward pass
+    costs = [v for _, v in res.history]
+    assert costs[0] == pytest.approx(6 * 0.09) and all(b <= a for a, b in zip(costs, costs[1:]))

@@ -36,7 +36,8 @@ class AdamCfg:
 @dataclass
 class AdamResult:
     """Best trajectory ``q`` (T+1, 6), its cost (-score, comparable to Drake's objective),
-    iterations, wall time, per-candidate final costs, and ``history`` (time s, best cost)."""
+    iterations, wall time, per-candidate final costs, and ``history`` ((time s, best cost) per iteration,
+    stamped when the iteration's cost is known: after its forward pass, before its backward pass)."""
 
     q: np.ndarray
     objective: float
@@ -95,18 +96,23 @@ def solve_adam(score_fn: Callable[[torch.Tensor], torch.Tensor], q_init: np.ndar
         if step is not None:
             excess = torch.relu((q[:, 1:] - q[:, :-1]).abs() - step)
             loss_b = loss_b + cfg.velocity_penalty * (excess * excess).sum(dim=(1, 2))
+        # the iteration's cost is known here, before its backward pass and step: the history is stamped
+        # now, as the Drake solvers' adapter stamps an evaluation when its value is known (the bench's
+        # "time to within 1%" compares the two; stamped after the step, as before stop 25, Adam's times
+        # carried one backward pass and step too many, ~3 of ~6.6 ms per iteration on this 2-core CPU)
+        cur = float(loss_b.detach().min())
+        t_known = time.perf_counter() - t0
         loss_b.sum().backward()
         opt.step()
         with torch.no_grad():
             q.clamp_(lo, hi)
-        cur = float(loss_b.detach().min())
         improved = (not np.isfinite(best)) or cur < best - cfg.rel_tol * max(abs(best), 1.0)
         if improved:
             since_improve = 0
         else:
             since_improve += 1
         best = min(best, cur)
-        history.append((time.perf_counter() - t0, best))
+        history.append((t_known, best))
         if progress is not None:
             progress(it, cfg.iterations, {"best_cost": best})
         if since_improve >= cfg.patience:
