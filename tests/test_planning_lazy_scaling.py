@@ -114,6 +114,11 @@ def test_lazy_constraint_violations_closed_form():
     q[0, 0], q[0, 1] = 0.6, 0.2 + 1e-3
     assert lazy_constraint_violations(tp, q, 1e-6) == ["grasp_on_object"]
     assert lazy_constraint_violations(tp, q, 2e-3) == []
+    q[0, 0] = 0.4  # both broken; skip and only choose which are evaluated
+    assert lazy_constraint_violations(tp, q, 1e-6) == ["grasp_feasibility", "grasp_on_object"]
+    assert lazy_constraint_violations(tp, q, 1e-6, skip=("grasp_feasibility",)) == ["grasp_on_object"]
+    assert lazy_constraint_violations(tp, q, 1e-6, only=("grasp_feasibility",)) == ["grasp_feasibility"]
+    assert lazy_constraint_violations(tp, q, 1e-6, skip=("grasp_feasibility",), only=("grasp_feasibility",)) == []
 
 
 def test_lazy_constraint_violations_counts_a_failing_constraint():
@@ -248,11 +253,11 @@ def test_a_start_that_breaks_only_the_velocity_rows_keeps_them_and_the_rest_lazy
         return lo, hi, np.full_like(v, 0.05), a
 
     monkeypatch.setattr(PL, "_limits", slow)
-    calls = {"n": 0}
+    calls = []
 
     def counted(tp, ctx_, obj):
         def f(x):
-            calls["n"] += 1
+            calls.append(np.array(x, float))
             return np.array([1.0]), np.zeros((1, 6))
 
         add_vector_constraint(tp, f, 1, [0.0], [np.inf], "grasp_feasibility", n_vars=6)
@@ -262,7 +267,11 @@ def test_a_start_that_breaks_only_the_velocity_rows_keeps_them_and_the_rest_lazy
     assert c.solver_status.endswith("held unimposed (the start broke velocity_limits; velocity_limits imposed from "
                                     "the first step)"), c.solver_status
     assert np.abs(np.diff(c.q, axis=0)).max() <= 0.05 * ctx.dt + 1e-6
-    assert calls["n"] == 2  # the start's check and the solution's: never inside the solve
+    # never inside the solve: the solution's check, then (LAZY_DESPITE_START, for the status only,
+    # after the timing) the start's
+    assert len(calls) == 2
+    np.testing.assert_array_equal(calls[0], c.q[0])
+    np.testing.assert_array_equal(calls[1], start.q[0])
     # the check of the start counts: the first history entry comes after it
     assert c.history[0][0] > 0 and c.solve_s >= c.history[-1][0]
 
@@ -391,3 +400,23 @@ def test_a_start_may_break_grasp_feasibility_and_still_be_solved_free_first(toy,
     assert c.q[0, 1] <= ceiling + 1e-6
     eager = solve_start(ctx, PlannerCfg(n_starts=1, lazy_constraints=False), start, 0)
     assert c.objective == pytest.approx(eager.objective, abs=1e-3 * max(1.0, abs(eager.objective)))
+
+
+def test_the_scaled_programs_step_limit(toy, monkeypatch):
+    """``PlannerCfg.scaled_major_step_limit`` reaches SNOPT where the variable scaling applies, unless
+    SNOPT's settings name a limit (the multimodality study's 0.05), and nowhere else: no scaling, another
+    solver, the smooth grasp tests held, or None."""
+    ctx, start = toy
+    f = PL._start_solver_cfg
+    assert f(ctx, PlannerCfg()).major_step_limit == PlannerCfg().scaled_major_step_limit == 0.003
+    assert f(ctx, PlannerCfg(scaled_major_step_limit=0.01)).major_step_limit == 0.01
+    assert f(ctx, PlannerCfg(snopt=SnoptCfg(major_step_limit=0.05))).major_step_limit == 0.05
+    assert f(ctx, PlannerCfg(scaled_major_step_limit=None)).major_step_limit is None
+    assert f(ctx, PlannerCfg(q0_scale=None, joint_scales=None)).major_step_limit is None
+    assert f(ctx, PlannerCfg(solver="ipopt")) == PlannerCfg().ipopt  # IPOPT's settings, untouched
+    from pydrake.solvers import SnoptSolver  # and it reaches SNOPT's options
+
+    assert f(ctx, PlannerCfg()).options().options[SnoptSolver.id().name()]["Major step limit"] == 0.003
+    monkeypatch.setattr(PL, "_grasp_geometry", lambda ctx_, cfg_: None if cfg_.grasp_geometry == "never"
+                        else _StubGraspGeometry())
+    assert f(ctx, PlannerCfg(grasp_geometry="always")).major_step_limit is None

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -112,6 +112,20 @@ class PlannerCfg:
     #: (slip 4.6 cm / 29 deg), where the unscaled solve's plan held (2.3 deg).
     q0_scale: float | None = 0.1
     joint_scales: tuple | None = (0.93, 1.01, 0.78, 1.29, 0.99, 1.96)
+    #: SNOPT's "Major step limit" in the programs that the variable scaling applies to, unless
+    #: ``snopt.major_step_limit`` names one (that wins; the multimodality study's does); None: SNOPT's
+    #: default (2). SNOPT bounds each line search's step by this times (1 + |x|), in the scaled
+    #: variables. Why: SNOPT's first quasi-Newton steps start from a multiple of the identity, and in
+    #: nearly every solve its second and fourth evaluations were trial steps of ~1 rad on one joint
+    #: (metertape: waypoint 1's joint 2 by 1.01 rad; costs of 700-2400 against ~-10), each followed by a
+    #: backtrack; bounded, those evaluations are useful steps. Measured (stop 25, full models, T = 32,
+    #: the solver comparison's 21 task/seed pairs, one start, this 2-core CPU): evaluations until
+    #: within 1% of Adam's final objective, default -> 0.003: drill 4/6/6 -> 3/5/4, figure8 seed 2
+    #: 10 -> 8, hammer 7/7/6 -> 4/4/3, metertape 15/15/17 -> 10/10/10, saw 37/19/3 -> 31/15/2, solder
+    #: seed 2 20 -> 15, cup and the rest the same; final objectives within 0.016 either way (solder
+    #: seed 0 -11.0197 -> -11.0035, hammer -11.3710 -> -11.3726). 0.01 and 0.005 left most of the
+    #: wild steps; 0.001 stalled saw seed 0 (never within 1% of Adam's objective).
+    scaled_major_step_limit: float | None = 0.003
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
     reach_rot_tol_rad: float = 0.1
     snopt: SnoptCfg = field(default_factory=SnoptCfg)
@@ -496,6 +510,17 @@ def _snopt_without_grasp_tests(ctx: PlanningContext, cfg: PlannerCfg) -> bool:
     return cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None
 
 
+def _start_solver_cfg(ctx: PlanningContext, cfg: PlannerCfg):
+    """The solver settings of :func:`build_start_program`'s programs: ``cfg``'s, with
+    ``PlannerCfg.scaled_major_step_limit`` where the variable scaling applies and SNOPT's settings name
+    no step limit of their own."""
+    scfg = cfg.solver_cfg()
+    if (_snopt_without_grasp_tests(ctx, cfg) and (cfg.q0_scale is not None or cfg.joint_scales is not None)
+            and cfg.scaled_major_step_limit is not None and scfg.major_step_limit is None):
+        scfg = replace(scfg, major_step_limit=cfg.scaled_major_step_limit)
+    return scfg
+
+
 def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj, q_init: np.ndarray,
                         lazy: bool = False):
     """The joint or distance method's waypoint program for ``start`` (objective ``obj``, initial guess
@@ -584,22 +609,27 @@ def bind_lazy_constraints(tp, unbound: list) -> None:
         tp.prog.AddConstraint(b)
 
 
-def lazy_constraint_violations(tp, q: np.ndarray, tol: float) -> list[str]:
+def lazy_constraint_violations(tp, q: np.ndarray, tol: float, skip=(), only=None) -> list[str]:
     """Names of ``tp``'s constraints in :data:`LAZY_CONSTRAINTS` that ``q`` (T+1, n_j) violates by more
     than ``tol`` (absolute, in each constraint's own units: rad for the limits' rows; the bindings'
-    own bounds). A constraint whose evaluation fails counts as violated."""
+    own bounds). A constraint whose evaluation fails counts as violated. Those named in ``skip`` are
+    not evaluated; with ``only``, only those named there are."""
     x = np.asarray(q, float).reshape(-1)
     out = []
+
+    def wanted(name: str) -> bool:
+        return name not in skip and (only is None or name in only)
+
     for name in ("velocity_limits", "acceleration_limits"):
         b = tp.bindings.get(name)
-        if b is None:
+        if b is None or not wanted(name):
             continue
         e = b.evaluator()
         v = e.get_sparse_A() @ x  # the rows were added over tp.flat_vars (row-major q)
         if not np.all((v >= e.lower_bound() - tol) & (v <= e.upper_bound() + tol)):
             out.append(name)
     for a in tp.constraints:
-        if a.name not in LAZY_CONSTRAINTS:
+        if a.name not in LAZY_CONSTRAINTS or not wanted(a.name):
             continue
         b = tp.bindings[a.name].evaluator()
         n_err = len(a.errors)
@@ -619,6 +649,7 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
     lo, hi, vmax, amax = _limits(ctx, cfg)
     scfg = cfg.solver_cfg()
     if cfg.method in ("joint", "distance"):
+        scfg = _start_solver_cfg(ctx, cfg)
         obj = ctx.objective(cfg.method, ref_demo=start.demo)
         if not (cfg.lazy_constraints and _snopt_without_grasp_tests(ctx, cfg)):
             r = solve_program(build_start_program(ctx, cfg, start, obj, start.q, lazy=False), scfg)
@@ -630,14 +661,30 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         # does not, as in a plain solve (``solve_program`` times from its first cost evaluation) and Adam
         t0 = time.perf_counter()
         tol = scfg.major_feasibility_tolerance
-        broken = lazy_constraint_violations(tp, start.q, tol)
-        at_start = [n for n in broken if n not in LAZY_DESPITE_START]
+        # the constraints of LAZY_DESPITE_START are left out of the decision, so out of its timed check
+        # too (the classifier's floor: ~0.5 ms); whether the start broke them is told in the status
+        at_start = lazy_constraint_violations(tp, start.q, tol, skip=LAZY_DESPITE_START)
+
+        def broke_note(despite=None) -> str:  # after the timing: the report's words, not part of the solve
+            if despite is None:
+                despite = lazy_constraint_violations(tp, start.q, tol, only=LAZY_DESPITE_START)
+            broken = [n for n in LAZY_CONSTRAINTS if n in at_start or n in despite]
+            if not broken:
+                return ""
+            imposed = f"; {', '.join(at_start)} imposed from the first step" if at_start else ""
+            return f" (the start broke {', '.join(broken)}{imposed})"
+
         if not set(at_start) <= set(LINEAR_LAZY_CONSTRAINTS):
-            # the start breaks nonlinear ones: they may well bind, so impose every one from the first step
+            # the start breaks nonlinear ones: they may well bind, so impose every one from the first step.
+            # Those of LAZY_DESPITE_START are checked at the start here, as the others were: SNOPT's first
+            # evaluation of them, at the start, then reads the constraints' caches (no extra work, and the
+            # same iterates as a check of all of them before the decision)
+            lazy_constraint_violations(tp, start.q, tol, only=LAZY_DESPITE_START)
             pre = time.perf_counter() - t0
             r = solve_program(tp, scfg)
+            solve_s = time.perf_counter() - t0
             return Candidate(r.q, r.objective, f"{r.solver_status} (the start breaks {', '.join(at_start)}: "
-                             "solved with every constraint)", r.success, time.perf_counter() - t0, r.evaluations,
+                             "solved with every constraint)", r.success, solve_s, r.evaluations,
                              index, start.demo, [(pre + t, v) for t, v in r.history], r.cost_errors)
         # the same program without them (one build, one cost); rows the start breaks stay imposed
         unbound = unbind_lazy_constraints(tp, keep=at_start)
@@ -645,12 +692,10 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         r1 = solve_program(tp, scfg)
         history = [(pre + t, v) for t, v in r1.history]
         violated = lazy_constraint_violations(tp, r1.q, tol)
-        note = f" (the start broke {', '.join(broken)}" + (f"; {', '.join(at_start)} imposed from the first step"
-                                                           if at_start else "") + ")" if broken else ""
         if not violated:
-            return Candidate(r1.q, r1.objective, f"{r1.solver_status}; lazy constraints held unimposed{note}",
-                             r1.success, time.perf_counter() - t0, r1.evaluations, index, start.demo, history,
-                             r1.cost_errors)
+            solve_s = time.perf_counter() - t0
+            return Candidate(r1.q, r1.objective, f"{r1.solver_status}; lazy constraints held unimposed{broke_note()}",
+                             r1.success, solve_s, r1.evaluations, index, start.demo, history, r1.cost_errors)
         cost_errors_1 = [e for c in tp.costs for e in c.errors]  # the next solve resets the costs' counters
         bind_lazy_constraints(tp, unbound)
         tp.q_init = np.asarray(r1.q, float).copy()  # within the joint limits (SNOPT keeps its bounds)
@@ -658,9 +703,10 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         offset = time.perf_counter() - t0
         r2 = solve_program(tp, scfg)  # its errors: the costs' in this solve and every constraint's so far
         history += [(offset + t, v) for t, v in r2.history]
-        status = f"{r1.solver_status} without the lazy constraints{note} ({', '.join(violated)} violated); " \
+        solve_s = time.perf_counter() - t0
+        status = f"{r1.solver_status} without the lazy constraints{broke_note()} ({', '.join(violated)} violated); " \
                  f"{r2.solver_status} with them"
-        return Candidate(r2.q, r2.objective, status, r2.success, time.perf_counter() - t0,
+        return Candidate(r2.q, r2.objective, status, r2.success, solve_s,
                          r1.evaluations + r2.evaluations, index, start.demo, history, cost_errors_1 + r2.cost_errors)
     # sequential: stage 1 grasp at q_0, stage 2 trajectory with q_0 fixed
     obj1 = ctx.objective("sequential", ref_demo=start.demo, stage=1)
