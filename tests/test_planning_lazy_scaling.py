@@ -402,8 +402,8 @@ def test_a_start_may_break_grasp_feasibility_and_still_be_solved_free_first(toy,
     assert c.objective == pytest.approx(eager.objective, abs=1e-3 * max(1.0, abs(eager.objective)))
 
 
-def test_the_scaled_programs_step_limit(toy, monkeypatch):
-    """``PlannerCfg.scaled_major_step_limit`` reaches SNOPT where the variable scaling applies, unless
+def test_the_scaled_programs_step_limit_and_qp_solver(toy, monkeypatch):
+    """``PlannerCfg.scaled_major_step_limit`` (and ``scaled_qp_solver``) reach SNOPT where the variable scaling applies, unless
     SNOPT's settings name a limit (the multimodality study's 0.05), and nowhere else: no scaling, another
     solver, the smooth grasp tests held, or None."""
     ctx, start = toy
@@ -413,6 +413,14 @@ def test_the_scaled_programs_step_limit(toy, monkeypatch):
     assert f(ctx, PlannerCfg(snopt=SnoptCfg(major_step_limit=0.05))).major_step_limit == 0.05
     assert f(ctx, PlannerCfg(scaled_major_step_limit=None)).major_step_limit is None
     assert f(ctx, PlannerCfg(q0_scale=None, joint_scales=None)).major_step_limit is None
+    assert f(ctx, PlannerCfg()).qp_solver == PlannerCfg().scaled_qp_solver == "auto"
+    assert f(ctx, PlannerCfg(snopt=SnoptCfg(qp_solver="cholesky"))).qp_solver == "cholesky"
+    assert f(ctx, PlannerCfg(scaled_qp_solver=None)).qp_solver is None
+    assert f(ctx, PlannerCfg(q0_scale=None, joint_scales=None)).qp_solver is None
+    with pytest.raises(PlannerConfigError, match="scaled_qp_solver"):
+        PlannerCfg(scaled_qp_solver="qn")
+    with pytest.raises(PlannerConfigError, match="scaled_major_step_limit"):
+        PlannerCfg(scaled_major_step_limit=0.0)
     assert f(ctx, PlannerCfg(solver="ipopt")) == PlannerCfg().ipopt  # IPOPT's settings, untouched
     from pydrake.solvers import SnoptSolver  # and it reaches SNOPT's options
 
@@ -420,3 +428,4 @@ def test_the_scaled_programs_step_limit(toy, monkeypatch):
     monkeypatch.setattr(PL, "_grasp_geometry", lambda ctx_, cfg_: None if cfg_.grasp_geometry == "never"
                         else _StubGraspGeometry())
     assert f(ctx, PlannerCfg(grasp_geometry="always")).major_step_limit is None
+    assert f(ctx, PlannerCfg(grasp_geometry="always")).qp_solver is None

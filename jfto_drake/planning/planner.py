@@ -23,7 +23,7 @@ from .adam import AdamCfg, solve_adam
 from .bspline import BsplineCfg  # the B-spline variant (bench engineer): parameterization='bspline'
 from .problem import SEQUENTIAL_TARGETS, PlanningContext, ProblemCfg
 from .program import add_cost, add_vector_constraint, build_trajectory_program
-from .solvers import NONFINITE_NOTE, IpoptCfg, NloptCfg, SnoptCfg, apply_variable_scaling, solve_program
+from .solvers import NONFINITE_NOTE, QP_SOLVERS, IpoptCfg, NloptCfg, SnoptCfg, apply_variable_scaling, solve_program
 from .starts import Start, follow_grasps, make_starts, make_starts_batched, reseat_starts
 from .verify import PathCheck, VerifyCfg, executed_object_trajectory, trajectory_errors, verify_plan
 
@@ -126,6 +126,19 @@ class PlannerCfg:
     #: seed 0 -11.0197 -> -11.0035, hammer -11.3710 -> -11.3726). 0.01 and 0.005 left most of the
     #: wild steps; 0.001 stalled saw seed 0 (never within 1% of Adam's objective).
     scaled_major_step_limit: float | None = 0.003
+    #: SNOPT's QP solver (``SnoptCfg.qp_solver``) in the same programs, unless ``snopt.qp_solver`` names
+    #: one; None: Cholesky. "auto" (``solvers.uses_cg``): CG in the free programs and those with a
+    #: nonlinear constraint, Cholesky where the velocity rows are the only general constraints. Why:
+    #: SNOPT's Cholesky QP refactors the reduced Hessian of up to 198 superbasics, most in the first
+    #: major iterations (gaps of 1-2.7 ms between evaluations 1-6, drill and figure8, stop 25) and at
+    #: every iteration with a nonlinear row. Measured (stop 25, the solver comparison's 21 pairs, one
+    #: start, in one process): the same evaluations to within 1% of Adam's final objective on all 21 and
+    #: the same final objectives to the printed 4 decimals, sooner on 19: hammer 9.4-11 -> 13.1-20.4x,
+    #: drill seeds 1-2 4.8/4.5 -> 5.7/5.6x, figure8 seed 2 4.9 -> 5.9x, saw 4.8-5.1 -> 3.2-3.5 ms per
+    #: evaluation; with the velocity rows alone (solder seed 2) slower, 2.0 -> 3.1 ms, hence Cholesky
+    #: there (as in stop 24's toy: 0.94 -> 1.22 ms with the rows only, 0.58 -> 0.42 free, 2.46 -> 1.15
+    #: with the rows and a nonlinear constraint).
+    scaled_qp_solver: str | None = "auto"
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
     reach_rot_tol_rad: float = 0.1
     snopt: SnoptCfg = field(default_factory=SnoptCfg)
@@ -195,6 +208,12 @@ class PlannerCfg:
             if js.size == 0 or not np.all(np.isfinite(js) & (js > 0)):
                 raise PlannerConfigError(f"joint_scales must be positive numbers, one per joint, or None; "
                                          f"got {self.joint_scales}")
+        if self.scaled_major_step_limit is not None and not (np.isfinite(self.scaled_major_step_limit)
+                                                             and self.scaled_major_step_limit > 0):
+            raise PlannerConfigError(f"scaled_major_step_limit must be a positive number or None, "
+                                     f"got {self.scaled_major_step_limit}")
+        if self.scaled_qp_solver is not None and self.scaled_qp_solver not in QP_SOLVERS:
+            raise PlannerConfigError(f"scaled_qp_solver must be None or one of {QP_SOLVERS}, got {self.scaled_qp_solver!r}")
         if self.first_verified_max_loss is not None and not self.first_verified_max_loss >= 0:
             raise PlannerConfigError(f"first_verified_max_loss must be >= 0 or None, got {self.first_verified_max_loss}")
         if self.method == "sequential" and self.solver == "adam":
@@ -512,12 +531,15 @@ def _snopt_without_grasp_tests(ctx: PlanningContext, cfg: PlannerCfg) -> bool:
 
 def _start_solver_cfg(ctx: PlanningContext, cfg: PlannerCfg):
     """The solver settings of :func:`build_start_program`'s programs: ``cfg``'s, with
-    ``PlannerCfg.scaled_major_step_limit`` where the variable scaling applies and SNOPT's settings name
-    no step limit of their own."""
+    ``PlannerCfg.scaled_major_step_limit`` and ``scaled_qp_solver`` where the variable scaling applies
+    and SNOPT's settings name no step limit or QP solver of their own."""
     scfg = cfg.solver_cfg()
-    if (_snopt_without_grasp_tests(ctx, cfg) and (cfg.q0_scale is not None or cfg.joint_scales is not None)
-            and cfg.scaled_major_step_limit is not None and scfg.major_step_limit is None):
+    if not (_snopt_without_grasp_tests(ctx, cfg) and (cfg.q0_scale is not None or cfg.joint_scales is not None)):
+        return scfg
+    if cfg.scaled_major_step_limit is not None and scfg.major_step_limit is None:
         scfg = replace(scfg, major_step_limit=cfg.scaled_major_step_limit)
+    if cfg.scaled_qp_solver is not None and scfg.qp_solver is None:
+        scfg = replace(scfg, qp_solver=cfg.scaled_qp_solver)
     return scfg
 
 

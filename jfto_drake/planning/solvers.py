@@ -79,8 +79,11 @@ class SnoptCfg:
     cost of your own.
 
     ``qp_solver``: how SNOPT solves its QP subproblems. "cholesky" (SNOPT's default: a dense Cholesky
-    factor of the reduced Hessian; the default), "cg" (conjugate gradients on it), or "cg_if_nonlinear"
-    (CG where the program has a constraint other than linear rows and bounds, Cholesky otherwise).
+    factor of the reduced Hessian), "cg" (conjugate gradients on it), "cg_if_nonlinear" (CG where the
+    program has a constraint other than linear rows and bounds, Cholesky otherwise), or "auto"
+    (:func:`uses_cg`: CG in a program of at least ``CG_MIN_VARIABLES`` variables unless its only general
+    constraints are linear rows). None: Cholesky, unless the planner's scaled waypoint programs pick
+    (``PlannerCfg.scaled_qp_solver``, "auto"; the measurements that chose it are there).
     Measured (stop 24, this 2-core machine): a 198-variable quadratic toy with the 192 velocity rows,
     Cholesky 1.14 ms per evaluation and CG 1.49 without a nonlinear constraint, 3.0 and 1.37 with one
     on 6 variables (the same 17 evaluations and optimum); on the solver comparison's starts that are
@@ -102,15 +105,16 @@ class SnoptCfg:
     continue_if_improving: float | None = 0.02
     max_blocks: int = 3
     verify_level: int = -1
-    qp_solver: str = "cholesky"
+    qp_solver: str | None = None
 
     name = "snopt"
 
     def __post_init__(self) -> None:
         if self.max_blocks < 1:
             raise ValueError(f"SnoptCfg.max_blocks must be >= 1, got {self.max_blocks}")
-        if self.qp_solver not in ("cholesky", "cg", "cg_if_nonlinear"):
-            raise ValueError(f"SnoptCfg.qp_solver must be 'cholesky', 'cg' or 'cg_if_nonlinear', got {self.qp_solver!r}")
+        if self.qp_solver not in (None,) + QP_SOLVERS:
+            raise ValueError(f"SnoptCfg.qp_solver must be None or one of {', '.join(map(repr, QP_SOLVERS))}, "
+                             f"got {self.qp_solver!r}")
         if self.verify_level not in (-1, 0, 1, 2, 3):
             raise ValueError(f"SnoptCfg.verify_level must be one of -1 (no check), 0, 1, 2, 3 (SNOPT's Verify "
                              f"level), got {self.verify_level!r}")
@@ -260,6 +264,32 @@ def apply_variable_scaling(tp: TrajectoryProgram, q0_scale: float | None, joint_
     return S
 
 
+#: the values of ``SnoptCfg.qp_solver`` (None: "cholesky")
+QP_SOLVERS = ("cholesky", "cg", "cg_if_nonlinear", "auto")
+
+#: "auto" keeps Cholesky below this many decision variables: its reduced Hessian is small there (the
+#: sequential baseline's grasp stage has 6), and CG's gain, measured at 198, is its refactorisations
+CG_MIN_VARIABLES = 64
+
+
+def uses_cg(prog, qp_solver: str | None) -> bool:
+    """Whether SNOPT solves ``prog``'s QP subproblems by CG under ``SnoptCfg.qp_solver``. "auto": at
+    least ``CG_MIN_VARIABLES`` variables, and a nonlinear constraint or no linear rows (measured, stop
+    24-25, 198 variables: CG is faster without rows and with a nonlinear constraint, slower with the
+    velocity rows alone)."""
+    if qp_solver in (None, "cholesky"):
+        return False
+    if qp_solver == "cg":
+        return True
+    nonlinear = has_nonlinear_constraints(prog)
+    if qp_solver == "cg_if_nonlinear":
+        return nonlinear
+    if qp_solver == "auto":
+        rows = len(prog.linear_constraints()) + len(prog.linear_equality_constraints()) > 0
+        return prog.num_vars() >= CG_MIN_VARIABLES and (nonlinear or not rows)
+    raise ValueError(f"SnoptCfg.qp_solver must be None or one of {', '.join(map(repr, QP_SOLVERS))}, got {qp_solver!r}")
+
+
 def has_nonlinear_constraints(prog) -> bool:
     """Whether ``prog`` has a constraint other than linear rows and bounds (a Python or other generic one)."""
     n_linear = len(prog.linear_constraints()) + len(prog.linear_equality_constraints()) + \
@@ -285,8 +315,7 @@ def solve_program(tp: TrajectoryProgram, cfg=None) -> SolveResult:
         x0[idx] = np.asarray(tp.q_init, float).reshape(-1)
     t0 = time.perf_counter()
     options = cfg.options()
-    if cfg.name == "snopt" and (cfg.qp_solver == "cg" or (cfg.qp_solver == "cg_if_nonlinear"
-                                                          and has_nonlinear_constraints(tp.prog))):
+    if cfg.name == "snopt" and uses_cg(tp.prog, cfg.qp_solver):
         options.SetOption(SnoptSolver.id(), "QPSolver CG", 1)
     blocks = 0
     while True:
