@@ -333,7 +333,8 @@ def test_snopt_without_its_derivative_check_takes_the_same_steps_one_evaluation_
 def test_snopt_qp_solvers_reach_a_constrained_optimum(qp):
     """Each of SNOPT's QP solvers that ``SnoptCfg.qp_solver`` names solves a bowl whose optimum lies
     outside a disc on q_0 (the nearest point of the disc's circle: the closed form); the program is
-    "nonlinear" only with the disc (``has_nonlinear_constraints``). 66 variables, so "auto" takes CG."""
+    "nonlinear" only with the disc (``has_nonlinear_constraints``). 66 variables ("auto": Cholesky, as it is
+    constrained; the free bowl below takes CG)."""
     from jfto_drake.planning.solvers import CG_MIN_VARIABLES, has_nonlinear_constraints, uses_cg
 
     n_wp, n_j = 33, 2
@@ -349,18 +350,23 @@ def test_snopt_qp_solvers_reach_a_constrained_optimum(qp):
     assert not has_nonlinear_constraints(tp.prog)
     add_vector_constraint(tp, lambda x: (np.array([x @ x]), 2 * x[None]), 1, [-np.inf], [0.25], "disc", n_vars=n_j)
     assert has_nonlinear_constraints(tp.prog)
-    assert tp.prog.num_vars() >= CG_MIN_VARIABLES and uses_cg(tp.prog, qp) == (qp in ("cg", "cg_if_nonlinear", "auto"))
+    assert tp.prog.num_vars() >= CG_MIN_VARIABLES and uses_cg(tp.prog, qp) == (qp in ("cg", "cg_if_nonlinear"))
     r = solve_program(tp, SnoptCfg(qp_solver=qp))
     want = np.tile(target, (n_wp, 1))
     want[0] = 0.5 * target / np.linalg.norm(target)    # q_0 on the disc's edge, radius 0.5
     np.testing.assert_allclose(r.q, want, atol=1e-4)
+    free = build_trajectory_program(n_wp, -np.ones(n_j) * 2, np.ones(n_j) * 2, v_max=None, dt=0.1,
+                                    q_init=np.zeros((n_wp, n_j)))
+    add_cost(free, vg, "bowl")
+    assert uses_cg(free.prog, qp) == (qp in ("cg", "auto"))
+    np.testing.assert_allclose(solve_program(free, SnoptCfg(qp_solver=qp)).q, np.tile(target, (n_wp, 1)), atol=1e-5)
     with pytest.raises(ValueError, match="qp_solver"):
         SnoptCfg(qp_solver="qn")
 
 
 def test_auto_qp_solver_closed_form():
-    """``uses_cg(prog, "auto")``: CG from ``CG_MIN_VARIABLES`` variables on, in a program without linear
-    rows or with a nonlinear constraint; Cholesky with the rows alone and in small programs."""
+    """``uses_cg(prog, "auto")``: CG from ``CG_MIN_VARIABLES`` variables on in a program with bounds only;
+    Cholesky with linear rows, a nonlinear constraint, or both, and in small programs."""
     from jfto_drake.planning.solvers import CG_MIN_VARIABLES, uses_cg
 
     def prog(n_wp, rows, nonlinear):
@@ -373,10 +379,11 @@ def test_auto_qp_solver_closed_form():
     big, small = 33, 1
     assert 6 * big >= CG_MIN_VARIABLES > 6 * small
     assert uses_cg(prog(big, rows=False, nonlinear=False), "auto")
-    assert uses_cg(prog(big, rows=True, nonlinear=True), "auto")
-    assert uses_cg(prog(big, rows=False, nonlinear=True), "auto")
+    assert not uses_cg(prog(big, rows=True, nonlinear=True), "auto")
+    assert not uses_cg(prog(big, rows=False, nonlinear=True), "auto")
     assert not uses_cg(prog(big, rows=True, nonlinear=False), "auto")
-    assert not uses_cg(prog(small, rows=False, nonlinear=True), "auto")
+    assert not uses_cg(prog(small, rows=False, nonlinear=False), "auto")
+    assert uses_cg(prog(big, rows=True, nonlinear=True), "cg_if_nonlinear")
     assert not uses_cg(prog(big, rows=False, nonlinear=False), None)
     assert not uses_cg(prog(big, rows=False, nonlinear=False), "cg_if_nonlinear")
     assert uses_cg(prog(small, rows=True, nonlinear=False), "cg")

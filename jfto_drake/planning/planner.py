@@ -127,17 +127,20 @@ class PlannerCfg:
     #: wild steps; 0.001 stalled saw seed 0 (never within 1% of Adam's objective).
     scaled_major_step_limit: float | None = 0.003
     #: SNOPT's QP solver (``SnoptCfg.qp_solver``) in the same programs, unless ``snopt.qp_solver`` names
-    #: one; None: Cholesky. "auto" (``solvers.uses_cg``): CG in the free programs and those with a
-    #: nonlinear constraint, Cholesky where the velocity rows are the only general constraints. Why:
-    #: SNOPT's Cholesky QP refactors the reduced Hessian of up to 198 superbasics, most in the first
-    #: major iterations (gaps of 1-2.7 ms between evaluations 1-6, drill and figure8, stop 25) and at
-    #: every iteration with a nonlinear row. Measured (stop 25, the solver comparison's 21 pairs, one
-    #: start, in one process): the same evaluations to within 1% of Adam's final objective on all 21 and
-    #: the same final objectives to the printed 4 decimals, sooner on 19: hammer 9.4-11 -> 13.1-20.4x,
-    #: drill seeds 1-2 4.8/4.5 -> 5.7/5.6x, figure8 seed 2 4.9 -> 5.9x, saw 4.8-5.1 -> 3.2-3.5 ms per
-    #: evaluation; with the velocity rows alone (solder seed 2) slower, 2.0 -> 3.1 ms, hence Cholesky
-    #: there (as in stop 24's toy: 0.94 -> 1.22 ms with the rows only, 0.58 -> 0.42 free, 2.46 -> 1.15
-    #: with the rows and a nonlinear constraint).
+    #: one; None: Cholesky. "auto" (``solvers.uses_cg``): CG in the free programs (bounds only: the lazy
+    #: first solves), Cholesky wherever a constraint is imposed. Why: SNOPT's Cholesky QP refactors the
+    #: reduced Hessian of up to 198 superbasics, most in the first major iterations (gaps of 1-2.7 ms
+    #: between the first six evaluations, drill and figure8, stop 25). Measured (stop 25, full models,
+    #: T = 32, this 2-core CPU): on the solver comparison's 21 pairs (one start, one process) CG gave the
+    #: same evaluations to within 1% of Adam's final objective on all 21 and the same final objectives
+    #: to 4 decimals, sooner on 19 (hammer 9.4-11 -> 13.1-20.4x, drill seeds 1-2 4.8 / 4.5 -> 5.7 / 5.6x,
+    #: figure8 seed 2 4.9 -> 5.9x). Where constraints are imposed it is not the better choice: with the
+    #: velocity rows alone slower (solder seed 2: 2.0 -> 3.1 ms per evaluation; stop 24's toy 0.94 ->
+    #: 1.22 ms, 0.58 -> 0.42 free); with q_0 constraints faster per evaluation (saw 4.8 -> 3.2 ms; toy
+    #: 2.46 -> 1.15) but, on the multimodality study's 80 constrained solves, it moved 11 of 40 flow
+    #: plans' objectives by more than 1e-3 (w = 0.517: -10.43 -> -9.57, out of its mode: 37 of 40 in a
+    #: mode against 38), one distance plan into a collision, and the distance plans' mean time 2.3 ->
+    #: 3.6 s. Table I (3 seeds) was stop 25's with Cholesky but cup's joint rotation 0.0429 -> 0.0428.
     scaled_qp_solver: str | None = "auto"
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
     reach_rot_tol_rad: float = 0.1

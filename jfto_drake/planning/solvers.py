@@ -81,8 +81,8 @@ class SnoptCfg:
     ``qp_solver``: how SNOPT solves its QP subproblems. "cholesky" (SNOPT's default: a dense Cholesky
     factor of the reduced Hessian), "cg" (conjugate gradients on it), "cg_if_nonlinear" (CG where the
     program has a constraint other than linear rows and bounds, Cholesky otherwise), or "auto"
-    (:func:`uses_cg`: CG in a program of at least ``CG_MIN_VARIABLES`` variables unless its only general
-    constraints are linear rows). None: Cholesky, unless the planner's scaled waypoint programs pick
+    (:func:`uses_cg`: CG in a program of at least ``CG_MIN_VARIABLES`` variables and bounds only, no
+    general constraint). None: Cholesky, unless the planner's scaled waypoint programs pick
     (``PlannerCfg.scaled_qp_solver``, "auto"; the measurements that chose it are there).
     Measured (stop 24, this 2-core machine): a 198-variable quadratic toy with the 192 velocity rows,
     Cholesky 1.14 ms per evaluation and CG 1.49 without a nonlinear constraint, 3.0 and 1.37 with one
@@ -274,9 +274,9 @@ CG_MIN_VARIABLES = 64
 
 def uses_cg(prog, qp_solver: str | None) -> bool:
     """Whether SNOPT solves ``prog``'s QP subproblems by CG under ``SnoptCfg.qp_solver``. "auto": at
-    least ``CG_MIN_VARIABLES`` variables, and a nonlinear constraint or no linear rows (measured, stop
-    24-25, 198 variables: CG is faster without rows and with a nonlinear constraint, slower with the
-    velocity rows alone)."""
+    least ``CG_MIN_VARIABLES`` variables and no constraint but bounds (``PlannerCfg.scaled_qp_solver``
+    has the measurements: faster and the same evaluations there; with the velocity rows alone slower,
+    with q_0 constraints not reliably faster nor as good)."""
     if qp_solver in (None, "cholesky"):
         return False
     if qp_solver == "cg":
@@ -286,7 +286,7 @@ def uses_cg(prog, qp_solver: str | None) -> bool:
         return nonlinear
     if qp_solver == "auto":
         rows = len(prog.linear_constraints()) + len(prog.linear_equality_constraints()) > 0
-        return prog.num_vars() >= CG_MIN_VARIABLES and (nonlinear or not rows)
+        return prog.num_vars() >= CG_MIN_VARIABLES and not nonlinear and not rows
     raise ValueError(f"SnoptCfg.qp_solver must be None or one of {', '.join(map(repr, QP_SOLVERS))}, got {qp_solver!r}")
 
 
