@@ -140,7 +140,10 @@ class PlannerCfg:
     #: 2.46 -> 1.15) but, on the multimodality study's 80 constrained solves, it moved 11 of 40 flow
     #: plans' objectives by more than 1e-3 (w = 0.517: -10.43 -> -9.57, out of its mode: 37 of 40 in a
     #: mode against 38), one distance plan into a collision, and the distance plans' mean time 2.3 ->
-    #: 3.6 s. Table I (3 seeds) was stop 25's with Cholesky but cup's joint rotation 0.0429 -> 0.0428.
+    #: 3.6 s. With CG in the free solves only: Table I (3 seeds) as with Cholesky but cup's joint
+    #: rotation 0.0429 -> 0.0428 rad; the multimodality study (constrained solves) bit for bit stop 24's;
+    #: the solver comparison at three seeds 5.47x and 5.73x against 4.35x and 4.07x without this and
+    #: the step limit (README).
     scaled_qp_solver: str | None = "auto"
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
     reach_rot_tol_rad: float = 0.1
