@@ -133,7 +133,7 @@ class PlannerCfg:
     #: between the first six evaluations, drill and figure8, stop 25). Measured (stop 25, full models,
     #: T = 32, this 2-core CPU): on the solver comparison's 21 pairs (one start, one process) CG gave the
     #: same evaluations to within 1% of Adam's final objective on all 21 and the same final objectives
-    #: to 4 decimals, sooner on 19 (hammer 9.4-11 -> 13.1-20.4x, drill seeds 1-2 4.8 / 4.5 -> 5.7 / 5.6x,
+    #: to 4 decimals, sooner on 19 (hammer 10.0-15.0 -> 13.1-20.4x, drill seeds 1-2 4.8 / 4.5 -> 5.7 / 5.6x,
     #: figure8 seed 2 4.9 -> 5.9x). Where constraints are imposed it is not the better choice: with the
     #: velocity rows alone slower (solder seed 2: 2.0 -> 3.1 ms per evaluation; stop 24's toy 0.94 ->
     #: 1.22 ms, 0.58 -> 0.42 free); with q_0 constraints faster per evaluation (saw 4.8 -> 3.2 ms; toy
