@@ -123,8 +123,9 @@ class PlannerCfg:
     #: within 1% of Adam's final objective, default -> 0.003: drill 4/6/6 -> 3/5/4, figure8 seed 2
     #: 10 -> 8, hammer 7/7/6 -> 4/4/3, metertape 15/15/17 -> 10/10/10, saw 37/19/3 -> 31/15/2, solder
     #: seed 2 20 -> 15, cup and the rest the same; final objectives within 0.016 either way (solder
-    #: seed 0 -11.0197 -> -11.0035, hammer -11.3710 -> -11.3726). 0.01 and 0.005 left most of the
-    #: wild steps; 0.001 stalled saw seed 0 (never within 1% of Adam's objective).
+    #: seed 0 -11.0197 -> -11.0035, hammer -11.3710 -> -11.3726). 0.01 and 0.005 gained less (medians
+    #: of the speed-up 4.05 and 4.46 against 4.43 and 4.11 in the same runs); 0.001 stalled saw seed 0
+    #: (never within 1% of Adam's objective).
     scaled_major_step_limit: float | None = 0.003
     #: SNOPT's QP solver (``SnoptCfg.qp_solver``) in the same programs, unless ``snopt.qp_solver`` names
     #: one; None: Cholesky. "auto" (``solvers.uses_cg``): CG in the free programs (bounds only: the lazy
@@ -693,9 +694,8 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         # too (the classifier's floor: ~0.5 ms); whether the start broke them is told in the status
         at_start = lazy_constraint_violations(tp, start.q, tol, skip=LAZY_DESPITE_START)
 
-        def broke_note(despite=None) -> str:  # after the timing: the report's words, not part of the solve
-            if despite is None:
-                despite = lazy_constraint_violations(tp, start.q, tol, only=LAZY_DESPITE_START)
+        def broke_note() -> str:  # after the timing: the report's words, not part of the solve
+            despite = lazy_constraint_violations(tp, start.q, tol, only=LAZY_DESPITE_START)
             broken = [n for n in LAZY_CONSTRAINTS if n in at_start or n in despite]
             if not broken:
                 return ""

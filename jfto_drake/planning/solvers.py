@@ -84,12 +84,12 @@ class SnoptCfg:
     (:func:`uses_cg`: CG in a program of at least ``CG_MIN_VARIABLES`` variables and bounds only, no
     general constraint). None: Cholesky, unless the planner's scaled waypoint programs pick
     (``PlannerCfg.scaled_qp_solver``, "auto"; the measurements that chose it are there).
-    Measured (stop 24, this 2-core machine): a 198-variable quadratic toy with the 192 velocity rows,
-    Cholesky 1.14 ms per evaluation and CG 1.49 without a nonlinear constraint, 3.0 and 1.37 with one
-    on 6 variables (the same 17 evaluations and optimum); on the solver comparison's starts that are
-    solved with their q_0 constraints (saw seeds 0-2, solder seed 2), 5.1-6.4 -> 3.4-4.3 ms per
-    evaluation with the same evaluations to Adam's final objective; the free solves (linear rows only)
-    keep Cholesky. Why it is not the default: every solve with q_0 constraints moves with it, the
+    Measured for "cg_if_nonlinear" (stop 24, this 2-core machine): a 198-variable quadratic toy with
+    the 192 velocity rows, Cholesky 1.14 ms per evaluation and CG 1.49 without a nonlinear constraint,
+    3.0 and 1.37 with one on 6 variables (the same 17 evaluations and optimum); on the solver
+    comparison's starts that are solved with their q_0 constraints (saw seeds 0-2, solder seed 2),
+    5.1-6.4 -> 3.4-4.3 ms per evaluation with the same evaluations to Adam's final objective. Why
+    Cholesky stays wherever a constraint is imposed: every solve with q_0 constraints moves with CG, the
     baselines' too, and Table I's rotation wins fell from 6 to 5 of 7 ("cg_if_nonlinear", 3 seeds:
     solder's sequential plans 0.0483 -> 0.0220 rad against joint's 0.0311 -> 0.0228; figure8's joint
     0.0201 -> 0.0326 against 0.0339); the multimodality study stayed at 38 of 40 (two other mid-way
