@@ -45,18 +45,12 @@ def main() -> int:
                     help="ObjectiveCfg.log_prob_floor for the SNOPT/Adam solves (default: the config's)")
     ap.add_argument("--grasp-geometry", nargs="*", default=[], metavar="FIELD=VALUE",
                     help="GraspGeometryCfg fields for the in-process solves, e.g. flush=false")
-    ap.add_argument("--eager-q0", action="store_true",
-                    help="the q_0 constraints in their earlier form (bound to all variables, one backward "
-                         "pass per row) for an A/B against the fast form on the same tree and load; "
-                         "in-process measurements only (the `jfto plan` subprocess keeps the fast form); "
-                         "implies --eager-constraints")
     ap.add_argument("--solve-grasp-geometry", choices=("never", "always"), default="never",
                     help="the smooth grasp tests in the in-process solves and Adam: never (default: what the "
                          "plan's first pass solves, PlannerCfg.grasp_geometry='retry') or always")
     ap.add_argument("--torch-q0", action="store_true",
-                    help="the q_0 constraints (feasibility, grasp on object, grasp clearance) and the Drake "
-                         "cost through torch autograd instead of numpy (planner.NUMPY_Q0_TERMS = "
-                         "problem.NUMPY_GRASP_SCORE = problem.NUMPY_COST = False), for an A/B in-process")
+                    help="the q_0 constraints and the Drake cost through torch autograd instead of numpy "
+                         "(ProblemCfg.gradients='torch'), for an A/B in-process")
     ap.add_argument("--eager-constraints", action="store_true",
                     help="the in-process SNOPT solves with every constraint from the start "
                          "(PlannerCfg.lazy_constraints = False), for an A/B; `jfto plan` keeps the default")
@@ -94,18 +88,9 @@ def _main(args) -> int:
     from jfto_drake.planning.report import git_commit, machine_info, versions
 
     out: dict = {"machine": machine_info(), "versions": versions(), "git_commit": git_commit(REPO),
-                 "task": args.task, "quick_models": args.quick, "eager_q0": args.eager_q0,
+                 "task": args.task, "quick_models": args.quick,
                  "git_status_short": _git_status(), "solve_grasp_geometry": args.solve_grasp_geometry,
                  "torch_q0": args.torch_q0}
-    if args.torch_q0:
-        from jfto_drake.planning import planner as PL
-        from jfto_drake.planning import problem as PR
-
-        PL.NUMPY_Q0_TERMS = False
-        PR.NUMPY_GRASP_SCORE = False
-        PR.NUMPY_COST = False
-    if args.eager_q0:
-        _use_eager_q0_constraints()
     mcfg = ModelCfg.quick() if args.quick else ModelCfg()
     t0 = time.perf_counter()
     ocfg = ObjectiveCfg() if args.log_prob_floor is None else replace(ObjectiveCfg(), log_prob_floor=args.log_prob_floor)
@@ -115,15 +100,16 @@ def _main(args) -> int:
     out["grasp_geometry_overrides"] = list(args.grasp_geometry)
     ctx, info = load_context(resolve_task(args.task), mcfg, ProblemCfg(n_waypoints=33, objective=ocfg,
                                                                    collision_spheres=args.collision_spheres,
-                                                                   grasp_geometry=gcfg), args.cache)
+                                                                   grasp_geometry=gcfg,
+                                                                   gradients="torch" if args.torch_q0 else "numpy"),
+                                args.cache)
     out["load_models_s"] = time.perf_counter() - t0
     out["models_trained_now"] = info["trained"]
     print(f"models: {'trained' if info['trained'] else 'loaded'} in {out['load_models_s']:.1f} s ({info['cache_dir']})")
 
     # 1. one SNOPT solve at T = 32 from the best initial guess
-    # --eager-q0 compares forms of the q_0 constraints inside the solve, so it solves with them from the start
     cfg = PlannerCfg(n_starts=1, grasp_geometry=args.solve_grasp_geometry,
-                     lazy_constraints=not (args.eager_constraints or args.eager_q0),
+                     lazy_constraints=not args.eager_constraints,
                      **({"q0_scale": None, "joint_scales": None} if args.no_scaling else {}))
     out["lazy_constraints"], out["variable_scaling"] = cfg.lazy_constraints, cfg.q0_scale is not None
     start = _first_start(ctx, cfg)
@@ -275,35 +261,6 @@ def _git_status() -> list[str]:
         return r.stdout.splitlines()
     except Exception as exc:  # no git: say so
         return [f"unavailable: {exc}"]
-
-
-def _use_eager_q0_constraints() -> None:
-    """Replace the planner's q_0 constraint builder by its earlier form (for ``--eager-q0``): the
-    constraint bound to all 6(T+1) variables, its Jacobian one backward pass per row, zero-padded."""
-    import numpy as np
-    import torch
-
-    from jfto_drake.planning import planner as PL
-    from jfto_drake.planning.program import add_vector_constraint
-
-    PL.NUMPY_Q0_TERMS = False  # every q_0 constraint through the builder replaced below
-
-    def eager(tp, f, lo, hi, name):
-        n, n_j = tp.flat_vars.shape[0], tp.q_vars.shape[1]
-
-        def value_and_jac(x):
-            q0 = torch.tensor(x[:n_j].reshape(1, 1, n_j), requires_grad=True)
-            with torch.enable_grad():
-                v = f(q0).reshape(-1)
-                rows = [torch.autograd.grad(v[k], q0, retain_graph=k < len(v) - 1)[0].reshape(-1)
-                        for k in range(len(v))]
-            J = np.zeros((len(v), n))
-            J[:, :n_j] = torch.stack(rows).numpy()
-            return v.detach().numpy(), J
-
-        add_vector_constraint(tp, value_and_jac, len(lo), lo, hi, name)
-
-    PL._add_q0_constraint = eager
 
 
 def _solve_breakdown(ctx, cfg, start) -> dict:

@@ -7,7 +7,7 @@ import pytest
 from jfto_drake.planning.bspline import (BsplineCfg, BsplineSpecError, add_waypoint_cost, basis_matrix,
                                          build_bspline_program, fit_control_points, sample_parameters)
 from jfto_drake.planning.planner import PlannerConfigError, PlannerCfg, plan
-from jfto_drake.planning.solvers import SnoptCfg
+from jfto_drake.planning.solvers import SnoptCfg, SolveStatus
 
 from test_planning_pipeline import _starts, floor_checker, make_toy_context
 
@@ -152,7 +152,8 @@ def test_small_problem_solves_and_verifies(toy_ctx, method):
     cfg = PlannerCfg(method=method, n_starts=2, parameterization="bspline", bspline=BsplineCfg(6), snopt=snopt)
     res = plan(ctx, cfg, path_checker=floor_checker(ctx.piper), starts=starts)
     assert res.success, res.best.verification.failures
-    assert res.best.solver_status.startswith("bspline N=6")
+    assert res.best.status in (SolveStatus.CONVERGED, SolveStatus.LIMIT)
+    assert res.best.note.startswith("bspline N=6")
     assert res.q.shape == q_star.shape
     assert res.metrics["avg_dist_diff_m"] < (0.06 if method == "sequential" else 0.01)
     # the waypoints are a spline of 6 control points: refitting reproduces them exactly

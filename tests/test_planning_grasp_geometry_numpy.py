@@ -97,13 +97,11 @@ def test_planner_grasp_geometry_constraint_takes_the_numpy_route():
     lo, hi = np.asarray(ctx.piper.q_lower, float), np.asarray(ctx.piper.q_upper, float)
     routes = {}
     for numpy_route in (True, False):
+        rctx = replace(ctx, cfg=replace(ctx.cfg, gradients="numpy" if numpy_route else "torch"))
         tp = build_trajectory_program(5, lo, hi, None, ctx.dt, q_init=np.repeat(q0[None], 5, 0))
-        old = PL.NUMPY_Q0_TERMS
-        PL.NUMPY_Q0_TERMS = numpy_route
-        try:
-            PL._add_grasp_geometry_constraint(tp, ctx, obj, PL.PlannerCfg(grasp_geometry="always"))
-        finally:
-            PL.NUMPY_Q0_TERMS = old
+        cons = [c for c in PL.q0_constraints(rctx, obj, PL.PlannerCfg(grasp_geometry="always"), q0)
+                if c.name == "grasp_geometry"]
+        PL.add_q0_constraints(tp, rctx, obj, cons)
         (c,) = [a for a in tp.constraints if a.name == "grasp_geometry"]
         assert c.n == 6 and len(tp.bindings["grasp_geometry"].variables()) == 6
         routes[numpy_route] = c

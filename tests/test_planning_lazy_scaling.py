@@ -158,11 +158,11 @@ def test_lazy_solve_imposes_a_binding_q0_constraint(toy, monkeypatch):
     # optimum (near the demonstration's q_0, 0.02 rad below the start) does not
     bound = float(start.q[0, 1]) - 0.01
 
-    def planted(tp, ctx_, obj):
+    def planted(tp, ctx_, obj, constraints=()):
         add_vector_constraint(tp, lambda x: (x[1:2].copy(), np.eye(6)[1:2]), 1, [bound], [np.inf],
                               "grasp_feasibility", n_vars=6)
 
-    monkeypatch.setattr(PL, "_add_grasp_constraint", planted)
+    monkeypatch.setattr(PL, "add_q0_constraints", planted)
     cfg = PlannerCfg(n_starts=1)
     free = solve_start(ctx, replace(cfg, lazy_constraints=True), start, 0)
     assert "grasp_feasibility violated" in free.solver_status, free.solver_status
@@ -255,17 +255,17 @@ def test_a_start_that_breaks_only_the_velocity_rows_keeps_them_and_the_rest_lazy
     monkeypatch.setattr(PL, "_limits", slow)
     calls = []
 
-    def counted(tp, ctx_, obj):
+    def counted(tp, ctx_, obj, constraints=()):
         def f(x):
             calls.append(np.array(x, float))
             return np.array([1.0]), np.zeros((1, 6))
 
         add_vector_constraint(tp, f, 1, [0.0], [np.inf], "grasp_feasibility", n_vars=6)
 
-    monkeypatch.setattr(PL, "_add_grasp_constraint", counted)
+    monkeypatch.setattr(PL, "add_q0_constraints", counted)
     c = solve_start(ctx, PlannerCfg(n_starts=1), start, 0)
-    assert c.solver_status.endswith("held unimposed (the start broke velocity_limits; velocity_limits imposed from "
-                                    "the first step)"), c.solver_status
+    assert ("held unimposed (the start broke velocity_limits; velocity_limits imposed from "
+            "the first step)") in c.note, c.note
     assert np.abs(np.diff(c.q, axis=0)).max() <= 0.05 * ctx.dt + 1e-6
     # never inside the solve: the solution's check, then (LAZY_DESPITE_START, for the status only,
     # after the timing) the start's
@@ -356,7 +356,7 @@ def test_a_fallback_solve_counts_each_error_once(toy, monkeypatch):
     bound = float(start.q[0, 1]) - 0.01  # binding at the free optimum (test above): forces the second solve
     calls = {"n": 0}
 
-    def planted(tp, ctx_, obj):
+    def planted(tp, ctx_, obj, constraints=()):
         add_vector_constraint(tp, lambda x: (x[1:2].copy(), np.eye(6)[1:2]), 1, [bound], [np.inf],
                               "grasp_feasibility", n_vars=6)
 
@@ -371,7 +371,7 @@ def test_a_fallback_solve_counts_each_error_once(toy, monkeypatch):
 
         add_vector_constraint(tp, f, 1, [0.0], [np.inf], "scene_clearance")
 
-    monkeypatch.setattr(PL, "_add_grasp_constraint", planted)
+    monkeypatch.setattr(PL, "add_q0_constraints", planted)
     monkeypatch.setattr(PL, "_add_clearance_constraint", flaky_clearance)
     c = solve_start(ctx, PlannerCfg(n_starts=1), start, 0)
     assert "grasp_feasibility violated" in c.solver_status, c.solver_status
@@ -387,14 +387,14 @@ def test_a_start_may_break_grasp_feasibility_and_still_be_solved_free_first(toy,
     ctx, start = toy
     ceiling = float(start.q[0, 1]) - 0.01
 
-    def planted(tp, ctx_, obj):
+    def planted(tp, ctx_, obj, constraints=()):
         add_vector_constraint(tp, lambda x: (x[1:2].copy(), np.eye(6)[1:2]), 1, [-np.inf], [ceiling], name, n_vars=6)
 
-    monkeypatch.setattr(PL, "_add_grasp_constraint", planted)
+    monkeypatch.setattr(PL, "add_q0_constraints", planted)
     assert name in PL.LAZY_CONSTRAINTS and (name in PL.LAZY_DESPITE_START) == free_first
     c = solve_start(ctx, PlannerCfg(n_starts=1), start, 0)
     if free_first:
-        assert c.solver_status.endswith(f"held unimposed (the start broke {name})"), c.solver_status
+        assert f"held unimposed (the start broke {name})" in c.note, c.note
     else:
         assert f"the start breaks {name}: solved with every constraint" in c.solver_status, c.solver_status
     assert c.q[0, 1] <= ceiling + 1e-6

@@ -259,20 +259,21 @@ def _eager_rows_jacobian(f, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v.detach().numpy(), J.numpy()
 
 
-def test_q0_constraints_fast_jacobian_equals_eager_on_a_real_context(real_cup, monkeypatch):
+def test_q0_constraints_fast_jacobian_equals_eager_on_a_real_context(real_cup):
+    from dataclasses import replace
+
     from jfto_drake.planning import planner as PL
     from jfto_drake.planning.adapter import TorchJacobian
 
-    # the torch route of every q_0 constraint (grasp_on_object's numpy route: test_planning_q0_terms.py)
-    monkeypatch.setattr(PL, "NUMPY_Q0_TERMS", False)
     ctx, q0 = real_cup
+    # the torch forms of every q_0 constraint (their numpy forms: test_planning_terms.py)
+    ctx = replace(ctx, cfg=replace(ctx.cfg, gradients="torch"))
     obj = ctx.objective("distance")
     lo, hi = np.asarray(ctx.piper.q_lower, float), np.asarray(ctx.piper.q_upper, float)
     q_init = np.repeat(q0[None], ctx.cfg.n_waypoints, 0)
     tp = build_trajectory_program(ctx.cfg.n_waypoints, lo, hi, None, ctx.dt, q_init=q_init)
-    PL._add_grasp_on_object_constraint(tp, ctx, obj, q0)
-    PL._add_grasp_geometry_constraint(tp, ctx, obj)
-    PL._add_grasp_clearance_constraint(tp, ctx)
+    cons = [c for c in PL.q0_constraints(ctx, obj, None, q0) if c.name != "grasp_feasibility"]
+    PL.add_q0_constraints(tp, ctx, obj, cons)
     names = [a.name for a in tp.constraints]
     assert {"grasp_on_object", "grasp_geometry", "grasp_clearance"} <= set(names)
     rng = np.random.default_rng(0)

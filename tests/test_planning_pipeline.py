@@ -236,7 +236,7 @@ def test_a_solver_returning_nan_joints_is_reported_not_verified(toy_ctx, monkeyp
     res = plan(ctx, PlannerCfg(method="joint", n_starts=2), path_checker=floor_checker(ctx.piper), starts=starts)
     assert not res.success and len(res.candidates) == 2
     for c, s in zip(res.candidates, starts):
-        assert S.NONFINITE_NOTE in c.solver_status and not c.solver_success and c.objective == np.inf
+        assert c.status == S.SolveStatus.NONFINITE and not c.solver_success and c.objective == np.inf
         np.testing.assert_allclose(c.q, np.clip(s.q, ctx.piper.q_lower, ctx.piper.q_upper))  # the start, finite
         assert not c.verification.success
         assert any("non-finite joints" in f for f in c.verification.failures)

@@ -73,9 +73,7 @@ def test_never_leaves_the_grasp_geometry_constraint_out():
         def grasp_geometry(self):
             raise AssertionError("asked for the grasp tests under 'never'")
 
-    tp = SimpleNamespace(constraints=[])
-    PL._add_grasp_geometry_constraint(tp, Ctx(), None, PlannerCfg(grasp_geometry="never"))
-    assert tp.constraints == [] and PL._grasp_geometry(Ctx(), PlannerCfg(grasp_geometry="never")) is None
+    assert PL._grasp_geometry(Ctx(), PlannerCfg(grasp_geometry="never")) is None
 
 
 def test_retry_plans_again_when_the_first_grasp_is_not_flush_and_keeps_a_verified_plan(fake):

@@ -16,6 +16,8 @@ from typing import Callable
 import numpy as np
 import torch
 
+from .solvers import SolveStatus
+
 
 @dataclass
 class AdamCfg:
@@ -48,9 +50,14 @@ class AdamResult:
     best_index: int
     history: list = field(default_factory=list)
     solver: str = "adam"
-    solver_status: str = ""
+    status: SolveStatus = SolveStatus.LIMIT
+    note: str = ""
     success: bool = True
     cost_errors: list = field(default_factory=list)
+
+    @property
+    def solver_status(self) -> str:
+        return f"{self.status.value} ({self.note})" if self.note else self.status.value
 
     def time_to_within(self, target: float, rel: float = 0.01) -> float | None:
         """Seconds until the best batch cost first came within ``rel`` of ``target`` (None if never)."""
@@ -125,6 +132,10 @@ def solve_adam(score_fn: Callable[[torch.Tensor], torch.Tensor], q_init: np.ndar
     final_np = final.detach().cpu().numpy()
     k = int(np.nanargmin(final_np))
     solve_s = time.perf_counter() - t0
+    # the iteration limit, or the patience test (no relative improvement for ``cfg.patience`` steps)
+    status = SolveStatus.LIMIT if it >= cfg.iterations else SolveStatus.CONVERGED
+    if not np.all(np.isfinite(qf[k].cpu().numpy())):
+        status = SolveStatus.NONFINITE
     return AdamResult(q=qf[k].cpu().numpy(), objective=float(final_np[k]), iterations=it, solve_s=solve_s,
                       evaluations=it * q0.shape[0], candidate_objectives=final_np, best_index=k, history=history,
-                      solver_status=f"adam {it} iterations, batch {q0.shape[0]}")
+                      status=status, note=f"adam {it} iterations, batch {q0.shape[0]}")

@@ -254,10 +254,7 @@ def _add_constraints(tp: "BsplineProgram", ctx, obj, q0_start: np.ndarray | None
 
     view = _WaypointView(tp)
     if q0_start is not None:
-        PL._add_grasp_constraint(view, ctx, obj)
-        PL._add_grasp_on_object_constraint(view, ctx, obj, q0_start)
-        PL._add_grasp_geometry_constraint(view, ctx, obj, cfg)
-        PL._add_grasp_clearance_constraint(view, ctx)
+        PL.add_q0_constraints(view, ctx, obj, PL.q0_constraints(ctx, obj, cfg, q0_start))
     if trajectory:
         PL._add_clearance_constraint(view, ctx, obj)
 
@@ -266,7 +263,7 @@ def solve_start_bspline(ctx, cfg, start, index: int):
     """``planner.solve_start`` for ``cfg.parameterization == "bspline"`` -> a ``Candidate``
     whose ``q`` (T+1, 6) are the spline's waypoints (what verification and the report see)."""
     from . import planner as PL
-    from .planner import Candidate, _add_grasp_constraint, _add_grasp_on_object_constraint, _limits
+    from .planner import Candidate, _limits
     from .solvers import solve_program
 
     _check_supported(ctx)
@@ -281,7 +278,7 @@ def solve_start_bspline(ctx, cfg, start, index: int):
         add_waypoint_cost(tp, obj.flat_cost(), f"jfto_{cfg.method}")
         _add_constraints(tp, ctx, obj, start.q[0], trajectory=True, cfg=cfg)
         r = solve_program(tp, scfg)
-        return Candidate(tp.waypoints(r.q), r.objective, f"{tag}: {r.solver_status}", r.success, r.solve_s,
+        return Candidate(tp.waypoints(r.q), r.objective, r.status, f"{tag}: {r.note}", r.success, r.solve_s,
                          r.evaluations, index, start.demo, r.history, r.cost_errors)
     # sequential: stage 1 (the grasp at q_0 alone, one configuration) as in planner.solve_start;
     # stage 2 the spline with P_0 = q_0 pinned
@@ -290,10 +287,7 @@ def solve_start_bspline(ctx, cfg, start, index: int):
     obj1 = ctx.objective("sequential", ref_demo=start.demo, stage=1)
     tp1 = build_trajectory_program(1, lo, hi, None, ctx.dt, q_init=start.q[:1])
     add_cost(tp1, obj1.flat_cost(), "sequential_grasp")
-    _add_grasp_constraint(tp1, ctx, obj1)
-    _add_grasp_on_object_constraint(tp1, ctx, obj1, start.q[0])
-    PL._add_grasp_geometry_constraint(tp1, ctx, obj1, cfg)
-    PL._add_grasp_clearance_constraint(tp1, ctx)
+    PL.add_q0_constraints(tp1, ctx, obj1, PL.q0_constraints(ctx, obj1, cfg, start.q[0]))
     r1 = solve_program(tp1, scfg)
     q0 = r1.q[0]
     obj2 = ctx.objective("sequential", ref_demo=start.demo, stage=2, stage2_demos=cfg.sequential_target)
@@ -302,7 +296,7 @@ def solve_start_bspline(ctx, cfg, start, index: int):
     add_waypoint_cost(tp2, obj2.flat_cost(), "sequential_trajectory")
     _add_constraints(tp2, ctx, obj2, None, trajectory=True)
     r2 = solve_program(tp2, scfg)
-    return Candidate(tp2.waypoints(r2.q), r2.objective,
+    return Candidate(tp2.waypoints(r2.q), r2.objective, PL.worse_status(r1.status, r2.status),
                      f"{tag}: stage1 {r1.solver_status}; stage2 {r2.solver_status}", r1.success and r2.success,
                      r1.solve_s + r2.solve_s, r1.evaluations + r2.evaluations, index, start.demo, r2.history,
                      r1.cost_errors + r2.cost_errors)

@@ -317,14 +317,14 @@ class GraspGeometry:
     def values_and_jacobian(self, X_OG: np.ndarray, cull: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`values` of one grasp ``X_OG`` (4, 4) and their Jacobian (V, 6) in the grasp's body
         twist ``xi = (rho, phi)`` (``X_OG exp(xi)``: ``dp = R drho``, ``dR = R hat(dphi)``, the
-        convention of ``q0_terms.Q0Grasp``), in numpy, without autograd.
+        convention of ``terms.Q0Grasp``), in numpy, without autograd.
 
         Forward mode over the six twist directions: a point moves in G by ``dQ = -drho + hat(Q) dphi``
         and a normal by ``dN_G = hat(N_G) dphi``, and every step of :meth:`values` carries its six
         derivatives (memberships ``-softplus(c - s / t)^2``, soft extremes and softmax means through
         their weights). The same values as :meth:`values` to rounding and the same Jacobian as its
         autograd (``tests/test_planning_grasp_geometry_numpy.py``); in the planner's solves it replaces
-        the torch route's batched backward pass (``planner._add_grasp_geometry_constraint``)."""
+        the torch form's batched backward pass (``terms.grasp_tests.GraspTests``)."""
         cfg = self.cfg
         X = np.asarray(X_OG, float).reshape(4, 4)
         R, p = X[:3, :3], X[:3, 3]

@@ -26,7 +26,9 @@ paper writes ``+ gamma S_C`` with S_C a safety score; with S_C as the penalty
 defined in its Sec. IV-E the sign is minus. Solvers minimise ``-score``.
 
 The pieces are passed in as callables with the contracts' signatures, so the
-objective does not care whether they are the learned models or test stand-ins.
+objective does not care whether they are the learned models or test stand-ins. Each term is
+one object of :mod:`jfto_drake.planning.terms` with its torch and numpy forms; the objective
+and its Drake cost (:class:`NumpyCost`) iterate over the same list.
 """
 from __future__ import annotations
 
@@ -37,6 +39,8 @@ import numpy as np
 import torch
 
 from jfto_drake.geometry import lie_torch as GT
+
+from .terms.trajectory import pose_geodesic_distance, soft_floor  # noqa: F401  (public here too)
 
 
 @dataclass
@@ -105,23 +109,6 @@ class TorchFK(Protocol):
     def sphere_centers_W(self, q: torch.Tensor, opening) -> torch.Tensor: ...  # (B,6) -> (B,S,3)
 
 
-def soft_floor(lp: torch.Tensor, floor: float | None) -> torch.Tensor:
-    """``lp`` above ``floor``; ``floor - log(1 + floor - lp)`` below (C1, increasing); None: ``lp``."""
-    if floor is None:
-        return lp
-    x = torch.clamp(floor - lp, min=0.0)
-    return torch.where(lp >= floor, lp, floor - torch.log1p(x))
-
-
-def pose_geodesic_distance(X1: torch.Tensor, X2: torch.Tensor, gamma: float) -> torch.Tensor:
-    """gamma ||p1 - p2|| + (1 - gamma) angle(R1, R2), smooth away from zero; shapes (..., 4, 4) -> (...)."""
-    dp = X1[..., :3, 3] - X2[..., :3, 3]
-    pos = torch.sqrt((dp * dp).sum(-1) + 1e-12)
-    R = X1[..., :3, :3].transpose(-1, -2) @ X2[..., :3, :3]
-    cos = ((R.diagonal(dim1=-2, dim2=-1).sum(-1) - 1.0) / 2.0).clamp(-1.0 + 1e-9, 1.0 - 1e-9)
-    return gamma * pos + (1.0 - gamma) * torch.arccos(cos)
-
-
 @dataclass
 class JftoObjective:
     """The JFTO objective over joint trajectories; see the module docstring.
@@ -141,13 +128,11 @@ class JftoObjective:
     opening: gripper opening (m) for the finger spheres.
     grasp_points_O: (P_g, 3) object points (m, in O) of the grasp-on-object term S_O, or None
         (S_O = 0). Dense enough that the nearest one is near the true surface (~500).
-    q0_grasp: ``q_0 (6,) -> (X_OG (4, 4), d xi / d q_0 (6, 6))`` (``q0_terms.Q0Grasp``) and
-    grasp_score_grad: ``X_OG (4, 4) -> (S_G, dS_G/dxi (6,))`` for the body twist ``X_OG exp(xi)``
-        (``grasp.grasp_score_grad``: the same S_G as ``grasp_score``), both or neither: with
-        both, :meth:`flat_cost` (the Drake cost) takes S_G and its gradient from numpy instead
-        of torch autograd; :meth:`terms` and :meth:`score` (reports, Adam) stay in torch.
-    numpy_cost: ``x (6(T+1),) -> (-score, grad)``, the whole Drake cost in numpy
-        (``numpy_cost.NumpyCost``, the flow objective): :meth:`flat_cost` returns it when set.
+    The numpy forms of the Drake cost (:attr:`numpy_cost`), all or none:
+    q0_grasp: ``q_0 (6,) -> (X_OG, d xi / d q_0)`` (:class:`~jfto_drake.planning.terms.Q0Grasp`);
+    grasp_score_grad: ``X_OG (4, 4) -> (S_G, dS_G/dxi (6,))`` (``grasp.grasp_score_grad``);
+    density: the ``FlowDensity`` (``log_prob_and_grad``); rsc: the collision module's
+        ``RobotSceneCollision`` (``score_and_gradients``).
     """
 
     fk: TorchFK
@@ -164,7 +149,8 @@ class JftoObjective:
     grasp_points_O: torch.Tensor | None = None
     q0_grasp: Callable | None = None
     grasp_score_grad: Callable | None = None
-    numpy_cost: Callable | None = None
+    density: object = None
+    rsc: object = None
 
     def __post_init__(self) -> None:
         if self.grasp_points_O is not None:
@@ -181,6 +167,32 @@ class JftoObjective:
             raise ValueError("trajectory_term 'flow' needs log_prob (the density's log_prob_torch)")
         if self.cfg.trajectory_term == "distance" and self.X_WO_demos is None:
             raise ValueError("trajectory_term 'distance' needs X_WO_demos (n_demo, T+1, 4, 4)")
+        self.term_list = self._build_terms()
+        self.numpy_cost = NumpyCost(self) if self._numpy_ready() else None
+
+    def _build_terms(self) -> list:
+        """The terms with a non-zero weight, in the order they are summed."""
+        from .terms.collision import CollisionScore
+        from .terms.grasp_on_object import GraspOnObject
+        from .terms.grasp_score import GraspScore
+        from .terms.smoothness import Smoothness
+        from .terms.trajectory import DemoDistance, FlowLikelihood
+
+        cfg = self.cfg
+        out = [FlowLikelihood(self.log_prob, self.phase, cfg.log_prob_floor, self.density)
+               if cfg.trajectory_term == "flow" else DemoDistance(self.X_WO_demos, cfg.distance_gamma)]
+        if self.grasp_score is not None and cfg.beta > 0:
+            out.append(GraspScore(self.grasp_score, self.grasp_score_grad))
+        if cfg.gamma > 0 and (self.collision_term is not None or self.collision_score is not None):
+            out.append(CollisionScore(self.collision_term, self.collision_score, self.rsc))
+        out.append(Smoothness())
+        if cfg.grasp_contact_weight > 0 and self.grasp_points_O is not None and self.grasp_points_O.shape[0] > 0:
+            out.append(GraspOnObject(self.grasp_points_O, cfg.grasp_contact_tol_m, cfg.grasp_contact_softmin_m))
+        return [t for t in out if t.weight(cfg) != 0]
+
+    def _numpy_ready(self) -> bool:
+        return (self.q0_grasp is not None and hasattr(self.fk, "link_poses_and_joint_axes")
+                and all(t.has_numpy for t in self.term_list))
 
     @property
     def n_waypoints(self) -> int:
@@ -213,57 +225,33 @@ class JftoObjective:
         the carried object and the collision spheres come from one FK pass."""
         if q.ndim != 3 or q.shape[1] != self.n_waypoints:
             raise ValueError(f"q must be (B, {self.n_waypoints}, n_joints), got {tuple(q.shape)}")
-        return self._shared_terms(q)
-
-    def _shared_terms(self, q: torch.Tensor, skip_grasp: bool = False) -> dict[str, torch.Tensor]:
         shared = getattr(self.fk, "shared", None)
         if shared is None:
-            return self._terms(q, skip_grasp)
+            return self._terms(q)
         with shared():
-            return self._terms(q, skip_grasp)
+            return self._terms(q)
 
-    def _terms(self, q: torch.Tensor, skip_grasp: bool = False) -> dict[str, torch.Tensor]:
-        cfg = self.cfg
-        B, T1, n_j = q.shape
+    def _terms(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
+        from .terms import TorchKinematics
+
         _, X_OG, X_WO = self.grasp_and_object(q)
-        zero = q.new_zeros(B)
-        if cfg.trajectory_term == "flow":
-            lp = self.log_prob(X_WO.reshape(B * T1, 4, 4), self.phase.repeat(B))
-            S_T = soft_floor(lp, cfg.log_prob_floor).reshape(B, T1).mean(1)
-        else:
-            d = pose_geodesic_distance(X_WO[:, None], self.X_WO_demos[None], cfg.distance_gamma)  # (B,n,T1)
-            S_T = -d.mean(dim=(1, 2))
-        S_G = self.grasp_score(X_OG) if (self.grasp_score is not None and cfg.beta > 0 and not skip_grasp) else zero
-        S_C = zero
-        if self.collision_term is not None and cfg.gamma > 0:
-            S_C = self.collision_term(q, X_OG)
-        elif self.collision_score is not None and cfg.gamma > 0:
-            pts, radii = self.collision_points(q, X_WO)
-            S_C = self.collision_score(pts, radii)
-        dq = q[:, 1:] - q[:, :-1]
-        smooth = (dq * dq).sum(dim=(1, 2))
-        S_O = self.grasp_on_object(X_OG) if cfg.grasp_contact_weight > 0 else zero
-        score = cfg.alpha * S_T + cfg.beta * S_G - cfg.gamma * S_C - cfg.smooth_weight * smooth \
-            - cfg.grasp_contact_weight * S_O
+        k = TorchKinematics(q=q, X_OG=X_OG, X_WO=X_WO, objective=self)
+        zero = q.new_zeros(q.shape[0])
+        out = {key: zero for key in ("S_T", "S_G", "S_C", "smooth", "S_O")}
+        score = zero
+        for t in self.term_list:
+            out[t.key] = t.torch(k)
+            score = score + t.weight(self.cfg) * out[t.key]
+        out["score"] = score
         self._flat_cache = None
-        return {"S_T": S_T, "S_G": S_G, "S_C": S_C, "smooth": smooth, "S_O": S_O, "score": score}
+        return out
 
     def grasp_distance(self, X_OG: torch.Tensor) -> torch.Tensor:
         """Smooth minimum (a lower bound) of the distance (m) from G's origin to the object
-        points, (B,) for ``X_OG`` (B, 4, 4); ``||p_G|| = ||p_O - p_OG||`` (rotation-free)."""
-        tau = self.cfg.grasp_contact_softmin_m
-        dp = self.grasp_points_O[None] - X_OG[:, None, :3, 3]                    # (B, P, 3)
-        d = torch.sqrt((dp * dp).sum(-1) + 1e-12)
-        return -tau * torch.logsumexp(-d / tau, dim=-1)
+        points, (B,) for ``X_OG`` (B, 4, 4) (:mod:`~jfto_drake.planning.terms.grasp_on_object`)."""
+        from .terms.grasp_on_object import grasp_distance_torch
 
-    def grasp_on_object(self, X_OG: torch.Tensor) -> torch.Tensor:
-        """S_O (B,) m: the smooth hinge of :meth:`grasp_distance` beyond the tolerance (0 when
-        there are no ``grasp_points_O``)."""
-        if self.grasp_points_O is None or self.grasp_points_O.shape[0] == 0:
-            return X_OG.new_zeros(X_OG.shape[0])
-        h = torch.relu(self.grasp_distance(X_OG) - self.cfg.grasp_contact_tol_m)
-        delta = 1e-3
-        return torch.sqrt(h * h + delta * delta) - delta
+        return grasp_distance_torch(X_OG, self.grasp_points_O, self.cfg.grasp_contact_softmin_m)
 
     def collision_points(self, q: torch.Tensor, X_WO: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Robot spheres and carried-object points, (B, T+1, P, 3) in W, with radii (P,) m."""
@@ -283,42 +271,67 @@ class JftoObjective:
 
     # -- solver interfaces ----------------------------------------------------------
     def flat_cost(self, n_joints: int = 6) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
-        """``x (6(T+1),) -> (-score, grad)``: the cost a Drake program minimises: ``numpy_cost`` when
-        set, else torch autograd (S_G through numpy when :meth:`uses_numpy_grasp`)."""
+        """``x (6(T+1),) -> (-score, grad)``: the cost a Drake program minimises: :attr:`numpy_cost`
+        when every term has its numpy form, else torch autograd."""
         if self.numpy_cost is not None and n_joints == 6:
             return self.numpy_cost
         return self.torch_flat_cost(n_joints)
 
     def torch_flat_cost(self, n_joints: int = 6) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
-        """:meth:`flat_cost` through torch autograd (with the numpy S_G when :meth:`uses_numpy_grasp`)."""
+        """:meth:`flat_cost` through torch autograd."""
         T1 = self.n_waypoints
-        numpy_g = self.uses_numpy_grasp()
-        beta = self.cfg.beta
 
         def value_and_grad(x: np.ndarray) -> tuple[float, np.ndarray]:
-            q = np.asarray(x, float).reshape(T1, n_joints)
-            xt = torch.tensor(q[None], requires_grad=True)
+            xt = torch.tensor(np.asarray(x, float).reshape(1, T1, n_joints), requires_grad=True)
             with torch.enable_grad():
-                v = -self._shared_terms(xt, skip_grasp=numpy_g)["score"][0]
+                v = -self.terms(xt)["score"][0]
                 (g,) = torch.autograd.grad(v, xt)
-            value, grad = float(v.detach()), g.reshape(-1).numpy()
-            if numpy_g:
-                X_OG, J_xi = self.q0_grasp(q[0])
-                S_G, g_xi = self.grasp_score_grad(X_OG)
-                value -= beta * float(S_G)
-                grad = grad.copy()
-                grad[:n_joints] -= beta * (np.asarray(g_xi, float).reshape(6) @ J_xi)
-            return value, grad
+            return float(v.detach()), g.reshape(-1).numpy()
 
         return value_and_grad
-
-    def uses_numpy_grasp(self) -> bool:
-        """:meth:`flat_cost` takes S_G from ``grasp_score_grad`` (it has one, a grasp map and beta > 0)."""
-        return (self.q0_grasp is not None and self.grasp_score_grad is not None and self.grasp_score is not None
-                and self.cfg.beta > 0)
 
     def evaluate_numpy(self, q: np.ndarray) -> dict[str, float]:
         """Terms at one trajectory ``q`` (T+1, 6) as floats (no gradient)."""
         with torch.no_grad():
             t = self.terms(torch.as_tensor(np.asarray(q, float))[None])
         return {k: float(v[0]) for k, v in t.items()}
+
+
+class NumpyCost:
+    """``x (6(T+1),) -> (-score, grad)`` of an objective whose terms all have numpy forms.
+
+    One FK pass gives every link pose and G's body Jacobian at every waypoint
+    (:func:`~jfto_drake.planning.terms.numpy_kinematics`); each term returns its gradient in the
+    joints and in the grasp's body twist, and the grasp's part reaches ``q_0`` through ``J_xi``. It
+    primes the objective's ``q0_grasp`` with the grasp and ``J_xi``, so the program's constraints on
+    ``q_0``, evaluated next at the same point, need no FK of their own. The same function as
+    :meth:`JftoObjective.torch_flat_cost` (``tests/test_planning_terms.py``), without autograd.
+    """
+
+    def __init__(self, obj: JftoObjective) -> None:
+        from jfto_drake.geometry import se3_inverse
+
+        self.obj, self.cfg, self.fk = obj, obj.cfg, obj.fk
+        self.T1 = obj.n_waypoints
+        self.X_OW = se3_inverse(obj.X_WO_ref0.detach().cpu().numpy())
+        self.i6 = list(obj.fk.link_names).index("link6")
+        self.opening = float(obj.rsc.opening) if obj.rsc is not None else float(obj.opening)
+
+    def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        from .terms import numpy_kinematics
+
+        q = np.asarray(x, float).reshape(self.T1, 6)
+        k = numpy_kinematics(self.fk, self.X_OW, q, self.opening, self.i6)
+        if hasattr(self.obj.q0_grasp, "prime"):
+            self.obj.q0_grasp.prime(q[0], k.X_OG, k.J_xi)
+        score, g_q, g_xi = 0.0, np.zeros((self.T1, 6)), np.zeros(6)
+        for t in self.obj.term_list:
+            w = t.weight(self.cfg)
+            v, dq, dxi = t.numpy(k)
+            score += w * v
+            if dq is not None:
+                g_q += w * dq
+            if dxi is not None:
+                g_xi += w * dxi
+        g_q[0] += g_xi @ k.J_xi
+        return -score, -g_q.reshape(-1)

@@ -23,8 +23,9 @@ from .adam import AdamCfg, solve_adam
 from .bspline import BsplineCfg  # the B-spline variant (bench engineer): parameterization='bspline'
 from .problem import SEQUENTIAL_TARGETS, PlanningContext, ProblemCfg
 from .program import add_cost, add_vector_constraint, build_trajectory_program
-from .solvers import NONFINITE_NOTE, QP_SOLVERS, IpoptCfg, NloptCfg, SnoptCfg, apply_variable_scaling, solve_program
+from .solvers import QP_SOLVERS, SolveStatus, IpoptCfg, NloptCfg, SnoptCfg, apply_variable_scaling, solve_program
 from .starts import Start, follow_grasps, make_starts, make_starts_batched, reseat_starts
+from .terms import Q0Constraint
 from .verify import PathCheck, VerifyCfg, executed_object_trajectory, trajectory_errors, verify_plan
 
 from jfto_drake.errors import JftoError
@@ -242,7 +243,8 @@ class Candidate:
 
     q: np.ndarray
     objective: float
-    solver_status: str
+    status: SolveStatus
+    note: str
     solver_success: bool
     solve_s: float
     evaluations: int
@@ -251,6 +253,18 @@ class Candidate:
     history: list = field(default_factory=list)
     cost_errors: list = field(default_factory=list)
     verification: Any = None
+
+    @property
+    def solver_status(self) -> str:
+        """The status and the note in one line (the report's ``solver_status``)."""
+        return f"{self.status.value} ({self.note})" if self.note else self.status.value
+
+
+def worse_status(a: SolveStatus, b: SolveStatus) -> SolveStatus:
+    """The worse of two solves' statuses (a two-stage solve reports its weaker stage)."""
+    order = [SolveStatus.CONVERGED, SolveStatus.LIMIT, SolveStatus.STALLED, SolveStatus.INFEASIBLE,
+             SolveStatus.ERROR, SolveStatus.NONFINITE]
+    return max(a, b, key=order.index)
 
 
 @dataclass
@@ -279,90 +293,53 @@ def _limits(ctx: PlanningContext, cfg: PlannerCfg):
     return np.asarray(p.q_lower, float), np.asarray(p.q_upper, float), np.asarray(p.v_max, float), a
 
 
-def _add_q0_constraint(tp, f, lo, hi, name: str) -> None:
-    """``lo <= f(q_0) <= hi`` as one vector constraint over q_0 (the first n_j flattened variables).
+def q0_constraints(ctx: PlanningContext, obj, cfg: PlannerCfg | None, q0_start: np.ndarray) -> list:
+    """The constraints on the grasp configuration q_0 that ``ctx``'s settings switch on
+    (:mod:`~jfto_drake.planning.terms`): the classifier's logit floor, G's origin on the object (bound
+    taken at the start's grasp ``q0_start``), the smooth grasp tests (unless ``cfg.grasp_geometry`` is
+    "never") and the robot's clearance at the grasp."""
+    from .terms.collision import GraspClearance
+    from .terms.grasp_on_object import GraspOnObjectBound
+    from .terms.grasp_score import GraspFeasibility
+    from .terms.grasp_tests import GraspTests
 
-    ``f`` maps q_0 as a ``(1, 1, n_j)`` tensor to an ``(m,)`` tensor (or a list of its rows);
-    the constraint is bound to q_0's variables only, with the Jacobian of
-    :class:`~jfto_drake.planning.adapter.TorchJacobian` (exact reverse mode)."""
-    from .adapter import TorchJacobian
-
-    n_j = tp.q_vars.shape[1]
-    add_vector_constraint(tp, TorchJacobian(f, (1, 1, n_j)), len(lo), lo, hi, name, n_vars=n_j)
-
-
-#: the feasibility, grasp-on-object and grasp-clearance constraints through numpy (``q0_terms.py``) where
-#: the context allows it (the torch FK's Jacobian and joint axes, a grasp model with ``logit_grad``, the
-#: collision terms' spheres, a field with a numpy gradient); False: the torch route
-#: (:func:`_add_q0_constraint`), for A/B measurements (``benchmarks/bench_planner.py --torch-q0``)
-NUMPY_Q0_TERMS = True
-
-
-def _q0_grasp(tp, ctx: PlanningContext, obj):
-    """The program's shared :class:`~jfto_drake.planning.q0_terms.Q0Grasp` (one FK evaluation per q_0 for
-    the numpy constraints), or None when the numpy route is off or the context's FK has no Jacobian."""
-    from .q0_terms import Q0Grasp, supports_numpy_q0
-
-    if not NUMPY_Q0_TERMS or not supports_numpy_q0(ctx):
-        return None
-    cached = getattr(tp, "_q0_grasp", None)
-    if cached is not None and cached[0] is obj:
-        return cached[1]
-    # the objective's own (its numpy S_G evaluates it at the same q_0 in the same solver call)
-    g = getattr(obj, "q0_grasp", None) or Q0Grasp(ctx.fk, obj.X_WO_ref0)
-    tp._q0_grasp = (obj, g)
-    return g
-
-
-def _add_grasp_constraint(tp, ctx: PlanningContext, obj) -> None:
-    """``logit(X_OG(q_0)) >= grasp_min_logit`` over q_0 (the first 6 flattened variables)."""
+    pc = ctx.cfg
+    out = []
     logit = ctx.grasp_logit()
-    if logit is None or not ctx.cfg.grasp_feasibility_constraint:
-        return
-    model = ctx.grasp_model
-    q0g = _q0_grasp(tp, ctx, obj) if hasattr(model, "logit_grad") and logit == getattr(model, "logit_torch", None) \
-        else None
-    if q0g is not None:
-        from .q0_terms import logit_value_and_jac
+    if logit is not None and pc.grasp_feasibility_constraint:
+        out.append(GraspFeasibility(ctx.grasp_model, pc.grasp_min_logit, logit))
+    if pc.grasp_on_object_constraint and obj.grasp_points_O is not None and len(obj.grasp_points_O) > 0:
+        with torch.no_grad():
+            q0 = torch.as_tensor(np.asarray(q0_start, float).reshape(1, 1, -1))
+            d0 = float(obj.grasp_distance(obj.grasp_and_object(q0)[1])[0])
+        out.append(GraspOnObjectBound(obj.grasp_points_O, obj.cfg.grasp_contact_softmin_m,
+                                      max(pc.grasp_on_object_tol_m, d0 + pc.grasp_on_object_slack_m),
+                                      obj.cfg.grasp_contact_tol_m))
+    gg = _grasp_geometry(ctx, cfg)
+    if gg is not None:
+        out.append(GraspTests(gg))
+    rsc = ctx.robot_scene_collision()
+    if rsc is not None and pc.grasp_clearance_min_m is not None:
+        out.append(GraspClearance(ctx.fk, rsc, ctx.field, pc.grasp_clearance_min_m))
+    return out
 
-        n_j = tp.q_vars.shape[1]
-        add_vector_constraint(tp, logit_value_and_jac(q0g, model), 1, [ctx.cfg.grasp_min_logit], [np.inf],
-                              "grasp_feasibility", n_vars=n_j)
-        return
-    _add_q0_constraint(tp, lambda q0: logit(obj.grasp_and_object(q0)[1])[:1], [ctx.cfg.grasp_min_logit], [np.inf],
-                       "grasp_feasibility")
 
+def add_q0_constraints(tp, ctx: PlanningContext, obj, constraints: list) -> None:
+    """Bind each of ``constraints`` to q_0's variables (the first n_j flattened ones): the numpy form
+    where the context uses it (one FK evaluation per q_0, shared with the objective's Drake cost),
+    else torch autograd (:class:`~jfto_drake.planning.adapter.TorchJacobian`, exact reverse mode)."""
+    from .adapter import TorchJacobian
+    from .terms import Q0Grasp
 
-def _add_grasp_on_object_constraint(tp, ctx: PlanningContext, obj, q0_start: np.ndarray) -> None:
-    """``grasp_distance(X_OG(q_0)) <= max(grasp_on_object_tol_m, d_start + grasp_on_object_slack_m)``
-    over q_0: G's origin stays on the object.
-
-    ``grasp_distance`` is the smooth minimum distance from G's origin to the object points
-    (a lower bound of the nearest-point distance; ``JftoObjective.grasp_distance``);
-    ``d_start`` its value at the start's grasp (a GPG or human grasp: on the object), so a
-    grasp across a thick part may stay as deep as it started; named ``grasp_on_object``.
-    A bound as loose as S_O's tolerance (0.035 m) let hammer end 0.035 m off, which the
-    geometric check rejects.
-    The soft term S_O alone does not hold it: where the grasp near the object makes the
-    demonstrated motion unreachable, S_T (slopes ~100 per cm) outweighs it (hammer: G
-    0.29 m off the object with the term alone).
-    """
-    if not ctx.cfg.grasp_on_object_constraint or obj.grasp_points_O is None or len(obj.grasp_points_O) == 0:
-        return
     n_j = tp.q_vars.shape[1]
-    with torch.no_grad():
-        q0 = torch.as_tensor(np.asarray(q0_start, float).reshape(1, 1, n_j))
-        d0 = float(obj.grasp_distance(obj.grasp_and_object(q0)[1])[0])
-    ub = max(ctx.cfg.grasp_on_object_tol_m, d0 + ctx.cfg.grasp_on_object_slack_m)
-    q0g = _q0_grasp(tp, ctx, obj)
-    if q0g is not None:
-        from .q0_terms import grasp_distance_value_and_jac
-
-        add_vector_constraint(tp, grasp_distance_value_and_jac(q0g, obj.grasp_points_O, obj.cfg.grasp_contact_softmin_m),
-                              1, [-np.inf], [ub], "grasp_on_object", n_vars=n_j)
-        return
-    _add_q0_constraint(tp, lambda q0: obj.grasp_distance(obj.grasp_and_object(q0)[1])[:1], [-np.inf], [ub],
-                       "grasp_on_object")
+    q0g = None
+    if ctx.uses_numpy():
+        q0g = obj.q0_grasp if obj.q0_grasp is not None else Q0Grasp(ctx.fk, obj.X_WO_ref0)
+    for c in constraints:
+        f = c.numpy(q0g) if q0g is not None else None
+        if f is None:
+            f = TorchJacobian(lambda q0, c=c: c.torch(obj.grasp_and_object(q0)[1], q0[:, 0])[0], (1, 1, n_j))
+        add_vector_constraint(tp, f, c.size, c.lo, c.hi, c.name, n_vars=n_j)
 
 
 def _grasp_geometry(ctx: PlanningContext, cfg: PlannerCfg | None):
@@ -372,118 +349,22 @@ def _grasp_geometry(ctx: PlanningContext, cfg: PlannerCfg | None):
     return ctx.grasp_geometry()
 
 
-def _add_grasp_geometry_constraint(tp, ctx: PlanningContext, obj, cfg: PlannerCfg | None = None) -> None:
-    """The smooth grasp tests at X_OG(q_0) (``grasp_geometry.py``; 3 rows, 8 with the antipodal pair and the
-    flushness rows, over q_0, named ``grasp_geometry``): no object point in the open fingers or palm, pads
-    centred, enough points between the pads, friction-cone contacts, pads flush and contacts opposite.
-    None with ``cfg.grasp_geometry == "never"``."""
-    gg = _grasp_geometry(ctx, cfg)
-    if gg is None:
-        return
-    lo, hi = gg.bounds()
-    q0g = _q0_grasp(tp, ctx, obj) if hasattr(gg, "values_and_jacobian") else None
-    if q0g is not None:
-        from .q0_terms import grasp_geometry_value_and_jac
-
-        add_vector_constraint(tp, grasp_geometry_value_and_jac(q0g, gg), len(lo), lo, hi, "grasp_geometry",
-                              n_vars=tp.q_vars.shape[1])
-        return
-    _add_q0_constraint(tp, lambda q0: gg.values(obj.grasp_and_object(q0)[1])[0], lo, hi, "grasp_geometry")
-
-
-#: m: temperature of the robot's smooth-minimum clearance at the grasp (at most tau log(n near-contact
-#: spheres), ~1.5 mm, below the minimum)
-ROBOT_CLEARANCE_TAU_M = 0.0005
-
-
-def _robot_clearance_q0(ctx: PlanningContext):
-    """``q0 (B, 6) tensor -> (B,)`` smooth minimum (a lower bound) of the scene clearance of the
-    robot's spheres at one configuration (m), or None without the collision module."""
-    rsc = ctx.robot_scene_collision()
-    if rsc is None:
-        return None
-    tau = ROBOT_CLEARANCE_TAU_M
-
-    def clearance(q0: torch.Tensor) -> torch.Tensor:
-        pts, radii, _ = rsc.points_W(q0[:, None], None) if rsc.object_points_O is None else \
-            rsc.points_W(q0[:, None], torch.eye(4, dtype=q0.dtype).expand(q0.shape[0], 4, 4))
-        d = ctx.field.distance_torch(pts[:, 0, :rsc.n_spheres]) - radii[:rsc.n_spheres]
-        return -tau * torch.logsumexp(-d / tau, dim=-1)
-
-    return clearance
-
-
-def _add_grasp_clearance_constraint(tp, ctx: PlanningContext) -> None:
-    """At the grasp (waypoint 0) the robot's spheres clear the scene: smooth-min clearance >=
-    ``grasp_clearance_min_m`` (one row over q_0, named ``grasp_clearance``). The soft S_C let
-    the hammer plan's fingers 1.4 cm into the table at the grasp (verification: link8)."""
-    f = _robot_clearance_q0(ctx)
-    if f is None or ctx.cfg.grasp_clearance_min_m is None:
-        return
-    from .q0_terms import robot_clearance_value_and_jac, supports_numpy_clearance
-
-    rsc = ctx.robot_scene_collision()
-    if NUMPY_Q0_TERMS and supports_numpy_clearance(ctx, rsc):
-        add_vector_constraint(tp, robot_clearance_value_and_jac(ctx.fk, rsc, ctx.field, ROBOT_CLEARANCE_TAU_M), 1,
-                              [ctx.cfg.grasp_clearance_min_m], [np.inf], "grasp_clearance", n_vars=tp.q_vars.shape[1])
-        return
-    _add_q0_constraint(tp, lambda q0: f(q0[:, 0])[:1], [ctx.cfg.grasp_clearance_min_m], [np.inf], "grasp_clearance")
-
-
 def _add_clearance_constraint(tp, ctx: PlanningContext, obj) -> None:
-    """Per waypoint: softmin clearance of the robot spheres and carried-object points >= its floor.
-
-    Floors: ``clearance_min_m`` for every point, except where the collision module expects
-    contact (its hinge offsets ``o < 0``, ``RobotSceneCollision.points_and_offsets_W``): there
-    the floor is ``l + o`` (e.g. the drill in the foam: the demonstrated depth + 2 mm). The
-    carried object is left out during the lift-off window (it rests on its support; the
-    cost's per-point t = 0 floors keep it from sinking). One vector constraint (T+1 rows,
-    ``value - floor`` >= 0, softmin temperature ``clearance_softmin_m``) over all waypoint
-    variables. The grasp X_OG enters detached (held at its value at the current q_0 in each
-    evaluation), which makes the Jacobian block-diagonal: one backward pass gives it exactly
-    except for the q_0 column of the object rows (the collision module's
-    SceneClearanceConstraint does the same).
-    """
+    """The optional per-waypoint ``scene_clearance`` constraint
+    (:func:`~jfto_drake.planning.terms.collision.scene_clearance_value_and_jac`)."""
     rsc = ctx.robot_scene_collision()
     if rsc is None or not ctx.cfg.clearance_constraint:
         return
+    from jfto_drake.collision.windows import liftoff_waypoints
+
+    from .terms.collision import scene_clearance_value_and_jac
+
     T1, n_j = tp.q_vars.shape
-    n = tp.flat_vars.shape[0]
-    tau = ctx.cfg.clearance_softmin_m
-    cmin = ctx.cfg.clearance_min_m
-    l = float(rsc.cfg.margin)
-    try:
-        from jfto_drake.collision.windows import liftoff_waypoints
-    except ImportError:  # pragma: no cover - older collision module
-        from jfto_drake.collision.robot_terms import liftoff_waypoints
     frac = float(getattr(rsc, "liftoff_fraction", getattr(rsc.cfg, "liftoff_fraction", 0.1)))
-    n_lift = max(1, liftoff_waypoints(frac, T1))
-    with_offsets = hasattr(rsc, "points_and_offsets_W")
-
-    def value_and_jac(x: np.ndarray):
-        q = torch.tensor(x.reshape(1, T1, n_j), requires_grad=True)
-        with torch.enable_grad():
-            X_OG = obj.grasp_and_object(q[:, :1])[1].detach()
-            if with_offsets:
-                pts, radii, active, off = rsc.points_and_offsets_W(q, X_OG)
-            else:
-                (pts, radii, active), off = rsc.points_W(q, X_OG), None
-            d = ctx.field.distance_torch(pts) - radii
-            floor = torch.full_like(d, cmin)
-            if off is not None:
-                floor = torch.where(off < 0, l + off, floor)
-            m = d - floor
-            m = torch.where(active, m, torch.full_like(m, 1.0))
-            m[:, :n_lift, rsc.n_spheres:] = 1.0   # the carried object during lift-off: the cost's floors
-            c = -tau * torch.logsumexp(-m / tau, dim=-1)[0]  # (T1,)
-            (g,) = torch.autograd.grad(c.sum(), q)
-        g = g[0].numpy()
-        J = np.zeros((T1, n))
-        for t in range(T1):
-            J[t, t * n_j:(t + 1) * n_j] = g[t]
-        return c.detach().numpy(), J
-
-    add_vector_constraint(tp, value_and_jac, T1, np.zeros(T1), np.full(T1, np.inf), "scene_clearance")
+    f = scene_clearance_value_and_jac(rsc, ctx.field, lambda q0: obj.grasp_and_object(q0)[1], T1, n_j,
+                                      ctx.cfg.clearance_min_m, ctx.cfg.clearance_softmin_m,
+                                      max(1, liftoff_waypoints(frac, T1)))
+    add_vector_constraint(tp, f, T1, np.zeros(T1), np.full(T1, np.inf), "scene_clearance")
 
 
 def _add_self_collision(tp, ctx: PlanningContext) -> None:
@@ -495,28 +376,18 @@ def _add_self_collision(tp, ctx: PlanningContext) -> None:
         tp.bindings[f"self_collision_t{k}"] = b
 
 
-def _adam_score(ctx: PlanningContext, obj, weight: float = 10.0, on_object_weight: float = 1e5,
-                cfg: PlannerCfg | None = None):
-    """The objective plus quadratic penalties (Adam's form of the Drake constraints): below the
-    feasibility logit threshold (``weight``), beyond the grasp-on-object tolerance and outside
-    the smooth grasp tests' bounds (``on_object_weight`` per m^2: 1 at 3 mm beyond)."""
-    logit = ctx.grasp_logit()
-    use_logit = logit is not None and ctx.cfg.grasp_feasibility_constraint
-    use_on = ctx.cfg.grasp_on_object_constraint and obj.grasp_points_O is not None and len(obj.grasp_points_O) > 0
-    gg = _grasp_geometry(ctx, cfg)
-    if not (use_logit or use_on or gg is not None):
+def _adam_score(ctx: PlanningContext, obj, cfg: PlannerCfg | None, q0_start: np.ndarray):
+    """The objective minus the quadratic penalties of the constraints on q_0 that have one (Adam's form
+    of them, :mod:`~jfto_drake.planning.terms`); the verification then checks the constraints."""
+    penalised = [c for c in q0_constraints(ctx, obj, cfg, q0_start) if type(c).penalty is not Q0Constraint.penalty]
+    if not penalised:
         return obj.score
-    m = ctx.cfg.grasp_min_logit
 
     def score(q):
         X_OG = obj.grasp_and_object(q[:, :1])[1]
         out = obj.score(q)
-        if use_logit:
-            out = out - weight * torch.relu(m - logit(X_OG)) ** 2
-        if use_on:
-            out = out - on_object_weight * torch.relu(obj.grasp_distance(X_OG) - obj.cfg.grasp_contact_tol_m) ** 2
-        if gg is not None:
-            out = out - on_object_weight * gg.penalty(X_OG)
+        for c in penalised:
+            out = out - c.penalty(X_OG, q[:, 0])
         return out
 
     return score
@@ -562,10 +433,7 @@ def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj
                                   a_max=None if lazy else amax, q_init=q_init)
     add_cost(tp, obj.flat_cost(), f"jfto_{cfg.method}")
     if not lazy:
-        _add_grasp_constraint(tp, ctx, obj)
-        _add_grasp_on_object_constraint(tp, ctx, obj, start.q[0])
-        _add_grasp_geometry_constraint(tp, ctx, obj, cfg)
-        _add_grasp_clearance_constraint(tp, ctx)
+        add_q0_constraints(tp, ctx, obj, q0_constraints(ctx, obj, cfg, start.q[0]))
     _add_clearance_constraint(tp, ctx, obj)
     _add_self_collision(tp, ctx)
     if _snopt_without_grasp_tests(ctx, cfg):
@@ -682,7 +550,7 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         obj = ctx.objective(cfg.method, ref_demo=start.demo)
         if not (cfg.lazy_constraints and _snopt_without_grasp_tests(ctx, cfg)):
             r = solve_program(build_start_program(ctx, cfg, start, obj, start.q, lazy=False), scfg)
-            return Candidate(r.q, r.objective, r.solver_status, r.success, r.solve_s, r.evaluations, index,
+            return Candidate(r.q, r.objective, r.status, r.note, r.success, r.solve_s, r.evaluations, index,
                              start.demo, r.history, r.cost_errors)
         tp = build_start_program(ctx, cfg, start, obj, start.q, lazy=False)  # every constraint, scaled
         # what this path does beyond a plain solve (checking the start and the free solution, unbinding
@@ -711,8 +579,8 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
             pre = time.perf_counter() - t0
             r = solve_program(tp, scfg)
             solve_s = time.perf_counter() - t0
-            return Candidate(r.q, r.objective, f"{r.solver_status} (the start breaks {', '.join(at_start)}: "
-                             "solved with every constraint)", r.success, solve_s, r.evaluations,
+            return Candidate(r.q, r.objective, r.status, f"{r.note}; the start breaks {', '.join(at_start)}: "
+                             "solved with every constraint", r.success, solve_s, r.evaluations,
                              index, start.demo, [(pre + t, v) for t, v in r.history], r.cost_errors)
         # the same program without them (one build, one cost); rows the start breaks stay imposed
         unbound = unbind_lazy_constraints(tp, keep=at_start)
@@ -722,7 +590,7 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         violated = lazy_constraint_violations(tp, r1.q, tol)
         if not violated:
             solve_s = time.perf_counter() - t0
-            return Candidate(r1.q, r1.objective, f"{r1.solver_status}; lazy constraints held unimposed{broke_note()}",
+            return Candidate(r1.q, r1.objective, r1.status, f"{r1.note}; lazy constraints held unimposed{broke_note()}",
                              r1.success, solve_s, r1.evaluations, index, start.demo, history, r1.cost_errors)
         cost_errors_1 = [e for c in tp.costs for e in c.errors]  # the next solve resets the costs' counters
         bind_lazy_constraints(tp, unbound)
@@ -732,18 +600,15 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         r2 = solve_program(tp, scfg)  # its errors: the costs' in this solve and every constraint's so far
         history += [(offset + t, v) for t, v in r2.history]
         solve_s = time.perf_counter() - t0
-        status = f"{r1.solver_status} without the lazy constraints{broke_note()} ({', '.join(violated)} violated); " \
-                 f"{r2.solver_status} with them"
-        return Candidate(r2.q, r2.objective, status, r2.success, solve_s,
+        note = f"{r1.solver_status} without the lazy constraints{broke_note()} ({', '.join(violated)} violated); " \
+               f"{r2.note} with them"
+        return Candidate(r2.q, r2.objective, r2.status, note, r2.success, solve_s,
                          r1.evaluations + r2.evaluations, index, start.demo, history, cost_errors_1 + r2.cost_errors)
     # sequential: stage 1 grasp at q_0, stage 2 trajectory with q_0 fixed
     obj1 = ctx.objective("sequential", ref_demo=start.demo, stage=1)
     tp1 = build_trajectory_program(1, lo, hi, None, ctx.dt, q_init=start.q[:1])
     add_cost(tp1, obj1.flat_cost(), "sequential_grasp")
-    _add_grasp_constraint(tp1, ctx, obj1)
-    _add_grasp_on_object_constraint(tp1, ctx, obj1, start.q[0])
-    _add_grasp_geometry_constraint(tp1, ctx, obj1, cfg)
-    _add_grasp_clearance_constraint(tp1, ctx)
+    add_q0_constraints(tp1, ctx, obj1, q0_constraints(ctx, obj1, cfg, start.q[0]))
     r1 = solve_program(tp1, scfg)
     q_init = start.q.copy()
     q_init[0] = r1.q[0]
@@ -755,7 +620,8 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
     _add_clearance_constraint(tp2, ctx, obj2)
     _add_self_collision(tp2, ctx)
     r2 = solve_program(tp2, scfg)
-    return Candidate(r2.q, r2.objective, f"stage1 {r1.solver_status}; stage2 {r2.solver_status}",
+    return Candidate(r2.q, r2.objective, worse_status(r1.status, r2.status),
+                     f"stage1 {r1.solver_status}; stage2 {r2.solver_status}",
                      r1.success and r2.success, r1.solve_s + r2.solve_s, r1.evaluations + r2.evaluations, index,
                      start.demo, r2.history, r1.cost_errors + r2.cost_errors)
 
@@ -769,9 +635,9 @@ def solve_adam_batch(ctx: PlanningContext, cfg: PlannerCfg, starts: list[Start])
     for demo in sorted({s.demo for s in starts}):
         idx = [i for i, s in enumerate(starts) if s.demo == demo]
         obj = ctx.objective(cfg.method, ref_demo=demo)
-        r = solve_adam(_adam_score(ctx, obj, cfg=cfg), np.stack([starts[i].q for i in idx]), lo, hi, vmax, ctx.dt, cfg.adam)
+        r = solve_adam(_adam_score(ctx, obj, cfg, starts[idx[0]].q[0]), np.stack([starts[i].q for i in idx]), lo, hi, vmax, ctx.dt, cfg.adam)
         objective = float(-obj.score(torch.as_tensor(r.q)[None]).detach()[0])  # the objective itself, no penalty
-        out.append(Candidate(r.q, objective, r.solver_status, True, r.solve_s, r.evaluations, idx[r.best_index],
+        out.append(Candidate(r.q, objective, r.status, r.note, True, r.solve_s, r.evaluations, idx[r.best_index],
                              demo, r.history, []))
     return out
 
@@ -847,6 +713,16 @@ def default_path_checker(ctx: PlanningContext, interp: int = 10) -> Callable[[np
     return check
 
 
+def _start_clearance(ctx: PlanningContext):
+    """``q0 (B, 6) -> (B,)`` the robot's smooth-minimum clearance at the grasp, for ranking the starts."""
+    rsc = ctx.robot_scene_collision()
+    if rsc is None:
+        return None
+    from .terms.collision import robot_clearance_torch
+
+    return robot_clearance_torch(rsc, ctx.field)
+
+
 def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callable | None = None,
                     progress: Callable | None = None) -> list[Start]:
     """The planner's ranked initial guesses (``cfg.n_starts``) for ``ctx``: batched IK along the
@@ -889,7 +765,7 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
             # unflush human grasps ranked before its verified GPG grasp and none verified), 2 outside
             valid = np.where(valid, _grasp_geometry_rank(ctx, gg, cands_all, order), 2.0)
         kw = dict(seed=cfg.seed, pos_tol=cfg.reach_pos_tol_m, rot_tol=cfg.reach_rot_tol_rad,
-                  v_max=np.asarray(p.v_max, float), dt=ctx.dt, clearance_q0=_robot_clearance_q0(ctx), rank_by=rank_by)
+                  v_max=np.asarray(p.v_max, float), dt=ctx.dt, clearance_q0=_start_clearance(ctx), rank_by=rank_by)
         cache = ctx.__dict__.setdefault("_starts_ik_cache", {})  # the second pass reuses the first's IK
         if len(cache) > 8:
             cache.clear()
@@ -1015,7 +891,7 @@ def _plan_pass(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | No
     gf = lambda X: float(np.asarray(ctx.grasp_model.feasibility(np.asarray(X)[None]))[0])  # noqa: E731
 
     def verify(c: Candidate) -> bool:
-        if NONFINITE_NOTE in c.solver_status or not np.all(np.isfinite(c.q)):  # never the solver's plan
+        if c.status == SolveStatus.NONFINITE or not np.all(np.isfinite(c.q)):  # never the solver's plan
             c.verification = verify_plan(np.full_like(np.asarray(c.q, float), np.nan), np.eye(4), lo, hi, vmax,
                                          ctx.dt, checker, gf, cfg.verify, gcheck)
             c.verification.failures = ["the solver returned non-finite joints; its initial guess is reported in "

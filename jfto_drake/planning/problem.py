@@ -25,13 +25,10 @@ from .grasp_geometry import GraspGeometryCfg
 from .objective import JftoObjective, ObjectiveCfg
 
 
-#: the Drake cost's S_G and its gradient through numpy (``JftoObjective.grasp_score_grad``) where the
-#: context allows it; False: torch autograd (A/B measurements: ``benchmarks/bench_planner.py --torch-q0``)
-NUMPY_GRASP_SCORE = True
-
-#: the joint method's whole Drake cost in numpy (``numpy_cost.NumpyCost``) where every piece has a numpy
-#: gradient; False: torch autograd (A/B measurements: ``benchmarks/bench_planner.py --torch-q0``)
-NUMPY_COST = True
+#: how the Drake program takes its derivatives: "numpy" (each term's and constraint's numpy form
+#: where the context has one: the learned models' numpy gradients and the FK's Jacobians) or "torch"
+#: (autograd everywhere; the reference the numpy forms are tested against)
+GRADIENTS = ("numpy", "torch")
 
 #: what the sequential baseline's second stage follows: one demonstration (the start's) or all
 SEQUENTIAL_TARGETS = ("reference", "all")
@@ -134,8 +131,13 @@ class ProblemCfg:
     #: sphere set);
     #: the verification keeps the exact Drake geometry either way
     collision_spheres: str = "coarse"
+    gradients: str = "numpy"
     coarse_spheres: CoarseSphereCfg = field(default_factory=lambda: CoarseSphereCfg(excess_m=0.02))
     objective: ObjectiveCfg = field(default_factory=ObjectiveCfg)
+
+    def __post_init__(self) -> None:
+        if self.gradients not in GRADIENTS:
+            raise ValueError(f"ProblemCfg.gradients must be one of {GRADIENTS}, got {self.gradients!r}")
 
 
 @dataclass
@@ -192,29 +194,23 @@ class PlanningContext:
         d = self.density
         return None if d is None else (lambda X, s: d.log_prob_torch(X, s))
 
-    def _numpy_grasp(self, X_WO_ref0) -> dict:
-        """The objective's ``q0_grasp`` and ``grasp_score_grad`` (S_G of the Drake cost in numpy,
-        ``grasp.grasp_score_grad``), or nothing: with ``NUMPY_GRASP_SCORE`` off, a stand-in grasp
-        score (``grasp_score_fn``), a model without ``feasibility_grad`` or an FK without Jacobian."""
-        if not NUMPY_GRASP_SCORE or self.grasp_score_fn is not None or self.grasp_model is None \
-                or not hasattr(self.grasp_model, "feasibility_grad") or not hasattr(self.fk, "X_WG_and_jacobian"):
+    def uses_numpy(self) -> bool:
+        """Whether the Drake programs take the numpy forms (``ProblemCfg.gradients``) and the FK has them."""
+        return self.cfg.gradients == "numpy" and hasattr(self.fk, "X_WG_and_jacobian")
+
+    def _numpy_forms(self, X_WO_ref0) -> dict:
+        """The objective's numpy pieces (the grasp map, S_G's gradient, the density, the collision
+        terms), or nothing with ``gradients="torch"``, a stand-in grasp score or an FK without Jacobian."""
+        if not self.uses_numpy() or self.grasp_score_fn is not None:
             return {}
-        from jfto_drake.grasp import grasp_score_grad
+        from .terms import Q0Grasp
+        from .terms.grasp_score import numpy_grasp_score
 
-        from .q0_terms import Q0Grasp
-
-        model, X_h = self.grasp_model, np.asarray(self.X_OG_human, float)
-        lam, gam, tau = self.cfg.grasp_lambda, self.cfg.grasp_gamma, self.cfg.grasp_tau
-        wrap = self.cfg.grasp_rotvec_wrap
-        if len(X_h) == 0:  # no human grasp: the classifier term alone (as _grasp_score)
-            def fn(X_OG):
-                f, g = model.feasibility_grad(X_OG[None])
-                return f[0], g[0]
-        else:
-            def fn(X_OG):
-                S, g = grasp_score_grad(model, X_OG[None], X_h, lam, gam, tau, wrap)
-                return S[0], g[0]
-        return {"q0_grasp": Q0Grasp(self.fk, X_WO_ref0), "grasp_score_grad": fn}
+        c = self.cfg
+        return {"q0_grasp": Q0Grasp(self.fk, X_WO_ref0), "density": self.density,
+                "rsc": self.robot_scene_collision(),
+                "grasp_score_grad": numpy_grasp_score(self.grasp_model, self.X_OG_human, c.grasp_lambda,
+                                                      c.grasp_gamma, c.grasp_tau, c.grasp_rotvec_wrap)}
 
     def _grasp_score(self):
         if self.grasp_score_fn is not None:
@@ -348,20 +344,12 @@ class PlanningContext:
                       object_points_O=self.object_points_sub_O, opening=self.opening,
                       grasp_points_O=self.grasp_points_O)
         if method == "joint":
-            obj = JftoObjective(phase=self.phase, cfg=replace(base, trajectory_term="flow"),
-                                log_prob=self._log_prob(), grasp_score=self._grasp_score(),
-                                X_WO_demos=self.X_WO_demos, **common, **self._numpy_grasp(X_ref0))
-            if NUMPY_COST:
-                from .numpy_cost import NumpyCost, supports_numpy_cost
-
-                rsc = self.robot_scene_collision()
-                if supports_numpy_cost(obj, self.density, rsc):
-                    obj.numpy_cost = NumpyCost(obj, self.density, rsc)
-            return obj
+            return JftoObjective(phase=self.phase, cfg=replace(base, trajectory_term="flow"),
+                                 log_prob=self._log_prob(), grasp_score=self._grasp_score(),
+                                 X_WO_demos=self.X_WO_demos, **common, **self._numpy_forms(X_ref0))
         if method == "distance":
             return JftoObjective(phase=self.phase, cfg=replace(base, trajectory_term="distance"),
-                                 grasp_score=self._grasp_score(), X_WO_demos=self.X_WO_demos, **common,
-                                 **self._numpy_grasp(X_ref0))
+                                 grasp_score=self._grasp_score(), X_WO_demos=self.X_WO_demos, **common)
         if method == "sequential" and stage == 1:
             # grasp alone at t = 0: beta S_G - gamma S_C(q_0); S_T is constant at t = 0 (X_WO = X_WO_ref0)
             return JftoObjective(phase=self.phase[:1], cfg=replace(base, trajectory_term="distance", alpha=0.0,

@@ -48,6 +48,7 @@ def build_report(result, task: str, method: str, solver: str, seed: int, extra_t
         "task": task, "method": method, "solver": solver, "seed": int(seed),
         "success": bool(result.success),
         "solver_status": best.solver_status,
+        "solver_end": best.status.value,
         "metrics": dict(result.metrics),
         "timing": timing,
         "versions": versions(),
@@ -56,6 +57,7 @@ def build_report(result, task: str, method: str, solver: str, seed: int, extra_t
         # verified: True / False, or None when not checked (a better candidate verified first)
         "candidates": [{"start": c.start_index, "demo": c.demo, "objective": c.objective,
                         "solver_status": c.solver_status,
+                        "solver_end": c.status.value,
                         "verified": None if c.verification is None else bool(c.verification.success),
                         "failures": [] if c.verification is None else c.verification.failures,
                         "solve_s": c.solve_s, "evaluations": c.evaluations}

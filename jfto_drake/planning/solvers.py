@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from enum import Enum
 
 import numpy as np
 from pydrake.solvers import IpoptSolver, NloptSolver, SnoptSolver, SolverOptions
@@ -75,7 +76,7 @@ class SnoptCfg:
     (measured, stop 24: cup, drill, hammer and the constrained saw and solder solves give the same
     joints, objective and history, one evaluation shorter); the gradients themselves are checked
     against finite differences and the torch form in the tests (``tests/test_planning_machinery.py``,
-    ``tests/test_planning_numpy_cost.py``). Set 0 (or 1-3 for SNOPT's fuller checks) to have SNOPT check a
+    ``tests/test_planning_terms.py``). Set 0 (or 1-3 for SNOPT's fuller checks) to have SNOPT check a
     cost of your own.
 
     ``qp_solver``: how SNOPT solves its QP subproblems. "cholesky" (SNOPT's default: a dense Cholesky
@@ -182,13 +183,65 @@ class NloptCfg:
 SOLVER_CFGS = {"snopt": SnoptCfg, "ipopt": IpoptCfg, "nlopt": NloptCfg}
 
 
+class SolveStatus(str, Enum):
+    """How a solve ended, the same words for every solver (the solver's own code is in the note).
+
+    ``converged``: the solver met its optimality test; ``limit``: it stopped at its iteration or time
+    limit (SNOPT's usual end on these learned costs: the objective keeps creeping); ``stalled``: it
+    could not improve the point further (SNOPT 41, IPOPT's tiny steps or step-computation errors,
+    NLopt's round-off limit); ``infeasible``: it could not satisfy the constraints; ``nonfinite``: it
+    returned non-finite joints (its initial guess is returned instead); ``error``: anything else.
+    Verification decides whether a plan is used, whatever the status."""
+
+    CONVERGED = "converged"
+    LIMIT = "limit"
+    STALLED = "stalled"
+    INFEASIBLE = "infeasible"
+    NONFINITE = "nonfinite"
+    ERROR = "error"
+
+
+def classify_status(solver_name: str, code: int, text: str = "") -> SolveStatus:
+    """The :class:`SolveStatus` of a solver's own return code (SNOPT's info, IPOPT's status, NLopt's)."""
+    if solver_name == "snopt":
+        if code in (1, 2, 3):
+            return SolveStatus.CONVERGED
+        if 31 <= code <= 34:
+            return SolveStatus.LIMIT
+        if 11 <= code <= 16 or code == 43:
+            return SolveStatus.INFEASIBLE
+        if 40 <= code <= 49:
+            return SolveStatus.STALLED
+        return SolveStatus.ERROR
+    if solver_name == "ipopt":
+        t = text.lower()
+        if "success" in t or "acceptable" in t:
+            return SolveStatus.CONVERGED
+        if "maxiter" in t or "cputime" in t or "max_iter" in t:
+            return SolveStatus.LIMIT
+        if "infeasib" in t:
+            return SolveStatus.INFEASIBLE
+        if "tiny_step" in t or "step_computation" in t or "restoration" in t:
+            return SolveStatus.STALLED
+        return SolveStatus.ERROR
+    if solver_name == "nlopt":
+        if code in (1, 2, 3, 4):
+            return SolveStatus.CONVERGED
+        if code in (5, 6):
+            return SolveStatus.LIMIT
+        if code == -4:
+            return SolveStatus.STALLED
+        return SolveStatus.ERROR
+    return SolveStatus.ERROR
+
+
 @dataclass
 class SolveResult:
     """The outcome of one solve.
 
     ``q`` (T+1, n_joints) rad; ``objective`` the program's cost at ``q`` (minimised);
-    ``solver_status`` the solver's own words; ``success`` whether the solver reported
-    success (verification is separate); ``evaluations`` distinct cost evaluations;
+    ``status`` how it ended and ``note`` the solver's own words (``solver_status`` joins them);
+    ``success`` whether the solver reported success (verification is separate); ``evaluations`` distinct cost evaluations;
     ``history`` (time s, cost value) per evaluation of the first learned cost;
     ``cost_errors`` caught exceptions of the Python costs.
     """
@@ -197,30 +250,33 @@ class SolveResult:
     objective: float
     success: bool
     solver: str
-    solver_status: str
+    status: SolveStatus
+    note: str
     solve_s: float
     evaluations: int
     history: list = field(default_factory=list)
     cost_errors: list = field(default_factory=list)
+
+    @property
+    def solver_status(self) -> str:
+        return f"{self.status.value} ({self.note})" if self.note else self.status.value
 
     def time_to_within(self, target: float, rel: float = 0.01) -> float | None:
         """Seconds until an evaluated cost first came within ``rel`` of ``target`` (None if never)."""
         return time_to_within(self.history, target, rel)
 
 
-#: appended to the solver status when the solver returned non-finite joints (``solve_program``)
-NONFINITE_NOTE = "non-finite solution: the initial guess is returned"
-
-
-def _status_string(solver_name: str, result) -> str:
+def _status(solver_name: str, result) -> tuple[SolveStatus, str]:
+    """The solve's :class:`SolveStatus` and the solver's own words."""
     details = result.get_solver_details()
     if solver_name == "snopt":
-        return f"snopt info {details.info}"
+        return classify_status("snopt", int(details.info)), f"snopt info {details.info}"
     if solver_name == "ipopt":
-        return f"ipopt status {details.status} ({details.ConvertStatusToString()})"
+        text = details.ConvertStatusToString()
+        return classify_status("ipopt", int(details.status), text), f"ipopt status {details.status} ({text})"
     if solver_name == "nlopt":
-        return f"nlopt status {details.status}"
-    return str(result.get_solution_result())
+        return classify_status("nlopt", int(details.status)), f"nlopt status {details.status}"
+    return SolveStatus.ERROR, str(result.get_solution_result())
 
 
 def _still_improving(history: list, start: int, rel: float) -> bool:
@@ -332,18 +388,19 @@ def solve_program(tp: TrajectoryProgram, cfg=None) -> SolveResult:
         x0 = x_next
     solve_s = time.perf_counter() - t0
     q = result.GetSolution(tp.q_vars).astype(float).reshape(tp.q_vars.shape)
-    status, success, objective = _status_string(cfg.name, result), bool(result.is_success()), \
+    (status, note), success, objective = _status(cfg.name, result), bool(result.is_success()), \
         float(result.get_optimal_cost())
     if blocks > 1:
-        status = f"{status} ({blocks} blocks of {cfg.major_iterations_limit} majors)"
+        note = f"{note}, {blocks} blocks of {cfg.major_iterations_limit} majors"
     if not np.all(np.isfinite(q)):
-        # NLopt's SLSQP can hand back NaN joints (seen on drill, hammer, metertape, figure8): keep the
-        # program's initial guess so everything downstream gets finite joints, and say so
+        # NLopt's SLSQP can hand back NaN joints: keep the program's initial guess so everything
+        # downstream gets finite joints, and say so
         q = np.asarray(tp.prog.GetInitialGuess(tp.q_vars), float).reshape(tp.q_vars.shape)
-        status, success, objective = f"{status}; {NONFINITE_NOTE}", False, float("inf")
+        status, success, objective = SolveStatus.NONFINITE, False, float("inf")
+        note = f"{note}; non-finite solution, the initial guess is returned"
     history = list(tp.costs[0].history) if tp.costs else []
     return SolveResult(
         q=q, objective=objective, success=success,
-        solver=cfg.name, solver_status=status, solve_s=solve_s,
+        solver=cfg.name, status=status, note=note, solve_s=solve_s,
         evaluations=tp.evaluations(), history=history, cost_errors=tp.errors(),
     )
