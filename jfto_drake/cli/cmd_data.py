@@ -1,4 +1,5 @@
-"""``jfto data generate|record|extract|show``: the benchmark tasks and the video-to-trajectory pipeline."""
+"""``jfto data generate|record|extract|show|check``: the benchmark tasks, the video-to-trajectory
+pipeline, and the check of a task before any training."""
 from __future__ import annotations
 
 import json
@@ -42,6 +43,21 @@ def register(sub) -> None:
     s.add_argument("--task", required=True, help="benchmark task name or demonstration-set directory")
     s.add_argument("--out", required=True, help="PNG path")
     s.set_defaults(func=run_show)
+
+    c = dsub.add_parser("check", help="check a task before training: units, frames, reach, grasps, contacts",
+                        description="Check a demonstration set in seconds, before any training: units, frame "
+                        "conventions, the arm's reach over the object path, whether some gripper pose follows each "
+                        "demonstration (the phases that fail and why: reach, wrist, collision with the scene), the "
+                        "put-down and contact phases found in the demonstrations, and the object's size against "
+                        "the gripper. Prints a report and writes a figure. Exit status: 0 when the task can be "
+                        "planned, 3 when it cannot, 2 for bad input.")
+    c.add_argument("--task", required=True, help="benchmark task name or demonstration-set directory")
+    c.add_argument("--out", default=None, help="figure path (PNG; default check.png in the current directory)")
+    c.add_argument("--json", default=None, metavar="PATH", help="also write the report as JSON")
+    c.add_argument("--cheap", action="store_true",
+                   help="geometric part only (no IK; what `jfto plan` runs before training)")
+    c.add_argument("--no-gpg", action="store_true", help="try the human grasps only (no GPG sampling)")
+    c.set_defaults(func=run_check)
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
 
 
@@ -133,3 +149,54 @@ def run_show(args) -> int:
     out = write_task_figure(DemoSet.load(d), args.out)
     print(f"wrote {out}")
     return 0
+
+
+#: exit status of ``jfto data check`` (and of ``jfto plan`` stopped by it) when the task cannot be planned
+EXIT_CANNOT_PLAN = 3
+
+
+def run_check(args) -> int:
+    from jfto_drake.cli._common import limit_threads, load_task
+    from jfto_drake.data.check import check_task, write_check_figure
+
+    limit_threads(1)
+    _, demos = load_task(args.task)
+    rep = check_task(demos, cheap=args.cheap, use_gpg=not args.no_gpg)
+    rep.task = str(args.task)
+    for line in rep.lines():
+        print(line)
+    out = write_check_figure(rep, demos, args.out or "check.png")
+    print(f"wrote {out}")
+    if args.json:
+        from pathlib import Path
+
+        Path(args.json).write_text(json.dumps(rep.to_dict(), indent=1))
+        print(f"wrote {args.json}")
+    return 0 if rep.plannable else EXIT_CANNOT_PLAN
+
+
+def precheck(task, out_dir=None) -> int | None:
+    """The cheap part of ``jfto data check`` before any training (about a second): ``None`` when
+    the task can be planned, else prints the report (and writes ``out_dir/check.png``) and returns
+    :data:`EXIT_CANNOT_PLAN`, for ``jfto plan`` to stop with."""
+    import time
+
+    from jfto_drake.cli._common import load_task
+    from jfto_drake.data.check import check_task, write_check_figure
+
+    t0 = time.perf_counter()
+    _, demos = load_task(task)
+    rep = check_task(demos, cheap=True)
+    if rep.plannable:
+        print(f"[{time.perf_counter() - t0:5.1f} s] checked the task (reach, units, frames, contacts): can be planned"
+              + "".join(f"\n  {f.line()}" for f in rep.findings if f.level == "warning"), file=sys.stderr)
+        return None
+    rep.task = str(task)
+    print("\n".join(rep.lines()))
+    if out_dir is not None:
+        from pathlib import Path
+
+        print(f"wrote {write_check_figure(rep, demos, Path(out_dir) / 'check.png')}")
+    print(f"stopped before training ({time.perf_counter() - t0:.1f} s): the task cannot be planned; "
+          f"`jfto data check --task {task}` gives the full diagnosis")
+    return EXIT_CANNOT_PLAN

@@ -183,7 +183,8 @@ def task_reachability(demos, piper, stride: int = 2, demo_indices=None, collisio
     for i in (range(len(demos)) if demo_indices is None else demo_indices):
         d = demos[i]
         row = {"demo": d.name, "frames": d.n_frames}
-        for key, X_OG in (("reference", None if refs is None else np.asarray(refs[i])), ("human", X_OH[i])):
+        for key, X_OG in (("reference", None if refs is None else np.asarray(refs[i])),
+                          ("human", None if d.X_WH is None else np.linalg.inv(d.X_WO[0]) @ d.X_WH)):
             if X_OG is None:
                 continue
             kw = dict(clearance=clr, opening=human_opening(d, piper.max_opening)) if key == "human" else {}
@@ -205,20 +206,29 @@ def main(argv=None) -> int:
 
     names = (argv if argv is not None else sys.argv[1:]) or list(TASK_NAMES)
     piper = Piper()
+    sets = []
+    for n in names:
+        try:
+            sets.append((n, DemoSet.load(resolve_task(n))))
+        except (FileNotFoundError, KeyError, ValueError) as err:
+            print(f"reach: {n}: {err}", file=sys.stderr)
+            return 2
     print("| task | reference grasp: demos followed | min joint-limit margin (rad) | human grasps reachable at "
           "frame 0 | human grasps followed to the end | human grasps failing later: phase range | reasons |")
     print("|---|---|---|---|---|---|---|")
-    for n in names:
-        rep = task_reachability(DemoSet.load(resolve_task(n)), piper)
-        ref = [r["reference"] for r in rep["demos"]]
-        hum = [r["human"] for r in rep["demos"]]
+    for n, demos in sets:
+        rep = task_reachability(demos, piper)
+        # a user's set has no reference grasps (a benchmark generator's field): n/a in that column
+        ref = [r["reference"] for r in rep["demos"] if "reference" in r]
+        hum = [r["human"] for r in rep["demos"] if "human" in r]
         at0 = sum(1 for h in hum if h["first_fail_frame"] != 0)
         later = [h["first_fail_phase"] for h in hum if not h["ok"] and h["first_fail_frame"] != 0]
         why = sorted({h["reason"].split(" within")[0].split(":")[0].split(" 0.")[0].split(" rad")[0].rstrip()
                       for h in hum if not h["ok"]})
         margin = min((x["min_limit_margin_rad"] for x in ref if x["ok"]), default=float("nan"))
         rng = f"{len(later)}: {min(later):.2f}-{max(later):.2f}" if later else "0"
-        print(f"| {n} | {sum(x['ok'] for x in ref)}/{len(ref)} | {margin:.3f} | {at0}/{len(hum)} | "
+        refs = f"{sum(x['ok'] for x in ref)}/{len(ref)}" if ref else "n/a (no reference grasps)"
+        print(f"| {n} | {refs} | {margin:.3f} | {at0}/{len(hum)} | "
               f"{sum(h['ok'] for h in hum)}/{len(hum)} | {rng} | {'; '.join(why)} |", flush=True)
     return 0
 
