@@ -39,7 +39,7 @@ def register(sub) -> None:
                    help="a few-minute version: small models, T = 16, 1 seed, 1 start, 3 tasks, solvers on one, "
                         "6 inits")
     p.add_argument("--no-resume", action="store_true", help="rerun finished runs found under --out")
-    p.add_argument("--cache", default=None, help="model cache directory")
+    p.add_argument("--cache", default=None, help="model cache directory (default $JFTO_CACHE, else ~/.cache/jfto_drake)")
     p.add_argument("--out", required=True)
     p.set_defaults(func=run)
 

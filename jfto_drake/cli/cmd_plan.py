@@ -2,14 +2,23 @@
 from __future__ import annotations
 
 
+#: exit status when no plan verified (``success`` false in report.json)
+EXIT_NO_PLAN = 1
+
+
 def register(sub) -> None:
-    p = sub.add_parser("plan", help="plan a grasp and joint trajectory for a task (JFTO)")
+    p = sub.add_parser("plan", help="plan a grasp and joint trajectory for a task (JFTO)",
+                       description="Train or load the task's models, plan one grasp and joint trajectory, verify "
+                       "it, write the report. The task is checked first (`jfto data check --cheap`, about a "
+                       "second). Exit status: 0 when a plan verified (success true), 1 when none did (success "
+                       "false; report.json says why), 2 for bad input, 3 when the check finds the task cannot "
+                       "be planned (nothing trained).")
     p.add_argument("--task", required=True, help="benchmark task name or demonstration-set directory")
     p.add_argument("--method", choices=["joint", "sequential", "distance"], default="joint")
     p.add_argument("--solver", choices=["snopt", "ipopt", "nlopt", "adam"], default="snopt")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="output directory (report.json, plan.npz, scene.html)")
-    p.add_argument("--cache", default=None, help="model cache directory (default ~/.cache/jfto_drake)")
+    p.add_argument("--cache", default=None, help="model cache directory (default $JFTO_CACHE, else ~/.cache/jfto_drake)")
     p.add_argument("--starts", type=int, default=4, help="number of initial guesses (multi-start)")
     p.add_argument("--workers", type=int, default=None,
                    help="parallel local processes for the starts (default 1: in-process, the starts solved "
@@ -69,6 +78,9 @@ def _run(args) -> int:
     from jfto_drake.planning.problem import ProblemCfg
     from jfto_drake.planning.run import PlanJob, run_plan_job
 
+    from jfto_drake.cli.cmd_data import precheck
+    if (code := precheck(args.task, args.out)) is not None:   # stop in seconds when it cannot be planned
+        return code
     # in-process by default: each spawned worker loads torch, Drake and the models again
     # (seconds on a 2-core machine), and serial solves stop at the first verified plan
     workers = args.workers if args.workers is not None else 1
@@ -118,4 +130,4 @@ def _run(args) -> int:
         print(f"  planned twice: without the smooth grasp tests ({passes[0]['total_s']:.1f} s; {why}), then with "
               f"them ({passes[1]['total_s']:.1f} s; {'kept' if passes[1].get('kept', True) else 'not verified, the first kept'})")
     print(f"  wrote {args.out}/report.json, plan.npz" + ("" if args.no_html else ", scene.html"))
-    return 0
+    return 0 if rep["success"] else EXIT_NO_PLAN

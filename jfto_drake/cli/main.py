@@ -33,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="jfto",
         description="jfto-drake: plan one grasp and one joint trajectory for the AgileX Piper "
         "from human demonstrations of an object (Joint Flow Trajectory Optimization, in Drake).",
+        epilog="Environment: JFTO_CACHE is the model cache directory (default ~/.cache/jfto_drake); "
+        "--cache overrides it.",
     )
     parser.add_argument("--version", action="version", version=f"jfto-drake {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
