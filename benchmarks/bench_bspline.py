@@ -1,4 +1,4 @@
-"""Waypoints vs the B-spline parameterisation (issue 7), rerunnable on a quiet machine.
+"""Waypoints vs the B-spline parameterisation, rerunnable on a quiet machine.
 
 For each task: the planner's best initial guess (seed 0), then one SNOPT solve per
 parameterisation from that same start through ``plan(..., starts=[start])`` (so the

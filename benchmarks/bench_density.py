@@ -1,4 +1,4 @@
-"""Benchmark of the SE(3) flow density (issue 4).
+"""Benchmark of the SE(3) flow density.
 
     .venv/bin/python benchmarks/bench_density.py [--task NAME_OR_DIR] [--threads 1] [--reps 200]
 

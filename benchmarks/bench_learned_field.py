@@ -15,7 +15,7 @@ sampling as ``bench_collision.py``):
 * clearance band: the same points where 1.5 cm < d_exact < 5 cm;
 * the time of ``distance_torch`` + backward on 10000 points (float64, the planner's path).
 
-Targets (issue 6): workspace max error < 1 cm, near-surface max error < 3 mm, on every
+Targets: workspace max error < 1 cm, near-surface max error < 3 mm, on every
 scene. The max of 20000 samples is a noisy tail, so judge a configuration by the max over
 several ``--seeds``; the script ends with a markdown table (one row per scene and seed)
 and a summary (whether every row meets both targets).

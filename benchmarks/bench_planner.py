@@ -1,4 +1,4 @@
-"""Speed and memory of the planner (issue 7 targets), rerunnable on a quiet machine.
+"""Speed and memory of the planner against its targets, rerunnable on a quiet machine.
 
 Measures, with the learned models already trained (cached; the first run trains them):
 

@@ -1,6 +1,6 @@
 """Run a ``jfto`` command with the code of another commit, for same-hour A/B timings.
 
-The machine's speed wanders (stop 23: 1.3-1.8x slower per evaluation from one hour to the next),
+The machine's speed wanders (1.3-1.8x slower per evaluation from one hour to the next),
 so a speed-up is only measured against a baseline run in the same hour on the same machine. This
 checks the commit out as a git worktree (``benchmarks/results/worktrees/<sha>``, git-ignored, made
 once) and runs ``jfto`` from it in this environment, with the project's editable install bypassed

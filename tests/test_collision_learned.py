@@ -27,11 +27,11 @@ NEAR_MAX_BOUND_M = 0.003  # the issue's near-surface target
 
 @pytest.mark.slow
 def test_learned_field_accuracy_on_a_benchmark_scene():
-    """Issue 6's targets on a shipped scene, default config (narrow-band feature grid),
+    """The learned field's targets on a shipped scene, default config (narrow-band feature grid),
     fresh random points: within 1 cm of the exact field over the workspace (met on all 8
     scenes by the benchmark: 4.0-8.3 mm) and near surfaces (|d| < 5 cm) within 3 mm (the
     benchmark's 20000-sample max is 2.04-3.00 mm over the 8 scenes, seed 0; drill's 2.9996 mm
-    is the closest: issue 6's closing note), p99 within 3 mm, mean within 1 mm. Training
+    is the closest: benchmarks/bench_learned_field.py), p99 within 3 mm, mean within 1 mm. Training
     takes ~5 min of one core (the 3 M-sample pool, 1500 steps)."""
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import shipped_task_dir

@@ -1,4 +1,4 @@
-"""Issue 4 checks 1-5 of the SE(3) flow density (seeded, CPU, small models).
+"""Checks 1-5 of the SE(3) flow density (seeded, CPU, small models).
 
 Numbers are printed (run with -s to see them) so the closing note quotes measured values.
 """

@@ -239,7 +239,7 @@ def test_thread_count_does_not_change_results():
     """Large batches run as row blocks on ``model.threads`` threads: logits, gradients and
     feasibilities equal bit for bit with 1, 2 and 3 threads (700 poses: the same two row
     blocks, one after the other or at once), the same below the block size, and a bad thread
-    count is a clear ValueError. (Stop 17: with blocks that moved with the thread count and the
+    count is a clear ValueError. (With blocks that moved with the thread count and the
     whole batch on BLAS's own threads for one, 2 of 700 logits differed by 1e-17 on this
     workplace's AMD EPYC machine.)"""
     import torch

@@ -20,9 +20,9 @@ def drill_dir(tmp_path_factory):
 def test_jfto_plan_whole_job_and_independent_verification(drill_dir, tmp_path):
     """The whole job runs, writes its files, and its verdict matches an independent re-check.
 
-    Verified success on this task is a target of issue 7 that the planner does not yet meet
-    reliably (see the closing note), so ``success`` itself is not asserted; what is asserted
-    is that the report is exactly what the independent checks say.
+    With this test's small models a plan on this task does not always verify, so ``success``
+    itself is not asserted; what is asserted is that the report is exactly what the
+    independent checks say.
     """
     from jfto_drake.cli.main import main
     from jfto_drake.robot import Piper

@@ -80,7 +80,7 @@ def test_no_reference_grasps_is_a_clear_error(piper):
     "known since the 08:40 data (the tape's reference pinch moved 12 mm up the case): held, slip 0.4 mm, "
     "but closing turns the case 3.2 deg (pads not flush: the surfaces under them are tilted 10 and 28 deg), "
     "the nearest demonstration of the simulated path switches from 0 to 7 and the metric difference is "
-    "2.0 cm > 1 cm; see the issue 8 note"))
+    "2.0 cm > 1 cm"))
 def test_metertape_reference_plan_is_held_in_simulation(piper, tmp_path):
     """The tape case, carried along demonstration 0 with its reference grasp, on the task's own
     fixtures (``simulate_dir``): held (slip < 1 cm and 5 deg), the simulated plan metrics within

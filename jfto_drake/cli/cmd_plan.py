@@ -61,7 +61,7 @@ def run(args) -> int:
     from threadpoolctl import threadpool_limits
 
     # one BLAS / torch thread: on the 2-core machine uncapped BLAS threads made the same
-    # work 684 s instead of 54 s (grasp-engineer measurement)
+    # work 684 s instead of 54 s (``docs/decisions.md``)
     torch.set_num_threads(1)
     with threadpool_limits(1):
         return _run(args)

@@ -36,7 +36,7 @@ mm, training CPU s (load 6-10): format 2 (hashed, 1000 steps) 10.16 / 6.30, 40 s
 4 M pool, 2000 steps (seed 1) 6.53 / 3.13, 114 s; 8 levels (the default), 3 M pool, 1500
 steps 7.13 / 2.86, 106 s. Tried and dropped: the band levels' features added directly to
 the output (a linear residual grid): with Adam every rarely-seen node jumps by the
-learning rate, 35 mm errors. Per-scene numbers: issue 6's closing note.
+learning rate, 35 mm errors. Per-scene numbers: ``benchmarks/bench_learned_field.py``.
 
 Which field the planner uses: the grid-sampled exact field
 (:class:`~jfto_drake.collision.fields.GridDistanceField`): no training, the exact field up

@@ -1,6 +1,6 @@
 """Demonstration sets: object pose trajectories, human grasps, object and scene geometry.
 
-Frames (see ARCHITECTURE.md): W = world = robot base frame, O = object frame,
+Frames (see docs/architecture.md): W = world = robot base frame, O = object frame,
 H = human grasp frame. Units: metres, radians, seconds.
 
 A :class:`DemoSet` is built from arrays in code or loaded from a directory

@@ -1,7 +1,7 @@
 """The classifier f: a SiLU MLP, evaluated in torch (training, autograd) or numpy (fast path).
 
 The numpy path is hand-written forward and input-backward for the optimizer: eager torch
-costs 3-5 us per operation (PERFORMANCE_NOTES), so one pose through torch autograd is
+costs 3-5 us per operation (``docs/decisions.md``), so one pose through torch autograd is
 dominated by overhead, while numpy needs ~20 array calls for value and gradient.
 """
 from __future__ import annotations

@@ -105,7 +105,7 @@ class GraspModelConfig:
     # positives) left plain ascent from failing Sigma_small starts at 0.875 (cup) and 0.859
     # (soldering_iron); six rounds of 10 epochs, twice the starts, each round as many as
     # the first, and calibration_recall 0.96 give 0.929-0.973 on all seven objects with
-    # held-out recall >= 0.90 (benchmarks/bench_grasp.py --accuracy, stop 15)
+    # held-out recall >= 0.90 (benchmarks/bench_grasp.py --accuracy)
     mining_rounds: int = 6            # rounds of hard-negative mining by gradient ascent
     mining_ratio: float = 2.0         # mining starts per training positive (before mining) and round
     mining_fixed_starts: bool = True  # every round starts mining_ratio x the positives before mining;
@@ -331,7 +331,7 @@ class GraspModel:
             return fn(X)
         # the same ROW_BLOCKS blocks whatever the thread count, edges at multiples of 64 rows, each
         # on one BLAS thread: identical arrays through single-threaded BLAS, so the results do not
-        # depend on model.threads. (Stop 17, an AMD EPYC machine: blocks that moved with the thread
+        # depend on model.threads. (On an AMD EPYC machine, blocks that moved with the thread
         # count, or one whole batch on BLAS's own two threads, differed by 1e-17 in 2 of 700 rows.)
         cut = [0] + [(n * j // ROW_BLOCKS) // 64 * 64 for j in range(1, ROW_BLOCKS)] + [n]
         blocks = [X[a:b] for a, b in zip(cut[:-1], cut[1:])]

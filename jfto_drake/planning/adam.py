@@ -105,7 +105,7 @@ def solve_adam(score_fn: Callable[[torch.Tensor], torch.Tensor], q_init: np.ndar
             loss_b = loss_b + cfg.velocity_penalty * (excess * excess).sum(dim=(1, 2))
         # the iteration's cost is known here, before its backward pass and step: the history is stamped
         # now, as the Drake solvers' adapter stamps an evaluation when its value is known (the bench's
-        # "time to within 1%" compares the two; stamped after the step, as before stop 25, Adam's times
+        # "time to within 1%" compares the two; stamped after the step, Adam's times
         # carried one backward pass and step too many, ~3 of ~6.6 ms per iteration on this 2-core CPU)
         cur = float(loss_b.detach().min())
         t_known = time.perf_counter() - t0

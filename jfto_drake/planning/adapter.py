@@ -6,7 +6,7 @@ either a float array or an ``AutoDiffXd`` array. For floats we return the value;
 ourselves (torch autograd or numpy), and push the gradient through the input's own
 derivatives (``ExtractGradient``, chain rule) into a returned ``AutoDiffXd``.
 
-Three things matter inside a solver (see ``PERFORMANCE_NOTES.md``):
+Three things matter inside a solver (``docs/decisions.md``, "learned costs in the Drake program"):
 
 - one vectorised cost over all waypoint variables (never one per waypoint);
 - the last evaluation is cached: solvers often ask twice at the same point;

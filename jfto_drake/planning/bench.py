@@ -1,4 +1,4 @@
-"""The benchmark of issue 7: Table I, the solver comparison, the multimodality study.
+"""The benchmark: Table I, the solver comparison, the multimodality study.
 
 Library code (no printing, no plotting): each function returns plain dicts and the CLI
 (`jfto bench`) writes ``bench.json``, ``tables.md`` and the figures. Progress goes
@@ -70,7 +70,7 @@ class BenchCfg:
         every solver solves the same problem ("never": the plan's first pass, as
         ``benchmarks/bench_planner.py``; "always": with the smooth grasp tests). With "retry" a
         solver's second pass depended on its first result, and SNOPT's and Adam's kept plans came
-        from different problems (metertape, stop 17).
+        from different problems (metertape).
     """
 
     tasks: tuple = TABLE_TASKS

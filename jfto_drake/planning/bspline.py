@@ -28,7 +28,7 @@ combination of control points, each velocity value one of derivative control poi
   ``g(B P)``, Jacobian ``J (B kron I)``); Drake's self-collision constraint is not supported.
 
 Fewer variables (6N instead of 6(T+1)) make SNOPT's own work per iteration smaller
-(``PERFORMANCE_NOTES.md``); the price is a smaller space of trajectories.
+(``docs/decisions.md``); the price is a smaller space of trajectories.
 """
 from __future__ import annotations
 

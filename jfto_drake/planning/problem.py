@@ -50,7 +50,7 @@ class ProblemCfg:
     grasp_rotvec_wrap: D_H of S_G continuous where a rotation's angle crosses pi (the rotation
         term over both exponential coordinates of rotations beyond pi/2, ``grasp.score``'s
         ``wrap``); False (default) keeps the paper's jump. The reported ``grasp_human_distance``
-        is the paper's D_H either way. Measured (stop 19, this 2-core machine): on saw (full
+        is the paper's D_H either way. Measured (this 2-core machine): on saw (full
         models, T = 32, the planner's first start, a human grasp at angle exactly pi) SNOPT
         stopped at its start with the jump (objective -9.92, info 41) and reached -11.108 with
         the wrap (Adam: -11.12); over the 7 tasks' first starts its mean final objective went

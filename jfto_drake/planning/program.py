@@ -213,7 +213,7 @@ def add_vector_constraint(tp: TrajectoryProgram, value_and_jac: Callable, m: int
 
     With ``n_vars``, ``value_and_jac`` takes ``x`` (n_vars,) and returns ``J`` (m, n_vars): Drake
     then builds ``AutoDiffXd`` inputs with n_vars derivatives instead of 6(T+1), and SNOPT sees the
-    Jacobian's sparsity (PERFORMANCE_NOTES: the interface grows as (6T)^2). A program that is not
+    Jacobian's sparsity (the interface grows as (6T)^2: ``docs/decisions.md``). A program that is not
     a :class:`TrajectoryProgram` (the B-spline view, which composes every constraint with its
     basis over all waypoints) gets the same constraint over all variables, zero-padded."""
     n_all = tp.flat_vars.shape[0]

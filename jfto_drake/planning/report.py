@@ -1,6 +1,6 @@
 """``report.json`` and ``plan.npz`` for a :class:`~jfto_drake.planning.planner.PlanResult`.
 
-Fields follow ARCHITECTURE.md ("report.json"); extras are welcome and documented here:
+Fields follow docs/architecture.md ("report.json"); extras are welcome and documented here:
 ``verification`` (every check and why it failed), ``terms`` (objective terms at the
 plan), ``candidates`` (per start: objective, status, verified), ``unreachable_phases``
 (phases no initial guess could reach by IK), ``cost_errors`` (caught exceptions).

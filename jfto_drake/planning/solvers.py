@@ -31,7 +31,7 @@ def time_to_within(history: list, target: float, rel: float = 0.01) -> float | N
 @dataclass
 class SnoptCfg:
     """SNOPT settings. ``major_optimality_tolerance`` 1e-4 reached the same optimum as the
-    default 1e-6 with 40% fewer evaluations in the prototype (PERFORMANCE_NOTES).
+    default 1e-6 with 40% fewer evaluations in the prototype (``docs/decisions.md``).
     ``major_step_limit`` (SNOPT's "Major step limit": a line search changes x by at most
     that times (1 + ||x||)); None keeps SNOPT's default (2). Measured on drill (quick models,
     T = 32, one IK start, load ~8): None -11.6721 in 388 evaluations (info 32), 0.1 -11.6724

@@ -42,7 +42,7 @@ class VerifyCfg:
     fails; None switches the check off. 0.10 m is twice the follow tube; the joint plans of the
     eight benchmark tasks (and of Table I's three seeds) come within 0.021 m of some
     demonstration at every phase, the sequential baseline's fixed grasp left hammer's and
-    solder's plans 0.14-1.02 m away (stop 21)."""
+    solder's plans 0.14-1.02 m away."""
 
     joint_tol_rad: float = 1e-6
     velocity_tol: float = 1e-3
