@@ -10,7 +10,7 @@
   independent check rejected, seconds (wall and CPU; GPG's reference batches run on
   ``GPGConfig.threads`` threads, by default min(2, cores), recorded per row; sampling
   stops once ``target_grasps`` distinct grasps exist, 300 by default, ``--gpg-target 200``
-  times the issue's count). Then the same objects from the
+  times the target count). Then the same objects from the
   cloud alone (normals estimated by ``grasp.cloud.outward_normals``; "cloud" rows).
 * Feasibility + body-twist gradient (numpy fast path, ``GraspModel.feasibility_grad``)
   and the torch autograd path for 1 and 1024 poses, median of ``--repeats`` calls (the
@@ -155,7 +155,7 @@ def main() -> int:
     ap.add_argument("--gpg-threads", type=int, default=0, help="GPGConfig.threads (0: its default, min(2, cores))")
     ap.add_argument("--gpg-target", type=int, default=0,
                     help="GPGConfig.target_grasps: reference batches stop once this many distinct grasps exist "
-                         "(0: its default, 300; 200 is the issue's count)")
+                         "(0: its default, 300; 200 is the target count)")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "bench_grasp.json"))
     args = ap.parse_args()
 

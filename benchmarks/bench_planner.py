@@ -51,12 +51,6 @@ def main() -> int:
     ap.add_argument("--torch-q0", action="store_true",
                     help="the q_0 constraints and the Drake cost through torch autograd instead of numpy "
                          "(ProblemCfg.gradients='torch'), for an A/B in-process")
-    ap.add_argument("--eager-constraints", action="store_true",
-                    help="the in-process SNOPT solves with every constraint from the start "
-                         "(PlannerCfg.lazy_constraints = False), for an A/B; `jfto plan` keeps the default")
-    ap.add_argument("--no-scaling", action="store_true",
-                    help="the in-process SNOPT solves without the variable scaling (PlannerCfg.q0_scale = "
-                         "joint_scales = None), for an A/B; `jfto plan` keeps the default")
     ap.add_argument("--perturb-rad", type=float, default=0.05,
                     help="std (rad) of the seeded perturbation of the start for the second SNOPT-vs-Adam "
                          "comparison (0: skip it)")
@@ -108,10 +102,7 @@ def _main(args) -> int:
     print(f"models: {'trained' if info['trained'] else 'loaded'} in {out['load_models_s']:.1f} s ({info['cache_dir']})")
 
     # 1. one SNOPT solve at T = 32 from the best initial guess
-    cfg = PlannerCfg(n_starts=1, grasp_geometry=args.solve_grasp_geometry,
-                     lazy_constraints=not args.eager_constraints,
-                     **({"q0_scale": None, "joint_scales": None} if args.no_scaling else {}))
-    out["lazy_constraints"], out["variable_scaling"] = cfg.lazy_constraints, cfg.q0_scale is not None
+    cfg = PlannerCfg(n_starts=1, grasp_geometry=args.solve_grasp_geometry)
     start = _first_start(ctx, cfg)
     solve_start(ctx, cfg, start, 0)  # warm-up (torch kernels, caches), not timed
     times, cpus, evals, objs = [], [], [], []

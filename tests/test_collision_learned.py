@@ -22,7 +22,7 @@ def scene() -> np.ndarray:
 
 
 LEARNED_TEST_TASK = "figure8"
-NEAR_MAX_BOUND_M = 0.003  # the near-surface target
+NEAR_MAX_BOUND_M = 0.003  # the learned field's near-surface target
 
 
 @pytest.mark.slow

@@ -48,7 +48,7 @@ def fitted(dims):
 
 
 def test_held_out_accuracy_on_toy_drill(fitted):
-    """The issue's thresholds on a benchmark object: held-out accuracy >= 95 % against soft
+    """The grasp model's accuracy targets on a benchmark object: held-out accuracy >= 95 % against soft
     and >= 85 % against hard negatives (balanced), >= 90 % of held-out GPG grasps feasible."""
     t = fitted.report["test"]
     print("toy_drill held-out metrics:", json.dumps(t, indent=1), fitted.report.get("calibration"))

@@ -292,6 +292,7 @@ def test_multimodal_study_settings_and_their_validation(tmp_path, monkeypatch):
         assert pl.method == method and pl.n_starts == 1 and pl.solver == "snopt"
         assert pl.snopt.major_step_limit == B.MULTIMODAL_MAJOR_STEP_LIMIT
         assert pl.snopt.options().options["SNOPT"]["Major step limit"] == B.MULTIMODAL_MAJOR_STEP_LIMIT
+        assert pl.snopt.options().options["SNOPT"]["Major iterations limit"] == B.MULTIMODAL_MAJOR_ITERATIONS
     assert cfg.multimodal_w_range == B.MULTIMODAL_W_RANGE and cfg.multimodal_noise_rad == B.MULTIMODAL_NOISE_RAD
     with pytest.raises(JftoError, match="multimodal_w_range"):
         B.BenchCfg(multimodal_w_range=(0.7, 0.3))

@@ -262,45 +262,6 @@ def test_constraint_on_q0_is_zero_padded_for_a_program_view():
     np.testing.assert_allclose(J, [[0.0, 2.0, 0, 0, 0, 0]])
 
 
-# -- SNOPT's continuation past the major limit while the cost still falls ------------------------
-def test_still_improving_closed_form():
-    from jfto_drake.planning.solvers import _still_improving
-
-    h = [(0.1 * i, v) for i, v in enumerate([10.0, 8.0, 6.0, 5.0, 4.0, 3.9])]
-    # best at the middle of the block (index 2) 6.0, at the end 3.9: fell by 2.1 / max(1, 3.9)
-    assert _still_improving(h, 0, 0.5) and not _still_improving(h, 0, 0.6)
-    # only the entries since `start` count; fewer than 4 never continue
-    assert not _still_improving(h, 3, 0.0)
-    flat = [(0.0, -5.0)] * 6
-    assert not _still_improving(flat, 0, 0.0)
-
-
-def test_snopt_continues_in_blocks_while_improving_and_not_after():
-    """A smooth bowl from far away: 4 majors per block stop short; with the continuation the solve
-    goes on in blocks (the cost keeps counting) and ends at the optimum; without it, it stops."""
-    n_wp, n_j = 3, 2
-    target = np.array([0.7, -0.4])
-
-    def vg(x):
-        d = x.reshape(n_wp, n_j) - target
-        return float(np.sum(d ** 4) + np.sum(d ** 2)), (4 * d ** 3 + 2 * d).reshape(-1)
-
-    def solve(cfg):
-        tp = build_trajectory_program(n_wp, -np.ones(n_j) * 3, np.ones(n_j) * 3, v_max=None, dt=0.1,
-                                      q_init=np.full((n_wp, n_j), -2.5))
-        add_cost(tp, vg, "bowl")
-        return solve_program(tp, cfg)
-
-    stop = solve(SnoptCfg(major_iterations_limit=4, continue_if_improving=None))
-    go = solve(SnoptCfg(major_iterations_limit=4, continue_if_improving=0.0, max_blocks=40))
-    assert "blocks" not in stop.solver_status and stop.objective > 1.0
-    assert "blocks of 4 majors" in go.solver_status and go.objective < 1e-6
-    assert go.evaluations > stop.evaluations and len(go.history) == go.evaluations
-    np.testing.assert_allclose(go.q, np.tile(target, (n_wp, 1)), atol=1e-3)
-    with pytest.raises(ValueError, match="max_blocks"):
-        SnoptCfg(max_blocks=0)
-
-
 def test_snopt_without_its_derivative_check_takes_the_same_steps_one_evaluation_sooner():
     """``SnoptCfg.verify_level`` -1 (the default) skips SNOPT's "cheap" gradient check, one evaluation at
     a perturbed copy of the start: the solution is the same bit for bit and so is every later evaluation;
@@ -329,61 +290,3 @@ def test_snopt_without_its_derivative_check_takes_the_same_steps_one_evaluation_
         SnoptCfg(verify_level=4)
 
 
-@pytest.mark.parametrize("qp", [None, "cholesky", "cg", "cg_if_nonlinear", "auto"])
-def test_snopt_qp_solvers_reach_a_constrained_optimum(qp):
-    """Each of SNOPT's QP solvers that ``SnoptCfg.qp_solver`` names solves a bowl whose optimum lies
-    outside a disc on q_0 (the nearest point of the disc's circle: the closed form); the program is
-    "nonlinear" only with the disc (``has_nonlinear_constraints``). 66 variables ("auto": Cholesky, as it is
-    constrained; the free bowl below takes CG)."""
-    from jfto_drake.planning.solvers import CG_MIN_VARIABLES, has_nonlinear_constraints, uses_cg
-
-    n_wp, n_j = 33, 2
-    target = np.array([0.9, 0.6])                       # every waypoint wants this point
-
-    def vg(x):
-        d = x.reshape(n_wp, n_j) - target
-        return float(np.sum(d ** 2)), (2 * d).reshape(-1)
-
-    tp = build_trajectory_program(n_wp, -np.ones(n_j) * 2, np.ones(n_j) * 2, v_max=np.ones(n_j) * 50, dt=0.1,
-                                  q_init=np.zeros((n_wp, n_j)))
-    add_cost(tp, vg, "bowl")
-    assert not has_nonlinear_constraints(tp.prog)
-    add_vector_constraint(tp, lambda x: (np.array([x @ x]), 2 * x[None]), 1, [-np.inf], [0.25], "disc", n_vars=n_j)
-    assert has_nonlinear_constraints(tp.prog)
-    assert tp.prog.num_vars() >= CG_MIN_VARIABLES and uses_cg(tp.prog, qp) == (qp in ("cg", "cg_if_nonlinear"))
-    r = solve_program(tp, SnoptCfg(qp_solver=qp))
-    want = np.tile(target, (n_wp, 1))
-    want[0] = 0.5 * target / np.linalg.norm(target)    # q_0 on the disc's edge, radius 0.5
-    np.testing.assert_allclose(r.q, want, atol=1e-4)
-    free = build_trajectory_program(n_wp, -np.ones(n_j) * 2, np.ones(n_j) * 2, v_max=None, dt=0.1,
-                                    q_init=np.zeros((n_wp, n_j)))
-    add_cost(free, vg, "bowl")
-    assert uses_cg(free.prog, qp) == (qp in ("cg", "auto"))
-    np.testing.assert_allclose(solve_program(free, SnoptCfg(qp_solver=qp)).q, np.tile(target, (n_wp, 1)), atol=1e-5)
-    with pytest.raises(ValueError, match="qp_solver"):
-        SnoptCfg(qp_solver="qn")
-
-
-def test_auto_qp_solver_closed_form():
-    """``uses_cg(prog, "auto")``: CG from ``CG_MIN_VARIABLES`` variables on in a program with bounds only;
-    Cholesky with linear rows, a nonlinear constraint, or both, and in small programs."""
-    from jfto_drake.planning.solvers import CG_MIN_VARIABLES, uses_cg
-
-    def prog(n_wp, rows, nonlinear):
-        tp = build_trajectory_program(n_wp, -np.ones(6), np.ones(6), v_max=np.ones(6) if rows else None, dt=0.1,
-                                      q_init=np.zeros((n_wp, 6)))
-        if nonlinear:
-            add_vector_constraint(tp, lambda x: (np.array([x @ x]), 2 * x[None]), 1, [-np.inf], [1.0], "disc", n_vars=6)
-        return tp.prog
-
-    big, small = 33, 1
-    assert 6 * big >= CG_MIN_VARIABLES > 6 * small
-    assert uses_cg(prog(big, rows=False, nonlinear=False), "auto")
-    assert not uses_cg(prog(big, rows=True, nonlinear=True), "auto")
-    assert not uses_cg(prog(big, rows=False, nonlinear=True), "auto")
-    assert not uses_cg(prog(big, rows=True, nonlinear=False), "auto")
-    assert not uses_cg(prog(small, rows=False, nonlinear=False), "auto")
-    assert uses_cg(prog(big, rows=True, nonlinear=True), "cg_if_nonlinear")
-    assert not uses_cg(prog(big, rows=False, nonlinear=False), None)
-    assert not uses_cg(prog(big, rows=False, nonlinear=False), "cg_if_nonlinear")
-    assert uses_cg(prog(small, rows=True, nonlinear=False), "cg")

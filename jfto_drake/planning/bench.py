@@ -410,6 +410,9 @@ MULTIMODAL_QUICK_DENSITY = {"n_iters": 2500, "hidden": 128, "fast_iters": 1500, 
 #: SNOPT's major step limit in the study: with SNOPT's default (2) the first line searches
 #: left the data (S_T -4474 and -48735 at the end of two mid-blend solves, info 13 / 32)
 MULTIMODAL_MAJOR_STEP_LIMIT = 0.05
+#: SNOPT's major iterations in the study: its blended starts climb far (50 majors left 17 of 20
+#: flow plans in a demonstrated mode where 100 left 19; ``docs/decisions.md``)
+MULTIMODAL_MAJOR_ITERATIONS = 150
 
 #: the smoothness weight of the study's objective (both methods; the default is 0.01): at
 #: 0.01 a flow plan from w = 0.555 ended with every waypoint within 0.3-6.7 cm of *some*
@@ -441,14 +444,15 @@ def multimodal_model_cfg(quick: bool):
 
 def multimodal_planner_cfg(method: str, cfg: "BenchCfg"):
     """The study's ``PlannerCfg`` for ``method`` (joint or distance): one start, SNOPT with
-    ``MULTIMODAL_MAJOR_STEP_LIMIT``, the bench's parameterization."""
+    ``MULTIMODAL_MAJOR_STEP_LIMIT`` and ``MULTIMODAL_MAJOR_ITERATIONS``, the bench's parameterization."""
     from .bspline import BsplineCfg
     from .planner import PlannerCfg
     from .solvers import SnoptCfg
 
     return PlannerCfg(method=method, n_starts=1, parameterization=cfg.parameterization,
                       bspline=BsplineCfg(n_control_points=cfg.control_points),
-                      snopt=SnoptCfg(major_step_limit=MULTIMODAL_MAJOR_STEP_LIMIT))
+                      snopt=SnoptCfg(major_step_limit=MULTIMODAL_MAJOR_STEP_LIMIT,
+                                     major_iterations_limit=MULTIMODAL_MAJOR_ITERATIONS))
 
 def both_modes_grasp(ctx, a: int, b: int, n_grasps: int = 16) -> tuple:
     """The grasp of the multimodality study: among the planner's ``n_grasps`` best initial

@@ -20,10 +20,10 @@ import numpy as np
 import torch
 
 from .adam import AdamCfg, solve_adam
-from .bspline import BsplineCfg  # the B-spline variant (bench engineer): parameterization='bspline'
+from .bspline import BsplineCfg  # parameterization='bspline': control points instead of waypoints
 from .problem import SEQUENTIAL_TARGETS, PlanningContext, ProblemCfg
 from .program import add_cost, add_vector_constraint, build_trajectory_program
-from .solvers import QP_SOLVERS, SolveStatus, IpoptCfg, NloptCfg, SnoptCfg, apply_variable_scaling, solve_program
+from .solvers import SolveStatus, IpoptCfg, NloptCfg, SnoptCfg, solve_program
 from .starts import Start, follow_grasps, make_starts, make_starts_batched, reseat_starts
 from .terms import Q0Constraint
 from .verify import PathCheck, VerifyCfg, executed_object_trajectory, trajectory_errors, verify_plan
@@ -52,101 +52,14 @@ class PlannerCfg:
     ray_address: str | None = None
     seed: int = 0
     a_max: float | None = None          # rad/s^2 on every joint, None: no acceleration limit
-    #: serial Drake solves (workers 1, no Ray): solve the starts in rank order (the best IK
-    #: guess first), verify each right away and stop at the first verified plan; False: solve
-    #: every start, then verify in order of objective (the best verified objective wins)
+    #: serial Drake solves (workers 1, no Ray): the starts in rank order (the best IK guess first),
+    #: each verified right after its solve, stopping at the first verified plan; False: solve every
+    #: start, then verify in order of objective (the best verified objective wins)
     stop_at_first_verified: bool = True
-    #: with ``stop_at_first_verified``: a verified plan ends the loop only if its objective is at
-    #: most this fraction of max(1, |start objective|) above the objective of its own start (the
-    #: first cost evaluation); one that lost more is kept and the next starts are solved too (the
-    #: best verified objective wins). None: the first verified plan ends it. Why: figure8's
-    #: second pass (seed 0, with ``ProblemCfg.grasp_rotvec_wrap`` on, stop 19) took its third start
-    #: at -8.87 from a start at -9.82 while the fourth had given -10.34 (log-density 16.2 against
-    #: 19.5): the smooth grasp tests had pushed the grasp somewhere worse, one solve from a better
-    #: plan. It costs a solve only where it applies.
+    #: a first verified plan ends the loop only if its objective is at most this fraction of
+    #: max(1, |v0|) above its own start's objective v0; one that lost more is kept and the next
+    #: starts are solved too (the best verified wins). None: the first verified plan ends it
     first_verified_max_loss: float | None = 0.05
-    #: SNOPT solves of the joint and distance methods first without the constraints on q_0 (grasp
-    #: feasibility, grasp on object, grasp clearance) and without the velocity (and acceleration)
-    #: limits' linear rows; where the solution satisfies every one of them (the same functions,
-    #: rows and bounds, within SNOPT's major feasibility tolerance) it is the candidate, otherwise
-    #: the program with all of them is solved from that solution (both solves' evaluations, time
-    #: and history count). Why: any nonlinear constraint makes each SNOPT iteration dearer at 198
-    #: variables (stop 22, a toy quadratic with the velocity rows: 0.9 ms per evaluation without,
-    #: 2.8-3.3 ms with one constraint on 6 variables; cup: 5.5 -> 2.9 ms per evaluation), and the
-    #: 192 velocity rows cost SNOPT ~8 ms before its first steps (cup: the same 11 evaluations to
-    #: Adam's final objective in 0.024 s without them, 0.032 s with); from the planner's starts
-    #: (seated, feasible grasps along a demonstration) these constraints rarely bind. Not in a solve
-    #: that holds the smooth grasp tests (the plan's second pass, ``grasp_geometry``): that pass
-    #: exists to solve with them, and solder's second-pass plans, solved lazily, held their tests
-    #: yet slipped 7.9 and 6.7 deg in ``jfto simulate`` (seeds 0, 1; not held), where the eager
-    #: solves' plans slipped 3.9 and 2.1 (held). Nor from a start that breaks one of them other than
-    #: those in ``LAZY_DESPITE_START`` (saw's first start breaks grasp_clearance; the multimodality
-    #: study's blended starts all do): those are solved with every constraint from the first step
-    #: (still scaled); a start that breaks only the velocity or acceleration rows
-    #: (``LINEAR_LAZY_CONSTRAINTS``; solder's) keeps those rows imposed and the others lazy.
-    #: Measured on the full multimodality study (40 starts, stop 22's cost): 38 of 40 flow plans in
-    #: a mode so, 36 with the lazy first solve from every start, 37 with neither the lazy solve nor
-    #: the scaling (the same three mid-way starts, w = 0.45-0.52, miss either way:
-    #: rounding-level changes of the cost move them; stop 21's cost gave 40). The check of the start
-    #: and of the solution, and the unbinding and binding of the lazy constraints, count in the
-    #: candidate's history and time; building the program does not (nor in a plain solve). False:
-    #: always solve with every constraint.
-    lazy_constraints: bool = True
-    #: SNOPT's variable scaling (Drake's ``SetVariableScaling``: SNOPT works on ``q / scale``) in the
-    #: joint and distance methods' waypoint programs (``solvers.variable_scales``): ``q_0``'s row by
-    #: ``q0_scale`` times ``joint_scales``, every other row by ``joint_scales``; None switches either
-    #: off. Why: SNOPT starts its quasi-Newton Hessian as a multiple of the identity, and the
-    #: objective's curvature is far from uniform. Measured (stop 22, full models, T = 32, the
-    #: planner's first start, finite-difference Hessian diagonal of the joint cost): ``q_0``'s
-    #: entries 83-1219 on cup, 1158-5938 on hammer, 1270-24308 on metertape, against per-joint
-    #: medians over the other waypoints of 3.7-23 (cup), 5.7-30 (hammer), 2.3-16 (metertape):
-    #: ``q_0`` moves the grasp, so every waypoint's object pose and the grasp terms at once.
-    #: ``joint_scales`` is ``1 / sqrt`` of cup's per-joint medians (16.4, 14.0, 23.3, 8.5, 14.4,
-    #: 3.7), normalised to median 1; hammer's and metertape's medians have the same shape within a
-    #: factor 1.5. The wrist roll (joint 6) moves the object least, so it gets the largest step.
-    #: Effect on SNOPT alone (seven tasks, one start, no smooth grasp tests): it reaches Adam's final
-    #: objective on 7 of 7 tasks instead of 5 (saw -9.92 -> -11.10, figure8 -10.27 -> -10.39) and
-    #: in fewer evaluations on hammer (14 -> 7) and cup (16 -> 11); README, "SNOPT vs Adam". A property of
-    #: this objective, not of SNOPT: a toy of uniform curvature solves worse with it (the machinery tests).
-    #: As ``lazy_constraints``, not in a solve that holds the smooth grasp tests: with it there,
-    #: figure8's second-pass plan (seed 0) verified but dropped the object in ``jfto simulate``
-    #: (slip 4.6 cm / 29 deg), where the unscaled solve's plan held (2.3 deg).
-    q0_scale: float | None = 0.1
-    joint_scales: tuple | None = (0.93, 1.01, 0.78, 1.29, 0.99, 1.96)
-    #: SNOPT's "Major step limit" in the programs that the variable scaling applies to, unless
-    #: ``snopt.major_step_limit`` names one (that wins; the multimodality study's does); None: SNOPT's
-    #: default (2). SNOPT bounds each line search's step by this times (1 + |x|), in the scaled
-    #: variables. Why: SNOPT's first quasi-Newton steps start from a multiple of the identity, and in
-    #: nearly every solve its second and fourth evaluations were trial steps of ~1 rad on one joint
-    #: (metertape: waypoint 1's joint 2 by 1.01 rad; costs of 700-2400 against ~-10), each followed by a
-    #: backtrack; bounded, those evaluations are useful steps. Measured (stop 25, full models, T = 32,
-    #: the solver comparison's 21 task/seed pairs, one start, this 2-core CPU): evaluations until
-    #: within 1% of Adam's final objective, default -> 0.003: drill 4/6/6 -> 3/5/4, figure8 seed 2
-    #: 10 -> 8, hammer 7/7/6 -> 4/4/3, metertape 15/15/17 -> 10/10/10, saw 37/19/3 -> 31/15/2, solder
-    #: seed 2 20 -> 15, cup and the rest the same; final objectives within 0.016 either way (solder
-    #: seed 0 -11.0197 -> -11.0035, hammer -11.3710 -> -11.3726). 0.01 and 0.005 gained less (medians
-    #: of the speed-up 4.05 and 4.46 against 4.43 and 4.11 in the same runs); 0.001 stalled saw seed 0
-    #: (never within 1% of Adam's objective).
-    scaled_major_step_limit: float | None = 0.003
-    #: SNOPT's QP solver (``SnoptCfg.qp_solver``) in the same programs, unless ``snopt.qp_solver`` names
-    #: one; None: Cholesky. "auto" (``solvers.uses_cg``): CG in the free programs (bounds only: the lazy
-    #: first solves), Cholesky wherever a constraint is imposed. Why: SNOPT's Cholesky QP refactors the
-    #: reduced Hessian of up to 198 superbasics, most in the first major iterations (gaps of 1-2.7 ms
-    #: between the first six evaluations, drill and figure8, stop 25). Measured (stop 25, full models,
-    #: T = 32, this 2-core CPU): on the solver comparison's 21 pairs (one start, one process) CG gave the
-    #: same evaluations to within 1% of Adam's final objective on all 21 and the same final objectives
-    #: to 4 decimals, sooner on 19 (hammer 10.0-15.0 -> 13.1-20.4x, drill seeds 1-2 4.8 / 4.5 -> 5.7 / 5.6x,
-    #: figure8 seed 2 4.9 -> 5.9x). Where constraints are imposed it is not the better choice: with the
-    #: velocity rows alone slower (solder seed 2: 2.0 -> 3.1 ms per evaluation; stop 24's toy 0.94 ->
-    #: 1.22 ms, 0.58 -> 0.42 free); with q_0 constraints faster per evaluation (saw 4.8 -> 3.2 ms; toy
-    #: 2.46 -> 1.15) but, on the multimodality study's 80 constrained solves, it moved 11 of 40 flow
-    #: plans' objectives by more than 1e-3 (w = 0.517: -10.43 -> -9.57, out of its mode: 37 of 40 in a
-    #: mode against 38), one distance plan into a collision, and the distance plans' mean time 2.3 ->
-    #: 3.6 s. With CG in the free solves only: Table I (3 seeds) as with Cholesky but cup's joint
-    #: rotation 0.0429 -> 0.0428 rad; the multimodality study (constrained solves) bit for bit stop 24's;
-    #: the solver comparison at three seeds 5.47x and 5.73x against 4.35x and 4.07x without this and
-    #: the step limit (README).
-    scaled_qp_solver: str | None = "auto"
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
     reach_rot_tol_rad: float = 0.1
     snopt: SnoptCfg = field(default_factory=SnoptCfg)
@@ -158,41 +71,23 @@ class PlannerCfg:
     parameterization: str = "waypoints"
     bspline: BsplineCfg = field(default_factory=BsplineCfg)
     #: the smooth grasp tests (``grasp_geometry.py``, when the context has them) in the starts' ranking
-    #: and seat search and as the ``grasp_geometry`` constraint (Adam: penalty). "retry" (default, read
-    #: by :func:`plan`): a first pass of starts and solves without them; a second pass with them only
-    #: when no plan of that pass verifies and the verification's geometric grasp check rejected one of
-    #: its grasps, or when its verified grasp is not flush (``retry_seat_max_deg`` below); the report's
-    #: ``timing.passes`` lists both. Measured (stop 15, in-process, four starts): cup 16.5 -> 9.4 s a
-    #: plan, seven of eight tasks verify without them, metertape_multimodal needs them ("off_centre");
-    #: stop 16: four of eight plan twice. "always": every solve holds them (one pass); "never": only the
-    #: verification's check. :func:`solve_start` and :func:`initial_guesses` called directly hold them
-    #: unless "never".
+    #: and as a constraint on q_0 (Adam: a penalty). "retry": a first pass without them, a second pass
+    #: with them when no plan of the first verifies and the geometric grasp check rejected one of its
+    #: grasps, or when its verified grasp is not flush (``retry_seat_max_deg``, ``retry_tilt_max_deg``);
+    #: ``timing.passes`` lists the passes. "always": one pass with them; "never": only the
+    #: verification's check (``docs/decisions.md``, "plan again with the smooth grasp tests")
     grasp_geometry: str = "retry"
-    #: with "retry", the first pass's verified plan is kept only when its grasp is flush by the
-    #: verification's hard measure (``flushness.py``): closing the pads turns the object by at most
-    #: ``retry_seat_max_deg`` and the surfaces under the pads tilt by at most ``retry_tilt_max_deg``
-    #: (NaN, no normals: not measured, kept); otherwise the second pass plans with the smooth tests
-    #: (which hold flushness) and its plan wins if it verifies. Measured (stop 16, seed 0): without
-    #: the tests figure8's grasp tilted 20.7 deg and slipped 0.86 cm / 5.8 deg in simulation (not
-    #: held); solder's seated by 10 deg (held, but closing turned it 7.9 deg off the plan); with
-    #: them all eight were held. 3 deg (0.05 rad): a seat beyond it alone moves the executed object
-    #: more than the 0.05 rad the simulation check allows between planned and executed metrics;
-    #: 10 deg: between figure8's 20.7 (not held) and the 7.4 of stop 15's held figure8 plan.
+    #: "retry" keeps the first pass's plan when closing the pads turns the object by at most this and
+    #: the surfaces under the pads tilt by at most ``retry_tilt_max_deg`` (``flushness.py``; NaN: kept)
     retry_seat_max_deg: float = 3.0
     retry_tilt_max_deg: float = 10.0
-    #: how the sequential baseline ranks its grasps (its initial guesses): "t0" (default, the
-    #: issue's "S_G with reachability at t = 0"): IK reaches the first waypoint, grasp validity,
-    #: clearance at the grasp, then the grasp score S_G; the reach along the demonstration does
-    #: not enter, since the baseline chooses its grasp before its motion. "trajectory": the joint
-    #: planner's ranking (reach along the whole demonstration first), which stops 1-16 used for
-    #: the baseline too and which hands it grasps already known to suit the motion.
+    #: how the sequential baseline ranks its grasps: "t0" (IK reaches the first waypoint, grasp
+    #: validity, clearance at the grasp, then S_G: it chooses its grasp before its motion) or
+    #: "trajectory" (the joint planner's ranking, reach along the whole demonstration first)
     sequential_grasp: str = "t0"
-    #: what the sequential baseline's second stage minimises the distance to: "all" (default: the
-    #: mean D_SE3 to every demonstration, as the distance baseline's S_T; the issue's "the distance
-    #: to the demonstrated object poses", the paper's "minimizes deviation from the demos") or
-    #: "reference" (the D_SE3 to the one demonstration its initial guess follows, stops 1-17: where
-    #: the fixed grasp lets the arm follow that demonstration exactly, it copies it). Table I
-    #: depends on this choice (README).
+    #: what the sequential baseline's second stage minimises the distance to: "all" (the mean D_SE3 to
+    #: every demonstration, as the distance baseline's S_T) or "reference" (the one demonstration its
+    #: initial guess follows); Table I depends on it (``docs/decisions.md``)
     sequential_target: str = "all"
 
     def __post_init__(self) -> None:
@@ -209,19 +104,6 @@ class PlannerCfg:
             raise PlannerConfigError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.n_starts < 1:
             raise PlannerConfigError(f"n_starts must be >= 1, got {self.n_starts}")
-        if self.q0_scale is not None and not (np.isfinite(self.q0_scale) and self.q0_scale > 0):
-            raise PlannerConfigError(f"q0_scale must be a positive number or None, got {self.q0_scale}")
-        if self.joint_scales is not None:
-            js = np.asarray(self.joint_scales, float).reshape(-1)
-            if js.size == 0 or not np.all(np.isfinite(js) & (js > 0)):
-                raise PlannerConfigError(f"joint_scales must be positive numbers, one per joint, or None; "
-                                         f"got {self.joint_scales}")
-        if self.scaled_major_step_limit is not None and not (np.isfinite(self.scaled_major_step_limit)
-                                                             and self.scaled_major_step_limit > 0):
-            raise PlannerConfigError(f"scaled_major_step_limit must be a positive number or None, "
-                                     f"got {self.scaled_major_step_limit}")
-        if self.scaled_qp_solver is not None and self.scaled_qp_solver not in QP_SOLVERS:
-            raise PlannerConfigError(f"scaled_qp_solver must be None or one of {QP_SOLVERS}, got {self.scaled_qp_solver!r}")
         if self.first_verified_max_loss is not None and not self.first_verified_max_loss >= 0:
             raise PlannerConfigError(f"first_verified_max_loss must be >= 0 or None, got {self.first_verified_max_loss}")
         if self.method == "sequential" and self.solver == "adam":
@@ -402,139 +284,56 @@ def lost_against_start(c: Candidate, max_loss: float | None) -> bool:
     return bool(c.objective > h[0] + max_loss * max(1.0, abs(h[0])))
 
 
-def _snopt_without_grasp_tests(ctx: PlanningContext, cfg: PlannerCfg) -> bool:
-    """Where the variable scaling and the lazy constraints apply: SNOPT, without the smooth grasp tests."""
-    return cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None
+@dataclass(frozen=True)
+class ProgramStrategy:
+    """What one Drake program imposes and how it is solved; :func:`program_strategies` chooses it
+    once per program. Every constraint the plan must meet is imposed from the first iteration; the
+    verification checks the solution independently of them.
+
+    ``cost``: the objective and its name in the program; ``n_waypoints``: T+1, or 1 for the
+    sequential baseline's grasp stage; ``fix_q0``: q_0 pinned (its trajectory stage); ``limits``: the
+    velocity (and acceleration) rows; ``q0_constraints``: the constraints on the grasp configuration
+    (:func:`q0_constraints`); ``collision``: the per-waypoint scene clearance and self-collision
+    constraints; ``solver``: the solver's settings."""
+
+    cost_name: str
+    objective: Any
+    n_waypoints: int
+    fix_q0: np.ndarray | None
+    limits: bool
+    q0_constraints: tuple
+    collision: bool
+    solver: Any
+
+    def build(self, ctx: PlanningContext, cfg: PlannerCfg, q_init: np.ndarray):
+        """The :class:`~jfto_drake.planning.program.TrajectoryProgram` this strategy describes."""
+        lo, hi, vmax, amax = _limits(ctx, cfg)
+        tp = build_trajectory_program(self.n_waypoints, lo, hi, vmax if self.limits else None, ctx.dt,
+                                      a_max=amax if self.limits else None, q_init=q_init, fix_q0=self.fix_q0)
+        add_cost(tp, self.objective.flat_cost(), self.cost_name)
+        if self.q0_constraints:
+            add_q0_constraints(tp, ctx, self.objective, list(self.q0_constraints))
+        if self.collision:
+            _add_clearance_constraint(tp, ctx, self.objective)
+            _add_self_collision(tp, ctx)
+        return tp
 
 
-def _start_solver_cfg(ctx: PlanningContext, cfg: PlannerCfg):
-    """The solver settings of :func:`build_start_program`'s programs: ``cfg``'s, with
-    ``PlannerCfg.scaled_major_step_limit`` and ``scaled_qp_solver`` where the variable scaling applies
-    and SNOPT's settings name no step limit or QP solver of their own."""
-    scfg = cfg.solver_cfg()
-    if not (_snopt_without_grasp_tests(ctx, cfg) and (cfg.q0_scale is not None or cfg.joint_scales is not None)):
-        return scfg
-    if cfg.scaled_major_step_limit is not None and scfg.major_step_limit is None:
-        scfg = replace(scfg, major_step_limit=cfg.scaled_major_step_limit)
-    if cfg.scaled_qp_solver is not None and scfg.qp_solver is None:
-        scfg = replace(scfg, qp_solver=cfg.scaled_qp_solver)
-    return scfg
+def waypoint_strategy(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj) -> ProgramStrategy:
+    """The joint or distance method's program for ``start``: every waypoint free, the limits, the
+    constraints on q_0 (the grasp-on-object bound taken at ``start``'s grasp), the collision ones."""
+    return ProgramStrategy(f"jfto_{cfg.method}", obj, len(start.q), None, True,
+                           tuple(q0_constraints(ctx, obj, cfg, start.q[0])), True, cfg.solver_cfg())
 
 
-def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj, q_init: np.ndarray,
-                        lazy: bool = False):
-    """The joint or distance method's waypoint program for ``start`` (objective ``obj``, initial guess
-    ``q_init``): the joint limits, the cost, the optional scene clearance and self-collision, and
-    unless ``lazy`` (:data:`LAZY_CONSTRAINTS`) the velocity and acceleration limits and the
-    constraints on q_0 (the grasp-on-object bound taken at ``start``'s grasp); for SNOPT without the
-    smooth grasp tests, the variable scaling (``PlannerCfg.q0_scale``)."""
-    lo, hi, vmax, amax = _limits(ctx, cfg)
-    tp = build_trajectory_program(len(start.q), lo, hi, None if lazy else vmax, ctx.dt,
-                                  a_max=None if lazy else amax, q_init=q_init)
-    add_cost(tp, obj.flat_cost(), f"jfto_{cfg.method}")
-    if not lazy:
-        add_q0_constraints(tp, ctx, obj, q0_constraints(ctx, obj, cfg, start.q[0]))
-    _add_clearance_constraint(tp, ctx, obj)
-    _add_self_collision(tp, ctx)
-    if _snopt_without_grasp_tests(ctx, cfg):
-        apply_variable_scaling(tp, cfg.q0_scale, cfg.joint_scales)
-    return tp
+def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj, q_init: np.ndarray):
+    """The joint or distance method's waypoint program for ``start`` (:func:`waypoint_strategy`)."""
+    return waypoint_strategy(ctx, cfg, start, obj).build(ctx, cfg, q_init)
 
 
-#: the constraints that ``PlannerCfg.lazy_constraints`` leaves out of the first solve: the linear rows
-#: of the velocity and acceleration limits and the (nonlinear) constraints on q_0
-LAZY_CONSTRAINTS = ("velocity_limits", "acceleration_limits",
-                    "grasp_feasibility", "grasp_on_object", "grasp_geometry", "grasp_clearance")
-
-
-#: lazy constraints that a start may break and still be solved without them first: the objective itself
-#: pushes the same way. ``grasp_feasibility`` is a floor on the classifier's logit, and S_G = sigma(logit)
-#: - lam D_H rises with the logit (beta > 0). Measured (``jfto bench --parts solvers --seeds 3``: full
-#: models, T = 32, one start, seeds 0-2 of hammer, whose first starts break it): the free solve held
-#: every constraint on all three (objective -11.3710 / -11.3710 / -11.3698 against -11.3702 / -11.3702 /
-#: -11.3730 with every constraint from the first step) and reached Adam's final objective 6.3-6.9x
-#: sooner than Adam instead of 4.2-6.8x (the same hour). The solution is checked like any lazy constraint.
-LAZY_DESPITE_START = ("grasp_feasibility",)
-
-#: the lazy constraints that are linear rows. A start that breaks only these (and those of
-#: ``LAZY_DESPITE_START``) keeps them imposed from the first step, and the nonlinear ones lazy: the
-#: rows cost SNOPT little per iteration, the nonlinear constraints on q_0 most of it (stop 24, solder's
-#: seed-2 start of the solver comparison, which breaks the velocity limits: 6.1 ms per evaluation with
-#: every constraint, ~2 ms without the q_0 ones; SNOPT vs Adam on that pair 2.9x -> 7.5x and 3.9x -> 6.8x
-#: in two same-hour A/B runs). Its solution is checked like any lazy one. Measured effects (stop 24):
-#: Table I's solder joint row better (rotation 0.0311 -> 0.0231 rad over three seeds); ``jfto plan
-#: --task solder`` now takes two passes (its first pass's grasps fail the geometric check; 4.6 -> 8.5
-#: s) and gives a better plan (rotation 0.043 -> 0.019 rad, held in simulation).
-LINEAR_LAZY_CONSTRAINTS = ("velocity_limits", "acceleration_limits")
-
-
-def unbind_lazy_constraints(tp, keep=()) -> list:
-    """Remove ``tp``'s bindings of :data:`LAZY_CONSTRAINTS` but those named in ``keep`` from its program
-    (``tp.bindings`` and ``tp.constraints`` keep them, so :func:`lazy_constraint_violations` still checks
-    them) and return them, in the order they were added, for :func:`bind_lazy_constraints` to impose
-    them again. The program left (``keep`` empty) is :func:`build_start_program`'s ``lazy=True`` one (the
-    same variables, bounds, cost, other constraints and scaling) without a second build (~0.5 ms per
-    start)."""
-    out = []
-    for name, b in list(tp.bindings.items()):
-        if name in LAZY_CONSTRAINTS and name not in keep:
-            if tp.prog.RemoveConstraint(b) != 1:
-                raise RuntimeError(f"constraint {name!r} was not in the program it was bound to")
-            out.append(b)
-    return out
-
-
-def bind_lazy_constraints(tp, unbound: list) -> None:
-    """Impose the ``unbound`` constraints (:func:`unbind_lazy_constraints`) on ``tp.prog`` again, in the
-    program's original constraint order: the constraints added after the first of them are taken out
-    and added back behind them, so SNOPT sees the rows in the order of a program built with every
-    constraint (the order changes its iterates at rounding level)."""
-    if not unbound:
-        return
-    from pydrake.solvers import BoundingBoxConstraint, Constraint
-
-    out = {id(b) for b in unbound}
-    names = list(tp.bindings)
-    first = min(i for i, n in enumerate(names) if id(tp.bindings[n]) in out)
-    tail = [tp.bindings[n] for n in names[first:]
-            if isinstance(tp.bindings[n].evaluator(), Constraint)
-            and not isinstance(tp.bindings[n].evaluator(), BoundingBoxConstraint)]
-    for b in tail:
-        if id(b) not in out:
-            tp.prog.RemoveConstraint(b)
-    for b in tail:
-        tp.prog.AddConstraint(b)
-
-
-def lazy_constraint_violations(tp, q: np.ndarray, tol: float, skip=(), only=None) -> list[str]:
-    """Names of ``tp``'s constraints in :data:`LAZY_CONSTRAINTS` that ``q`` (T+1, n_j) violates by more
-    than ``tol`` (absolute, in each constraint's own units: rad for the limits' rows; the bindings'
-    own bounds). A constraint whose evaluation fails counts as violated. Those named in ``skip`` are
-    not evaluated; with ``only``, only those named there are."""
-    x = np.asarray(q, float).reshape(-1)
-    out = []
-
-    def wanted(name: str) -> bool:
-        return name not in skip and (only is None or name in only)
-
-    for name in ("velocity_limits", "acceleration_limits"):
-        b = tp.bindings.get(name)
-        if b is None or not wanted(name):
-            continue
-        e = b.evaluator()
-        v = e.get_sparse_A() @ x  # the rows were added over tp.flat_vars (row-major q)
-        if not np.all((v >= e.lower_bound() - tol) & (v <= e.upper_bound() + tol)):
-            out.append(name)
-    for a in tp.constraints:
-        if a.name not in LAZY_CONSTRAINTS or not wanted(a.name):
-            continue
-        b = tp.bindings[a.name].evaluator()
-        n_err = len(a.errors)
-        g, _ = a.evaluate(x[:a.n])
-        excess = np.maximum(np.asarray(b.lower_bound()) - g, g - np.asarray(b.upper_bound()))
-        if len(a.errors) > n_err or not np.all(excess <= tol):
-            out.append(a.name)
-    return out
+def _candidate(r, index: int, start: Start) -> Candidate:
+    return Candidate(r.q, r.objective, r.status, r.note, r.success, r.solve_s, r.evaluations, index,
+                     start.demo, r.history, r.cost_errors)
 
 
 def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int) -> Candidate:
@@ -543,83 +342,20 @@ def solve_start(ctx: PlanningContext, cfg: PlannerCfg, start: Start, index: int)
         from .bspline import solve_start_bspline
 
         return solve_start_bspline(ctx, cfg, start, index)
-    lo, hi, vmax, amax = _limits(ctx, cfg)
-    scfg = cfg.solver_cfg()
     if cfg.method in ("joint", "distance"):
-        scfg = _start_solver_cfg(ctx, cfg)
         obj = ctx.objective(cfg.method, ref_demo=start.demo)
-        if not (cfg.lazy_constraints and _snopt_without_grasp_tests(ctx, cfg)):
-            r = solve_program(build_start_program(ctx, cfg, start, obj, start.q, lazy=False), scfg)
-            return Candidate(r.q, r.objective, r.status, r.note, r.success, r.solve_s, r.evaluations, index,
-                             start.demo, r.history, r.cost_errors)
-        tp = build_start_program(ctx, cfg, start, obj, start.q, lazy=False)  # every constraint, scaled
-        # what this path does beyond a plain solve (checking the start and the free solution, unbinding
-        # and binding the lazy constraints) counts in the history and solve time; building the program
-        # does not, as in a plain solve (``solve_program`` times from its first cost evaluation) and Adam
-        t0 = time.perf_counter()
-        tol = scfg.major_feasibility_tolerance
-        # the constraints of LAZY_DESPITE_START are left out of the decision, so out of its timed check
-        # too (the classifier's floor: ~0.5 ms); whether the start broke them is told in the status
-        at_start = lazy_constraint_violations(tp, start.q, tol, skip=LAZY_DESPITE_START)
-
-        def broke_note() -> str:  # after the timing: the report's words, not part of the solve
-            despite = lazy_constraint_violations(tp, start.q, tol, only=LAZY_DESPITE_START)
-            broken = [n for n in LAZY_CONSTRAINTS if n in at_start or n in despite]
-            if not broken:
-                return ""
-            imposed = f"; {', '.join(at_start)} imposed from the first step" if at_start else ""
-            return f" (the start broke {', '.join(broken)}{imposed})"
-
-        if not set(at_start) <= set(LINEAR_LAZY_CONSTRAINTS):
-            # the start breaks nonlinear ones: they may well bind, so impose every one from the first step.
-            # Those of LAZY_DESPITE_START are checked at the start here, as the others were: SNOPT's first
-            # evaluation of them, at the start, then reads the constraints' caches (no extra work, and the
-            # same iterates as a check of all of them before the decision)
-            lazy_constraint_violations(tp, start.q, tol, only=LAZY_DESPITE_START)
-            pre = time.perf_counter() - t0
-            r = solve_program(tp, scfg)
-            solve_s = time.perf_counter() - t0
-            return Candidate(r.q, r.objective, r.status, f"{r.note}; the start breaks {', '.join(at_start)}: "
-                             "solved with every constraint", r.success, solve_s, r.evaluations,
-                             index, start.demo, [(pre + t, v) for t, v in r.history], r.cost_errors)
-        # the same program without them (one build, one cost); rows the start breaks stay imposed
-        unbound = unbind_lazy_constraints(tp, keep=at_start)
-        pre = time.perf_counter() - t0
-        r1 = solve_program(tp, scfg)
-        history = [(pre + t, v) for t, v in r1.history]
-        violated = lazy_constraint_violations(tp, r1.q, tol)
-        if not violated:
-            solve_s = time.perf_counter() - t0
-            return Candidate(r1.q, r1.objective, r1.status, f"{r1.note}; lazy constraints held unimposed{broke_note()}",
-                             r1.success, solve_s, r1.evaluations, index, start.demo, history, r1.cost_errors)
-        cost_errors_1 = [e for c in tp.costs for e in c.errors]  # the next solve resets the costs' counters
-        bind_lazy_constraints(tp, unbound)
-        tp.q_init = np.asarray(r1.q, float).copy()  # within the joint limits (SNOPT keeps its bounds)
-        tp.prog.SetInitialGuess(tp.q_vars, tp.q_init)
-        offset = time.perf_counter() - t0
-        r2 = solve_program(tp, scfg)  # its errors: the costs' in this solve and every constraint's so far
-        history += [(offset + t, v) for t, v in r2.history]
-        solve_s = time.perf_counter() - t0
-        note = f"{r1.solver_status} without the lazy constraints{broke_note()} ({', '.join(violated)} violated); " \
-               f"{r2.note} with them"
-        return Candidate(r2.q, r2.objective, r2.status, note, r2.success, solve_s,
-                         r1.evaluations + r2.evaluations, index, start.demo, history, cost_errors_1 + r2.cost_errors)
-    # sequential: stage 1 grasp at q_0, stage 2 trajectory with q_0 fixed
+        s = waypoint_strategy(ctx, cfg, start, obj)
+        return _candidate(solve_program(s.build(ctx, cfg, start.q), s.solver), index, start)
+    # sequential: stage 1 the grasp at q_0, stage 2 the trajectory with q_0 fixed
     obj1 = ctx.objective("sequential", ref_demo=start.demo, stage=1)
-    tp1 = build_trajectory_program(1, lo, hi, None, ctx.dt, q_init=start.q[:1])
-    add_cost(tp1, obj1.flat_cost(), "sequential_grasp")
-    add_q0_constraints(tp1, ctx, obj1, q0_constraints(ctx, obj1, cfg, start.q[0]))
-    r1 = solve_program(tp1, scfg)
-    q_init = start.q.copy()
-    q_init[0] = r1.q[0]
+    s1 = ProgramStrategy("sequential_grasp", obj1, 1, None, False,
+                         tuple(q0_constraints(ctx, obj1, cfg, start.q[0])), False, cfg.solver_cfg())
+    r1 = solve_program(s1.build(ctx, cfg, start.q[:1]), s1.solver)
     obj2 = ctx.objective("sequential", ref_demo=start.demo, stage=2, stage2_demos=cfg.sequential_target)
     # the first step may need more than v_max dt to follow the new q_0: shift the guess
-    q_init[1:] += (r1.q[0] - start.q[0])
-    tp2 = build_trajectory_program(len(start.q), lo, hi, vmax, ctx.dt, a_max=amax, q_init=q_init, fix_q0=r1.q[0])
-    add_cost(tp2, obj2.flat_cost(), "sequential_trajectory")
-    _add_clearance_constraint(tp2, ctx, obj2)
-    _add_self_collision(tp2, ctx)
-    r2 = solve_program(tp2, scfg)
+    q_init = start.q + (r1.q[0] - start.q[0])
+    s2 = ProgramStrategy("sequential_trajectory", obj2, len(start.q), r1.q[0], True, (), True, cfg.solver_cfg())
+    r2 = solve_program(s2.build(ctx, cfg, q_init), s2.solver)
     return Candidate(r2.q, r2.objective, worse_status(r1.status, r2.status),
                      f"stage1 {r1.solver_status}; stage2 {r2.solver_status}",
                      r1.success and r2.success, r1.solve_s + r2.solve_s, r1.evaluations + r2.evaluations, index,
