@@ -56,6 +56,32 @@ def _scene_writer(path, ctx, result) -> None:
                      opening=ctx.opening)
 
 
+#: typical seconds of the steps of ``jfto plan`` on this project's 2-core CPU machine, the
+#: estimate's starting point (StageBars scales the steps not yet run by how fast the run's
+#: first steps went against these): the default models' training at the middle of its
+#: documented range (density 4-12 min, grasp model 3-7 min: ``planning/models.py``);
+#: ``--quick``'s and the planning as measured on cup (``jfto plan --task cup --quick`` with an
+#: empty cache, the two cores shared with other work: density 13 s, grasp model 365 s of
+#: which about 130 s build its training set, planning 19 s for the 4 initial guesses).
+TYPICAL_STEP_S = {"default": {"density": 480.0, "grasp": 300.0}, "quick": {"density": 13.0, "grasp": 365.0},
+                  "planning_per_start": 5.0}
+
+
+def expected_step_s(task: str, model_cfg, cache_dir, n_starts: int) -> list:
+    """Expected seconds of each of PLAN_STEPS for this run: 0 for a model the cache holds
+    (loaded, not trained), the typical time otherwise; None where the task cannot be resolved."""
+    from jfto_drake.planning.models import ModelCfg, models_to_train
+    from jfto_drake.data.registry import resolve_task
+
+    try:
+        todo = models_to_train(resolve_task(task), model_cfg, cache_dir)
+    except (FileNotFoundError, KeyError, OSError):
+        return [None, None, None]
+    typ = TYPICAL_STEP_S["quick" if model_cfg == ModelCfg.quick() else "default"]
+    return [typ["density"] if "density" in todo else 0.0, typ["grasp"] if "grasp" in todo else 0.0,
+            TYPICAL_STEP_S["planning_per_start"] * max(int(n_starts), 1)]
+
+
 def run(args) -> int:
     import torch
     from threadpoolctl import threadpool_limits
@@ -69,8 +95,9 @@ def run(args) -> int:
 
 def _run(args) -> int:
     import os
+    import time
 
-    from jfto_drake.cli._common import StageBars
+    from jfto_drake.cli._common import PLAN_STEPS, StageBars
     from jfto_drake.errors import JftoError
     from jfto_drake.planning.models import ModelCfg
     from jfto_drake.planning.bspline import BsplineCfg
@@ -79,6 +106,8 @@ def _run(args) -> int:
     from jfto_drake.planning.run import PlanJob, run_plan_job
 
     from jfto_drake.cli.cmd_data import precheck
+
+    t0 = time.perf_counter()
     if (code := precheck(args.task, args.out)) is not None:   # stop in seconds when it cannot be planned
         return code
     # in-process by default: each spawned worker loads torch, Drake and the models again
@@ -100,8 +129,12 @@ def _run(args) -> int:
                                      bspline=BsplineCfg(n_control_points=args.control_points), **limits),
                   problem=ProblemCfg(n_waypoints=args.waypoints),
                   models=ModelCfg.quick() if args.quick else ModelCfg())
+    exp = expected_step_s(args.task, job.models, args.cache, args.starts)
+    steps = StageBars(PLAN_STEPS, exp, t0=t0)
+    steps.begin("the task's models are not in the model cache: this run trains them, later runs load them"
+                if any(exp[:2]) else None)
     try:
-        with StageBars() as progress:
+        with steps as progress:
             rep = run_plan_job(job, progress=progress, scene_writer=None if args.no_html else _scene_writer)
     except FileNotFoundError as exc:
         raise JftoError(str(exc)) from exc

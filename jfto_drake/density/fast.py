@@ -121,7 +121,8 @@ def fit_scalar_net(
         opt.step()
         sched.step()
         if progress is not None and (it % 50 == 0 or it == n_iters - 1):
-            progress(progress_offset + it + 1, total, {"stage": "distillation", "loss": float(loss.detach())})
+            progress(progress_offset + it + 1, total, {"stage": "distillation", "loss": float(loss.detach()),
+                                                      "stage_done": it + 1, "stage_total": n_iters})
     return float(loss.detach())
 
 

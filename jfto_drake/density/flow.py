@@ -45,7 +45,10 @@ def train_flow_matching(
     """Minimise the conditional flow-matching loss; returns the loss every 50 iterations.
 
     ``sample_batch(n, gen)`` returns target chart coordinates z_1 (n,6) and their
-    phase features (n, F).
+    phase features (n, F). ``progress(progress_offset + it + 1, progress_total, info)`` every
+    50 iterations counts the whole fit (flow matching, then distillation); ``info`` names
+    the stage and its own count (``stage_done`` of ``stage_total``), from which a display
+    measures this stage's rate.
     """
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=n_iters, pct_start=0.1)
@@ -66,7 +69,8 @@ def train_flow_matching(
         if it % 50 == 0 or it == n_iters - 1:
             losses.append(float(loss.detach()))
             if progress is not None:
-                progress(progress_offset + it + 1, total, {"stage": "flow matching", "loss": float(loss.detach())})
+                progress(progress_offset + it + 1, total, {"stage": "flow matching", "loss": float(loss.detach()),
+                                                           "stage_done": it + 1, "stage_total": n_iters})
     return losses
 
 

@@ -215,6 +215,8 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
         except FileNotFoundError:
             pass
     if grasp_model is None:
+        if progress is not None:   # its training set (grasps, negatives) takes a while before the first epoch
+            progress(0, 0, {"stage": "grasp dataset"})
         P_O, N_O = object_normals_O(demos)
         grasp_model = GraspModel.fit(P_O, seed=cfg.seed, gripper=grasp_gripper(piper), progress=progress,
                                      config=GraspModelConfig(**cfg.grasp), normals_O=N_O)
@@ -223,6 +225,17 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
         trained.append("grasp")
     return {"density": density, "grasp_model": grasp_model, "field": _make_field(demos, cfg.field, d),
             "cache_dir": d, "trained": bool(trained), "trained_models": trained}
+
+
+def models_to_train(task_dir: str | Path, cfg: ModelCfg, cache_dir: str | Path | None = None) -> list[str]:
+    """Which of "density" and "grasp" :func:`load_or_train` would train (their cache entries
+    are missing), read from the cache keys alone: nothing is loaded."""
+    root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    d = root / cache_key(task_dir, cfg)
+    out = [] if (d / "key.json").is_file() and (d / "density").exists() else ["density"]
+    if not (d / grasp_cache_key(cfg) / "key.json").is_file():
+        out.append("grasp")
+    return out
 
 
 def _gpg_grasps_cached(P_O, N_O, gripper, seed: int, cache_dir: Path | None) -> np.ndarray:
@@ -413,6 +426,8 @@ def load_context(task_dir: str | Path, model_cfg: ModelCfg, problem_cfg: Problem
     demos = DemoSet.load(task_dir)
     piper = piper or Piper()
     models = load_or_train(task_dir, demos, piper, model_cfg, cache_dir, progress)
+    if progress is not None:   # the models are ready: planning starts (grasp candidates first)
+        progress(0, 0, {"stage": "grasp candidates"})
     X_h = human_grasps_gripper_O(demos)
     cands, sources = grasp_candidates_O(demos, grasp_gripper(piper), X_h, seed=model_cfg.seed,
                                         cache_dir=models["cache_dir"], return_sources=True)
