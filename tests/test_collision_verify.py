@@ -171,6 +171,25 @@ def test_object_resting_deep_in_the_support_lifts_off(piper, table):
     assert strict.lift_off["tolerated_to_m"] is None and strict.lift_off["window_waypoints"] == 0
 
 
+def test_clearance_without_the_resting_contact_is_what_the_lifted_object_keeps(piper, table):
+    """The least scene clearance of a lift is the object leaving its support (about 0: the
+    resting contact); without that contact it is the object's height above the table at
+    the end of the lift-off window."""
+    q_low, X_OG, obj_O = _resting_object(piper, 0.015)
+    q = np.linspace(q_low, piper.q_home, 21)  # straight up, ~1 cm per waypoint
+    n = 5
+    res = verify_trajectory(piper, q, table, X_OG, obj_O, interp=n)
+    assert res.collision_free and res.lift_off["window_waypoints"] == 3
+    assert res.worst_scene.body_B == "carried_object" and res.worst_scene.waypoint < 3
+    assert 0.0 <= res.min_clearance_m < 2e-3   # emerging from the support, inside the window
+    top = float(scene_verifier(piper, table, obj_O).solid.top_z.max())
+    low = _object_low_z(piper, _dense(q, n), X_OG, obj_O)
+    k = 3 * n                                  # the first configuration after the window
+    assert res.worst_scene_excl_rest.body_B == "carried_object" and res.worst_scene_excl_rest.dense_index == k
+    assert res.min_clearance_excl_rest_m == pytest.approx(low[k] - top, abs=1.5e-3)
+    assert 0.008 < res.min_clearance_excl_rest_m < res.min_clearance_m + 0.02
+
+
 def test_going_deeper_than_at_the_start_during_lift_off_is_caught(piper, table):
     q_low, X_OG, obj_O = _resting_object(piper, 0.015)
     q_down = q_low + np.array([0.0, 0.08, 0.0, 0.0, 0.0, 0.0])  # pushes the object further down

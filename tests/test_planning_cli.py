@@ -119,7 +119,9 @@ def test_jfto_plan_summary_prints_missing_metrics_as_na(tmp_path, capsys, monkey
                        "grasp_feasibility": 0.0, "grasp_to_object_m": None, "min_clearance_m": None},
            "timing": {"total_s": 1.0, "solve_s": 0.5, "cost_evaluations": 3}}
     monkeypatch.setattr(R, "run_plan_job", lambda job, progress=None, scene_writer=None: rep)
-    assert main(["plan", "--task", "drill", "--out", str(tmp_path / "o"), "--no-html"]) == 0
+    from jfto_drake.cli.cmd_plan import EXIT_NO_PLAN
+
+    assert main(["plan", "--task", "drill", "--out", str(tmp_path / "o"), "--no-html"]) == EXIT_NO_PLAN == 1
     out = capsys.readouterr().out
     assert "success False" in out and "non-finite joints" in out
     assert "grasp-to-object n/a m" in out and "min clearance n/a m" in out and "avg dist 0.0004 m" in out
@@ -169,3 +171,47 @@ def test_jfto_plan_and_bench_pass_the_sequential_grasp_ranking_and_target(tmp_pa
     assert (job.planner.sequential_grasp, job.planner.sequential_target) == ("trajectory", "reference")
     job = B._job("cup", tmp_path / "j", "sequential", "snopt", 0, B.BenchCfg())
     assert (job.planner.sequential_grasp, job.planner.sequential_target) == ("t0", default_target)
+
+
+def _report(**metrics):
+    m = {"avg_dist_diff_m": 0.0066, "avg_rot_diff_rad": 0.0846, "avg_log_density": 19.917,
+         "closest_demonstration": 3, "follows_demonstration": False, "max_dist_diff_m": 0.0821,
+         "follow_tube_m": 0.05, "grasp_feasibility": 0.999, "grasp_to_object_m": 0.016,
+         "min_clearance_m": 0.0, "clearance_capped_m": 0.02,
+         "min_clearance_at": {"bodies": ["scene", "carried_object"], "waypoint": 0.4, "distance_m": 0.0},
+         "min_clearance_excl_rest_m": 0.0123,
+         "min_clearance_excl_rest_at": {"bodies": ["scene", "link6"], "waypoint": 17.2, "distance_m": 0.0123}}
+    m.update(metrics)
+    return {"task": "cup", "method": "joint", "solver": "snopt", "seed": 0, "success": True,
+            "solver_status": "limit", "verification": {"failures": [], "grasp_valid": True},
+            "unreachable_phases": [], "metrics": m,
+            "timing": {"total_s": 12.5, "solve_s": 2.83, "cost_evaluations": 64}}
+
+
+def test_jfto_plan_summary_says_what_each_number_means():
+    """The summary names what touches at the least clearance (the object resting on its
+    support at the grasp), the clearance without that contact, and prints
+    follows_demonstration with its tube and the largest deviation."""
+    from jfto_drake.cli.cmd_plan import summary_lines
+
+    lines = summary_lines(_report())
+    text = "\n".join(lines)
+    assert ("  min clearance 0.0000 m (least distance to the scene): the carried object at waypoint 0.4 (the object "
+            "resting on its support at the grasp, as demonstrated)") in lines
+    assert "    without that resting contact: 0.0123 m (the arm's link6 at waypoint 17.2)" in lines
+    assert ("  follows demonstration 3: False (whether the object stays within 0.05 m of that closest demonstration "
+            "at every phase: it comes 0.082 m off at most; reported, not a check: a plan along another path the "
+            "density allows still succeeds)") in lines
+    assert "avg dist 0.0066 m  avg rot 0.0846 rad (mean position / rotation error" in text
+    assert "grasp feasibility 0.999 (the grasp model's score, >= 0.5 accepts)" in text
+    # the arm itself nearest the scene: no resting contact to leave out
+    arm = {"bodies": ["scene", "link5"], "waypoint": 9.0, "distance_m": 0.004}
+    lines = summary_lines(_report(min_clearance_m=0.004, min_clearance_at=arm, min_clearance_excl_rest_m=0.004,
+                                  min_clearance_excl_rest_at=arm))
+    assert "  min clearance 0.0040 m (least distance to the scene): the arm's link5 at waypoint 9.0" in lines
+    assert not any("resting" in ln for ln in lines)
+    # nothing within the check's reach: the number is the cap, and the summary says so
+    lines = summary_lines(_report(min_clearance_m=0.02, min_clearance_at=None, min_clearance_excl_rest_m=0.02,
+                                  min_clearance_excl_rest_at=None))
+    assert ("  min clearance 0.0200 m: nothing comes closer to the scene than the check's reach (0.020 m) along "
+            "the path") in lines

@@ -82,6 +82,79 @@ def expected_step_s(task: str, model_cfg, cache_dir, n_starts: int) -> list:
             TYPICAL_STEP_S["planning_per_start"] * max(int(n_starts), 1)]
 
 
+def _num(v, digits: int) -> str:
+    """A report number, or n/a where the report could not give it (None)."""
+    return "n/a" if v is None else f"{v:.{digits}f}"
+
+
+def _clearance_lines(m: dict) -> list[str]:
+    """The scene clearance: the least, what touches there, and the clearance without the
+    carried object's resting contact (the object on its support at the grasp)."""
+    d, at = m.get("min_clearance_m"), m.get("min_clearance_at")
+    cap = m.get("clearance_capped_m")
+    if d is None:
+        return ["  min clearance n/a m (the path check gave no clearance)"]
+    if at is None:   # nothing within the checker's query distance
+        return [f"  min clearance {d:.4f} m: nothing comes closer to the scene than the check's reach "
+                f"({_num(cap, 3)} m) along the path"]
+    a, b = at["bodies"]
+    mover = b if a == "scene" else a
+    what = "the carried object" if mover == "carried_object" else f"the arm's {mover}"
+    out = f"  min clearance {d:.4f} m (least distance to the scene): {what} at waypoint {at['waypoint']:.1f}"
+    e, e_at = m.get("min_clearance_excl_rest_m"), m.get("min_clearance_excl_rest_at")
+    rest = e_at != at and mover == "carried_object"
+    if rest:
+        out += " (the object resting on its support at the grasp, as demonstrated)"
+    lines = [out]
+    if rest and e is not None:
+        if e_at is None:
+            lines.append(f"    without that resting contact: nothing within {_num(cap, 3)} m of the scene")
+        else:
+            a, b = e_at["bodies"]
+            mover = b if a == "scene" else a
+            what = "the carried object" if mover == "carried_object" else f"the arm's {mover}"
+            lines.append(f"    without that resting contact: {e:.4f} m ({what} at waypoint {e_at['waypoint']:.1f})")
+    return lines
+
+
+def summary_lines(rep: dict) -> list[str]:
+    """What ``jfto plan`` prints about a report.json dict: each number with what it means."""
+    m, v = rep["metrics"], rep["verification"]
+    lines = [f"task {rep['task']}  method {rep['method']}  solver {rep['solver']}  seed {rep['seed']}",
+             f"  success {rep['success']}  ({rep['solver_status']}; success: every check of the plan passed, "
+             "report.json 'verification')"]
+    if not rep["success"]:
+        for f in v["failures"]:
+            lines.append(f"  - {f}")
+        if rep.get("unreachable_phases"):
+            ph = rep["unreachable_phases"]
+            lines.append(f"  - {len(ph)} phases unreachable by IK for every grasp tried (first {ph[:5]})")
+    lines.append(f"  avg dist {_num(m.get('avg_dist_diff_m'), 4)} m  avg rot {_num(m.get('avg_rot_diff_rad'), 4)} rad "
+                 "(mean position / rotation error of the planned object path against the closest demonstration)")
+    tube = m.get("follow_tube_m")
+    fol = m.get("follows_demonstration")
+    if fol is not None:
+        lines.append(f"  follows demonstration {m.get('closest_demonstration')}: {fol} (whether the object stays "
+                     f"within {_num(tube, 2)} m of that closest demonstration at every phase: it comes "
+                     f"{_num(m.get('max_dist_diff_m'), 3)} m off at most; reported, not a check: a plan along another "
+                     "path the density allows still succeeds)")
+    lines.append(f"  avg log-density {_num(m.get('avg_log_density'), 3)} (how typical of the demonstrations the "
+                 "object path is, under the learned density; higher is closer)")
+    lines.append(f"  grasp feasibility {_num(m.get('grasp_feasibility'), 3)} (the grasp model's score, >= 0.5 "
+                 f"accepts)  grasp valid {v.get('grasp_valid')} (the geometric check)  grasp-to-object "
+                 f"{_num(m.get('grasp_to_object_m'), 4)} m (G to the nearest object point)")
+    lines += _clearance_lines(m)
+    t = rep["timing"]
+    lines.append(f"  total {t['total_s']:.2f} s (solve {t['solve_s']:.2f} s, {t['cost_evaluations']} evaluations)")
+    passes = t.get("passes") or []
+    if len(passes) > 1:
+        why = passes[0].get("unflush") or "no verified plan, a grasp rejected by the geometric check"
+        lines.append(f"  planned twice: without the smooth grasp tests ({passes[0]['total_s']:.1f} s; {why}), then "
+                     f"with them ({passes[1]['total_s']:.1f} s; "
+                     f"{'kept' if passes[1].get('kept', True) else 'not verified, the first kept'})")
+    return lines
+
+
 def run(args) -> int:
     import torch
     from threadpoolctl import threadpool_limits
@@ -138,29 +211,7 @@ def _run(args) -> int:
             rep = run_plan_job(job, progress=progress, scene_writer=None if args.no_html else _scene_writer)
     except FileNotFoundError as exc:
         raise JftoError(str(exc)) from exc
-    m = rep["metrics"]
-    print(f"task {rep['task']}  method {rep['method']}  solver {rep['solver']}  seed {rep['seed']}")
-    print(f"  success {rep['success']}  ({rep['solver_status']})")
-    if not rep["success"]:
-        for f in rep["verification"]["failures"]:
-            print(f"  - {f}")
-        if rep.get("unreachable_phases"):
-            ph = rep["unreachable_phases"]
-            print(f"  - {len(ph)} phases unreachable by IK for every grasp tried (first {ph[:5]})")
-    def f(key, digits):  # a metric the report could not give (None) prints as n/a
-        v = m.get(key)
-        return "n/a" if v is None else f"{v:.{digits}f}"
-
-    print(f"  avg dist {f('avg_dist_diff_m', 4)} m  avg rot {f('avg_rot_diff_rad', 4)} rad  "
-          f"avg log-density {f('avg_log_density', 3)}")
-    print(f"  grasp feasibility {f('grasp_feasibility', 3)}  grasp valid {rep['verification'].get('grasp_valid')}"
-          f"  grasp-to-object {f('grasp_to_object_m', 4)} m  min clearance {f('min_clearance_m', 4)} m")
-    t = rep["timing"]
-    print(f"  total {t['total_s']:.2f} s (solve {t['solve_s']:.2f} s, {t['cost_evaluations']} evaluations)")
-    passes = t.get("passes") or []
-    if len(passes) > 1:
-        why = passes[0].get("unflush") or "no verified plan, a grasp rejected by the geometric check"
-        print(f"  planned twice: without the smooth grasp tests ({passes[0]['total_s']:.1f} s; {why}), then with "
-              f"them ({passes[1]['total_s']:.1f} s; {'kept' if passes[1].get('kept', True) else 'not verified, the first kept'})")
+    for line in summary_lines(rep):
+        print(line)
     print(f"  wrote {args.out}/report.json, plan.npz" + ("" if args.no_html else ", scene.html"))
     return 0 if rep["success"] else EXIT_NO_PLAN

@@ -138,6 +138,12 @@ class VerificationResult:
     # (-(demo_depth + tolerance)), dense_range (first/last dense index in the interval),
     # n_tolerated (tolerated object-scene pairs), deepest_tolerated_m.
     contacts: list = field(default_factory=list)
+    # the scene clearance without the carried object's resting contact: object-vs-scene
+    # pairs in the lift-off window left out when the object starts on its support (within
+    # ``support_tolerance`` of touching at dense index 0); what the arm and the moving
+    # object keep. ``query_distance`` (capped) when nothing else comes that close.
+    min_clearance_excl_rest_m: float = float("nan")
+    worst_scene_excl_rest: Contact | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -364,6 +370,7 @@ class SceneVerifier:
         frac = cfg.liftoff_fraction if windows is None else windows.liftoff_phase
         n_lift = liftoff_waypoints(frac, len(q)) if len(q) > 1 and X_GO is not None else 0
         best = {"scene": None, "self": None, "object_robot": None}
+        best_moving = None    # the worst scene pair other than the object resting on its support
         collisions: dict[tuple, Contact] = {}
         lift = {"window_waypoints": int(n_lift), "liftoff_fraction": float(frac),
                 "source": "VerifyConfig.liftoff_fraction" if windows is None else windows.source,
@@ -377,6 +384,7 @@ class SceneVerifier:
             contacts.append((c, {**c.to_dict(), "demo_depth_m": D, "tolerated_to_m": -(D + c.tolerance_m),
                                  "dense_range": [int(inside[0]), int(inside[-1])] if len(inside) else None,
                                  "n_tolerated": 0, "deepest_tolerated_m": None}))
+        start_rests = False
         for k, (qk, sk) in enumerate(zip(Q, s)):
             pairs = self._pairs(qk, opening, X_GO)
             if k == 0 and X_GO is not None:
@@ -386,6 +394,10 @@ class SceneVerifier:
                 if n_lift > 0 and d0 is not None and d0 < cfg.min_clearance:
                     lift["tolerated_to_m"] = d0 - cfg.support_tolerance
             tol = lift["tolerated_to_m"]
+            if k == 0:   # the object starts on its support: its contact there is the rest, not a clearance
+                d0 = lift["start_distance_m"]
+                start_rests = X_GO is not None and d0 is not None and d0 <= cfg.min_clearance + cfg.support_tolerance
+            rest_now = start_rests and (k == 0 or sk < n_lift)
             tolerated = False
             worst_here: dict[tuple, Contact] = {}
             for kind, na, nb, d, wit in pairs:
@@ -408,6 +420,9 @@ class SceneVerifier:
             for (kind, na, nb), c in worst_here.items():
                 if best[kind] is None or c.distance_m < best[kind].distance_m:
                     best[kind] = c
+                if kind == "scene" and not (rest_now and nb == "carried_object") \
+                        and (best_moving is None or c.distance_m < best_moving.distance_m):
+                    best_moving = c
                 limit = cfg.min_self_distance if kind == "self" else cfg.min_clearance
                 if c.distance_m < limit and (kind, na, nb) not in collisions:
                     collisions[(kind, na, nb)] = c
@@ -427,6 +442,7 @@ class SceneVerifier:
             collisions=sorted(collisions.values(), key=lambda c: c.dense_index),
             n_configurations=len(Q), scene_geometry=dict(self.scene_geometry), lift_off=lift,
             contacts=[rep for _, rep in contacts],
+            min_clearance_excl_rest_m=dist(best_moving), worst_scene_excl_rest=best_moving,
         )
 
 _CACHE: dict[tuple, SceneVerifier] = {}

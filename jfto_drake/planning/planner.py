@@ -707,8 +707,16 @@ def default_path_checker(ctx: PlanningContext, interp: int = 10) -> Callable[[np
         selfc = any(c.kind == "self" for c in r.collisions)
         where = "; ".join(f"{c.kind} {c.body_A}-{c.body_B} "
                           f"at waypoint {c.waypoint:.1f} ({c.distance_m:.4f} m)" for c in r.collisions[:3])
+        def at(c):   # where a clearance is measured: the two bodies and the path position
+            return None if c is None else {"bodies": [c.body_A, c.body_B], "waypoint": float(c.waypoint),
+                                           "distance_m": float(c.distance_m)}
+
         return PathCheck(min_clearance_m=float(r.min_clearance_m), in_collision=not r.collision_free,
-                         self_collision=bool(selfc), where=where, details={"n_configurations": r.n_configurations})
+                         self_collision=bool(selfc), where=where,
+                         details={"n_configurations": r.n_configurations, "min_clearance_at": at(r.worst_scene),
+                                  "min_clearance_excl_rest_m": float(r.min_clearance_excl_rest_m),
+                                  "min_clearance_excl_rest_at": at(r.worst_scene_excl_rest),
+                                  "clearance_capped_m": float(verifier.cfg.query_distance)})
 
     return check
 
@@ -964,7 +972,7 @@ def plan_metrics(ctx: PlanningContext, best: Candidate, X_OG: np.ndarray, X_WO: 
     m = {"avg_dist_diff_m": err["avg_dist_diff_m"], "avg_rot_diff_rad": err["avg_rot_diff_rad"],
          "closest_demonstration": err["closest_demonstration"],
          "follows_demonstration": bool(err["max_dist_diff_m"] <= vcfg.follow_tube_m),
-         "max_dist_diff_m": err["max_dist_diff_m"]}
+         "max_dist_diff_m": err["max_dist_diff_m"], "follow_tube_m": float(vcfg.follow_tube_m)}
     if ctx.density is not None:
         lp = np.asarray(ctx.density.log_prob(X_WO, ctx.phase, exact=True), float)
         m["avg_log_density"] = float(lp.mean())
@@ -984,6 +992,8 @@ def plan_metrics(ctx: PlanningContext, best: Candidate, X_OG: np.ndarray, X_WO: 
     m["collision_score"] = float(t["S_C"][0])
     m["smoothness_rad2"] = float(t["smooth"][0])
     m["min_clearance_m"] = v.min_clearance_m
+    for k in ("min_clearance_at", "min_clearance_excl_rest_m", "min_clearance_excl_rest_at", "clearance_capped_m"):
+        m[k] = v.path_details.get(k)
     m["joint_limit_violation_rad"] = v.joint_limit_violation_rad
     m["max_velocity_ratio"] = v.max_velocity_ratio
     return m

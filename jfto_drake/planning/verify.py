@@ -128,6 +128,9 @@ class Verification:
     # every demonstration, and the largest such nearest-demonstration distance over all phases
     unreached_phases: list = field(default_factory=list)
     max_phase_dist_m: float = float("nan")
+    # what the path checker said beside its verdict (PathCheck.details: where the least
+    # clearance is, the clearance without the object's resting contact, ...)
+    path_details: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -205,7 +208,8 @@ def verify_plan(q: np.ndarray, X_OG: np.ndarray, q_lower: np.ndarray, q_upper: n
                         grasp_seat_rotation_deg=float(getattr(gc, "seat_rotation_deg", np.nan)),
                         grasp_flush_tilt_deg=float(getattr(gc, "flush_tilt_deg", np.nan)),
                         grasp_contact_offset_m=float(getattr(gc, "contact_offset_m", np.nan)),
-                        unreached_phases=unreached, max_phase_dist_m=max_phase_dist)
+                        unreached_phases=unreached, max_phase_dist_m=max_phase_dist,
+                        path_details=dict(pc.details))
 
 
 def unreached_phases(X_WO_exec: np.ndarray, X_WO_demos: np.ndarray, phase: np.ndarray | None,
