@@ -353,3 +353,39 @@ def test_load_imports_no_heavy_modules(saved):
     )
     out = subprocess.run([sys.executable, "-c", code, str(saved)], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["3", "[]"], out.stdout + out.stderr
+
+
+def test_object_mass_inertia_and_friction_round_trip_and_are_checked(tmp_path):
+    """The object's physics in task.json: saved only when given (a set without them keeps its
+    task.json bytes and so its model-cache key), loaded back exactly, bad values named."""
+    ds = full_set()
+    ds.save(tmp_path / "plain")
+    doc = json.loads((tmp_path / "plain" / "task.json").read_text())
+    assert not {"object_mass_kg", "object_inertia_kg_m2", "object_friction"} & set(doc)
+    assert DemoSet.load(tmp_path / "plain").metadata.object_mass_kg is None
+
+    I = np.array([[4.0e-4, 1.0e-5, 0.0], [1.0e-5, 3.5e-4, 0.0], [0.0, 0.0, 1.2e-4]])
+    ds.metadata.object_mass_kg, ds.metadata.object_inertia_kg_m2, ds.metadata.object_friction = 0.55, I, 0.8
+    ds.save(tmp_path / "heavy")
+    doc = json.loads((tmp_path / "heavy" / "task.json").read_text())
+    assert doc["object_mass_kg"] == 0.55 and doc["object_friction"] == 0.8
+    back = DemoSet.load(tmp_path / "heavy")
+    assert_same(ds, back)
+    m = back.metadata
+    assert m.object_mass_kg == 0.55 and m.object_friction == 0.8 and np.array_equal(m.object_inertia_kg_m2, I)
+
+    def edit(**kv):
+        d = json.loads((tmp_path / "heavy" / "task.json").read_text())
+        d.update(kv)
+        (tmp_path / "heavy" / "task.json").write_text(json.dumps(d))
+
+    for kv, words in [({"object_mass_kg": -0.2}, "'object_mass_kg': must be a positive mass in kg"),
+                      ({"object_mass_kg": 550.0}, "give the mass in kg"),
+                      ({"object_mass_kg": "heavy"}, "'object_mass_kg': must be a numeric"),
+                      ({"object_inertia_kg_m2": [[1e-4, 0, 0], [0, 1e-4, 0], [0, 0, 5e-4]]}, "triangle inequality"),
+                      ({"object_inertia_kg_m2": [1e-4, 1e-4, 1e-4]}, "has shape (3,), expected (3, 3)"),
+                      ({"object_friction": 0.0}, "'object_friction': must be a positive friction coefficient")]:
+        edit(**{"object_mass_kg": 0.55, "object_inertia_kg_m2": I.tolist(), "object_friction": 0.8, **kv})
+        with pytest.raises(DemoFormatError, match="task.json") as err:
+            DemoSet.load(tmp_path / "heavy")
+        assert words in str(err.value), (kv, str(err.value))

@@ -51,6 +51,14 @@ def test_simulate_command_writes_simulation_json(tmp_path, capsys):
     assert out["metrics_difference"]["avg_rot_diff_rad"] < 0.05
     assert out["within_target"] is True
     assert out["unexpected_contacts"] == []          # the table is a support, not a collision
+    # the task gives no mass: the default 0.2 kg, said so; the margin at the default 20 N per finger
+    ph, hm = out["object_physics"], out["holding_margin"]
+    assert ph["mass_kg"] == 0.2 and ph["mass_source"].startswith("the default, SimCfg.object_mass_kg") and out["config"]["object_mass_kg"] == 0.2
+    assert hm["grip_force_N"] == 20.0 and "models/piper/README.md" in hm["grip_force_source"]
+    assert hm["max_mass_shear_kg"] == pytest.approx(2 * 1.0 * 20.0 / 9.81)
+    assert hm["max_mass_kg"] == min(v for v in (hm["max_mass_shear_kg"], hm["max_mass_torsion_kg"]) if v is not None)
+    assert "object mass 0.200 kg: the default, SimCfg.object_mass_kg (task.json gives no object_mass_kg)" in printed
+    assert f"holds up to {hm['max_mass_kg']:.3f} kg" in printed and "at F = 20.0 N per finger: the default" in printed
     assert len(out["object_trajectory"]["X_WO"]) == n
     assert (plan_dir / "simulation.html").stat().st_size > 100_000
     assert (plan_dir / "simulation_errors.png").is_file()

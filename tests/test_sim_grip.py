@@ -140,3 +140,69 @@ def test_pad_footprint_sees_tilt_and_offset():
     assert t["+y"]["tilt_deg"] == pytest.approx(5.0, abs=0.05)
     assert t["-y"]["tilt_deg"] == pytest.approx(5.0, abs=0.05)
     assert t["+y"]["flush_fraction"] < 0.5
+
+
+def test_holding_margin_closed_form():
+    """The heaviest object the grasp holds: 2 mu F / g along the pads; about the closing axis
+    mu F (s1 + s2) against the weight's torque per kg, which at F per pad is grip_report's
+    mass at the torsion limit; the smaller binds."""
+    from jfto_drake.sim.grip import holding_margin
+
+    m, mu, F = 0.2, 0.8, 20.0
+    free = holding_margin(m, F, mu)
+    assert free["max_mass_shear_kg"] == pytest.approx(2 * 0.8 * 20.0 / 9.81) == pytest.approx(3.2620, abs=1e-4)
+    assert free["max_mass_torsion_kg"] is None and free["binding"] == "shear"
+    assert free["margin"] == pytest.approx(free["max_mass_shear_kg"] / m)
+    pads = [_patch("a", F, (0.0, -0.01, 0.0), 0.005), _patch("b", F, (0.0, 0.01, 0.0), 0.004)]
+    com_O = np.array([0.1, 0.0, 0.0])          # 10 cm lever, x_G horizontal: torque m g 0.1
+    r = grip_report(pads, np.eye(4), np.eye(4), com_O, m, mu, np.eye(4)[None])
+    h = holding_margin(m, F, mu, r)
+    want = mu * F * (0.005 + 0.004) / (9.81 * 0.1)            # 0.1468 kg
+    assert h["max_mass_torsion_kg"] == pytest.approx(want, rel=1e-9) == pytest.approx(0.14679, abs=1e-5)
+    assert h["max_mass_torsion_kg"] == pytest.approx(r["mass_at_torsion_limit_kg"], rel=1e-9)
+    assert h["binding"] == "torsion" and h["max_mass_kg"] == h["max_mass_torsion_kg"]
+    assert h["margin"] == pytest.approx(want / m) and h["margin"] < 1.0   # 0.2 kg is too heavy for this grip
+    # twice the grip force holds twice the mass either way (both limits are linear in F)
+    h2 = holding_margin(m, 2 * F, mu, r)
+    assert h2["max_mass_torsion_kg"] == pytest.approx(2 * want) and h2["max_mass_shear_kg"] == pytest.approx(
+        2 * free["max_mass_shear_kg"])
+    with pytest.raises(ValueError, match="mass > 0"):
+        holding_margin(0.0, F, mu)
+
+
+def test_object_mass_inertia_and_friction_reach_the_simulated_body():
+    """The task's mass, inertia and friction (else SimCfg's defaults, each with its source;
+    --mass over the task's) are the free body's in the built world."""
+    from test_sim_standin import get_piper
+
+    from jfto_drake.data.demoset import DemoSet, Demonstration, TaskMetadata
+    from jfto_drake.errors import JftoError
+    from jfto_drake.sim.config import SimCfg
+    from jfto_drake.sim.job import object_physics
+    from jfto_drake.sim.selfplan import box_points_O
+    from jfto_drake.sim.world import build_world
+
+    X = np.repeat(np.eye(4)[None], 3, axis=0)
+    X[:, :3, 3] = [0.3, 0.0, 0.05]
+    table = np.c_[np.random.default_rng(0).uniform(0.1, 0.5, (300, 2)), np.zeros(300)]
+    I = np.diag([3.0e-4, 2.5e-4, 1.0e-4])
+    meta = TaskMetadata(name="box", object_mass_kg=0.6, object_inertia_kg_m2=I, object_friction=0.7)
+    demos = DemoSet([Demonstration(np.linspace(0, 1, 3), X)], box_points_O(), table, metadata=meta)
+    cfg, ph = object_physics(demos, SimCfg())
+    assert (cfg.object_mass_kg, cfg.friction, ph["mass_source"], ph["friction_source"]) == \
+        (0.6, 0.7, "task.json object_mass_kg", "task.json object_friction")
+    w = build_world(get_piper(), box_points_O(), X[0], table, cfg)
+    M = w.object_body.default_spatial_inertia()
+    assert M.get_mass() == pytest.approx(0.6)
+    com = np.asarray(M.get_com()).ravel()
+    I_com = M.Shift(com).CalcRotationalInertia().CopyToFullMatrix3()   # about the centre of mass
+    np.testing.assert_allclose(I_com, I, rtol=1e-9, atol=1e-12)
+    cfg2, ph2 = object_physics(demos, SimCfg(), mass_kg=1.2)         # --mass scales the given inertia
+    assert cfg2.object_mass_kg == 1.2 and ph2["mass_source"] == "--mass"
+    np.testing.assert_allclose(cfg2.object_inertia_kg_m2, 2 * I)
+    plain = DemoSet([Demonstration(np.linspace(0, 1, 3), X)], box_points_O(), table)
+    cfg3, ph3 = object_physics(plain, SimCfg())
+    assert cfg3.object_mass_kg == 0.2 and ph3["mass_source"].startswith("the default, SimCfg.object_mass_kg")
+    assert cfg3.friction == 1.0 and cfg3.object_inertia_kg_m2 is None
+    with pytest.raises(JftoError, match="--mass must be a positive mass in kg"):
+        object_physics(plain, SimCfg(), mass_kg=-1.0)

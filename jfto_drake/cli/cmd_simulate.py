@@ -11,6 +11,9 @@ def register(sub) -> None:
                         "reference grasp; not the optimizer's plan), then simulate it")
     p.add_argument("--grip-force", type=float, default=None,
                    help="force per finger, N (default: SimCfg.grip_force_N, 20)")
+    p.add_argument("--mass", type=float, default=None, metavar="KG",
+                   help="the object's mass, kg (default: the task's task.json object_mass_kg, else "
+                        "SimCfg.object_mass_kg, 0.2); simulation.json says which was used")
     p.add_argument("--time-step", type=float, default=None,
                    help="plant time step, s (default: SimCfg.time_step_s)")
     p.add_argument("--no-html", action="store_true", help="skip simulation.html")
@@ -41,6 +44,18 @@ def summary_lines(out: dict) -> list[str]:
     if out["unexpected_contacts"]:
         lines.append(f"  unexpected contacts: {len(out['unexpected_contacts'])} pairs, first "
                      f"{out['unexpected_contacts'][0]['bodies']} at t={out['unexpected_contacts'][0]['first_t']:.2f} s")
+    ph = out.get("object_physics")
+    if ph:
+        lines.append(f"  object mass {ph['mass_kg']:.3f} kg: {ph['mass_source']}; pad friction mu {ph['friction']:.2f}: "
+                     f"{ph['friction_source']}")
+    hm = out.get("holding_margin")
+    if hm:
+        tor = hm.get("max_mass_torsion_kg")
+        lines.append(f"  holds up to {hm['max_mass_kg']:.3f} kg, {hm['margin']:.2f}x the object's {hm['mass_kg']:.3f} kg "
+                     f"(along the pads 2 mu F / g = {hm['max_mass_shear_kg']:.3f} kg; about the closing axis "
+                     + ("n/a, no pad patch measured" if tor is None else
+                        f"mu F (s1 + s2) / (weight's torque per kg) = {tor:.3f} kg") + ")")
+        lines.append(f"    at F = {hm['grip_force_N']:.1f} N per finger: {hm['grip_force_source']}")
     for f in out["failure_reasons"]:
         lines.append(f"  - {f}")
     return lines
@@ -55,8 +70,13 @@ def run(args) -> int:
     from jfto_drake.sim.job import simulate_dir
 
     cfg = SimCfg()
+    grip_source = None
     if args.grip_force is not None:
-        cfg.grip_force_N = args.grip_force
+        if not args.grip_force > 0:
+            from jfto_drake.errors import JftoError
+
+            raise JftoError(f"--grip-force must be a positive force per finger in N (e.g. 20), got {args.grip_force}")
+        cfg.grip_force_N, grip_source = args.grip_force, "--grip-force"
     if args.time_step is not None:
         if not args.time_step > 0:
             from jfto_drake.errors import JftoError
@@ -78,7 +98,8 @@ def run(args) -> int:
         bar.update(done - bar.n)
 
     try:
-        out, res, demos = simulate_dir(args.dir, args.task, cfg, progress=progress)
+        out, res, demos = simulate_dir(args.dir, args.task, cfg, progress=progress, mass_kg=args.mass,
+                                       grip_force_source=grip_source)
     finally:
         bar.close()
     d = Path(args.dir)

@@ -102,6 +102,10 @@ class Demonstration:
         return f"Demonstration({self.name!r}, {self.n_frames} frames, {self.duration:.3g} s, with {extras or 'no grasp'})"
 
 
+#: optional task.json keys of the object's physics (data/README.md)
+OBJECT_PHYSICS_KEYS = ("object_mass_kg", "object_inertia_kg_m2", "object_friction")
+
+
 @dataclass(eq=False)
 class TaskMetadata:
     """What a demonstration set is about.
@@ -113,6 +117,12 @@ class TaskMetadata:
         X_WB: (4, 4) pose of the robot base B in W (identity when W is the base frame).
         description: free text.
         extra: any further JSON-serialisable fields (generator settings, provenance, ...).
+        object_mass_kg: the object's mass (kg), None when not given (the simulation then
+            uses its default, ``SimCfg.object_mass_kg``).
+        object_inertia_kg_m2: (3, 3) rotational inertia about the object's centre of mass in
+            O's axes (kg m^2), or None (from its mesh at uniform density).
+        object_friction: Coulomb friction coefficient between the gripper's pads and the
+            object, or None (``SimCfg.friction``).
     """
 
     name: str = "unnamed"
@@ -121,6 +131,9 @@ class TaskMetadata:
     X_WB: np.ndarray = field(default_factory=lambda: np.eye(4))
     description: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    object_mass_kg: float | None = None
+    object_inertia_kg_m2: np.ndarray | None = None
+    object_friction: float | None = None
 
     def __post_init__(self) -> None:
         self.validate()
@@ -140,6 +153,8 @@ class TaskMetadata:
             )
         self.object_width_limits = V.check_width_limits(self.object_width_limits, where)
         self.X_WB = V.check_poses(self.X_WB, "X_WB", where, single=True)
+        self.object_mass_kg, self.object_inertia_kg_m2, self.object_friction = V.check_object_physics(
+            self.object_mass_kg, self.object_inertia_kg_m2, self.object_friction, where)
         if not isinstance(self.extra, dict):
             raise where.error("extra", f"must be a dict, got {type(self.extra).__name__}")
         try:
@@ -154,7 +169,7 @@ class TaskMetadata:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: V.Where | None = None) -> "TaskMetadata":
-        known = {"name", "schema_version", "object_width_limits", "X_WB", "description", "extra"}
+        known = {"name", "schema_version", "object_width_limits", "X_WB", "description", "extra", *OBJECT_PHYSICS_KEYS}
         unknown = sorted(set(d) - known)
         if unknown:
             raise (where or V.Where()).error(
@@ -170,6 +185,11 @@ class TaskMetadata:
             "object_width_limits": [float(x) for x in self.object_width_limits],
             "X_WB": np.asarray(self.X_WB, dtype=float).tolist(),
             "extra": self.extra,
+            # the object's physics only when given: sets without them keep their task.json (and cache key)
+            **({} if self.object_mass_kg is None else {"object_mass_kg": float(self.object_mass_kg)}),
+            **({} if self.object_inertia_kg_m2 is None
+               else {"object_inertia_kg_m2": np.asarray(self.object_inertia_kg_m2, float).tolist()}),
+            **({} if self.object_friction is None else {"object_friction": float(self.object_friction)}),
         }
 
 

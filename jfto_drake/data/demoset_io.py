@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from jfto_drake.data import validate as V
-from jfto_drake.data.demoset import DEFAULT_WIDTH_LIMITS, SCHEMA_VERSION, SUPPORTED_SCHEMA_VERSIONS, DemoSet, Demonstration, TaskMetadata
+from jfto_drake.data.demoset import DEFAULT_WIDTH_LIMITS, OBJECT_PHYSICS_KEYS, SCHEMA_VERSION, SUPPORTED_SCHEMA_VERSIONS, DemoSet, Demonstration, TaskMetadata
 from jfto_drake.data.ply import read_ply, write_ply
 from jfto_drake.errors import DemoFormatError
 
@@ -41,7 +41,7 @@ _DEMO_KEYS_REQUIRED = ("t", "X_WO")
 _DEMO_KEYS_OPTIONAL = ("X_WH", "hand_keypoints_W")
 _TASK_KEYS = {
     "format", "schema_version", "name", "description", "object_width_limits", "X_WB", "extra",
-    "has_object_mesh", "demonstrations",
+    "has_object_mesh", "demonstrations", *OBJECT_PHYSICS_KEYS,
 }
 
 
@@ -165,6 +165,7 @@ def load_demoset(path: str | os.PathLike) -> DemoSet:
             X_WB=doc.get("X_WB", np.eye(4)),
             description=doc.get("description", ""),
             extra=doc.get("extra", {}),
+            **{k: doc[k] for k in OBJECT_PHYSICS_KEYS if k in doc},
         )
     demos = [_load_demo(path, i, e) for i, e in enumerate(doc["demonstrations"])]
     listed = {e["file"] for e in doc["demonstrations"]}

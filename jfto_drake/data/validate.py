@@ -194,3 +194,34 @@ def check_width_limits(value, where: Where) -> tuple[float, float]:
     if hi > MAX_OBJECT_EXTENT_M:
         raise where.error("object_width_limits", f"max width {hi:g} m > {MAX_OBJECT_EXTENT_M:g} m: {_MM_HINT}")
     return lo, hi
+
+
+def check_object_physics(mass_kg, inertia_kg_m2, friction, where: Where) -> tuple:
+    """The object's optional mass (kg, > 0), rotational inertia about its centre of mass in
+    O's axes (3x3 kg m^2: symmetric, positive definite, principal moments obeying the
+    triangle inequality) and pad-object friction coefficient (> 0); None stays None."""
+    m = I = mu = None
+    if mass_kg is not None:
+        m = float(as_array(mass_kg, "object_mass_kg", where, ()))
+        if not m > 0:
+            raise where.error("object_mass_kg", f"must be a positive mass in kg, got {m:g}")
+        if m > 100.0:
+            raise where.error("object_mass_kg", f"{m:g} kg is far beyond any object a gripper carries: "
+                                                "give the mass in kg (a 500 g bottle is 0.5)")
+    if inertia_kg_m2 is not None:
+        I = as_array(inertia_kg_m2, "object_inertia_kg_m2", where, (3, 3))
+        if m is None:
+            raise where.error("object_inertia_kg_m2", "needs object_mass_kg too (the inertia is the mass's)")
+        if not np.allclose(I, I.T, atol=1e-12 + 1e-9 * np.abs(I).max()):
+            raise where.error("object_inertia_kg_m2", "must be symmetric (row-major 3x3 about the centre of mass)")
+        ev = np.linalg.eigvalsh(0.5 * (I + I.T))
+        if not ev[0] > 0:
+            raise where.error("object_inertia_kg_m2", f"must be positive definite, principal moments {ev.tolist()}")
+        if ev[0] + ev[1] < ev[2] * (1 - 1e-9):
+            raise where.error("object_inertia_kg_m2", f"principal moments {ev.tolist()} break the triangle "
+                                                      "inequality (no rigid body has them)")
+    if friction is not None:
+        mu = float(as_array(friction, "object_friction", where, ()))
+        if not mu > 0:
+            raise where.error("object_friction", f"must be a positive friction coefficient, got {mu:g}")
+    return m, I, mu

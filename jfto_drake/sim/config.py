@@ -58,10 +58,16 @@ class SimCfg:
     v_scale: float = 0.5
     """Fraction of the robot's velocity limits used when timing the plan."""
     friction: float = 1.0
-    """Coulomb friction of the finger pads on the object (rubber pads)."""
+    """Coulomb friction of the finger pads on the object (rubber pads); the task's
+    ``object_friction`` replaces it (``job.object_physics``)."""
     support_friction: float = 0.5
     object_mass_kg: float = 0.2
-    """Object mass; inertia from its closed mesh (else its convex hull) at uniform density."""
+    """Object mass, kg, when neither the task (``task.json`` ``object_mass_kg``) nor
+    ``jfto simulate --mass`` gives one (``job.object_physics``)."""
+    object_inertia_kg_m2: tuple | None = None
+    """(3, 3) rotational inertia about the centre of mass in O's axes, kg m^2 (the task's
+    ``object_inertia_kg_m2``); None: from the closed mesh (else the convex hull) at uniform
+    density. The centre of mass is the mesh's at uniform density either way."""
     convex_pieces: bool = True
     """Collision shape from the mesh's convex pieces (``object_shape.convex_pieces``); False:
     one convex hull (fatter than a non-convex object)."""

@@ -111,6 +111,7 @@ def grip_report(patches: list[dict], X_WG: np.ndarray, X_GO: np.ndarray, com_O: 
     out = {"pads_in_contact": len(patches), "fingers": [p["finger"] for p in patches],
            "normal_force_N": [p["normal_force_N"] for p in patches],
            "patch_area_m2": [p["area_m2"] for p in patches],
+           "pad_spread_m": [p["spread_m"] for p in patches],
            "centre_of_pressure_G": [c.tolist() for c in c_G]}
     F = float(sum(p["normal_force_N"] for p in patches))
     out["torsion_capacity_Nm"] = float(mu * sum(p["torsion_per_mu_Nm"] for p in patches))
@@ -135,6 +136,41 @@ def grip_report(patches: list[dict], X_WG: np.ndarray, X_GO: np.ndarray, com_O: 
     out["shear_demand_ratio"] = float(out["shear_demand_N"] / out["shear_capacity_N"]) if F > 0 else float("inf")
     out["mass_at_torsion_limit_kg"] = float(mass_kg / out["torsion_demand_ratio"]) \
         if out["torsion_demand_ratio"] > 0 else float("inf")
+    return out
+
+
+def holding_margin(mass_kg: float, grip_force_N: float, mu: float, grip: dict | None = None,
+                   g: float = 9.81) -> dict:
+    """The heaviest object the planned grasp holds at grip force ``grip_force_N`` per pad,
+    in closed form from the pad friction ``mu``:
+
+    - friction along the pads: two pads each pushing F resist ``2 mu F`` in their plane,
+      so with the weight wholly in that plane (pads vertical) ``m_max = 2 mu F / g``;
+    - torsion about the closing axis (with ``grip``, :func:`grip_report` of the simulated
+      pad patches): each patch resists ``mu spread_i F_i``; at F per pad that is
+      ``mu F sum(spread_i)`` (the spreads as measured in the simulation, whose finger
+      actuators saturate at the same F), against the weight's torque ``m * (torsion_demand_Nm / mass_kg)``
+      (the lever from the pads to the centre of mass, worst along the plan), so
+      ``m_max = mu F sum(spread_i) / (torsion_demand_Nm / mass_kg)``; None without patches.
+
+    Returns the inputs, both limits (kg), ``max_mass_kg`` (the smaller), which one binds, and
+    ``margin`` = max_mass_kg / mass_kg (> 1: the object's weight is within the grip).
+    """
+    if not (mass_kg > 0 and grip_force_N >= 0 and mu > 0):
+        raise ValueError(f"holding_margin needs mass > 0, grip force >= 0, mu > 0; got {mass_kg}, "
+                         f"{grip_force_N}, {mu}")
+    out = {"mass_kg": float(mass_kg), "grip_force_N": float(grip_force_N), "friction": float(mu), "g": float(g),
+           "max_mass_shear_kg": 2.0 * mu * grip_force_N / g, "max_mass_torsion_kg": None}
+    if grip is not None and grip.get("torsion_demand_Nm") and grip.get("pad_spread_m"):
+        spread = float(sum(grip["pad_spread_m"]))          # as measured at the simulated grip
+        per_kg = float(grip["torsion_demand_Nm"]) / mass_kg
+        out["pads_spread_m"] = spread
+        out["torsion_demand_per_kg_Nm"] = per_kg
+        out["max_mass_torsion_kg"] = mu * grip_force_N * spread / per_kg
+    limits = {"shear": out["max_mass_shear_kg"], "torsion": out["max_mass_torsion_kg"]}
+    binding = min((k for k in limits if limits[k] is not None), key=lambda k: limits[k])
+    out["max_mass_kg"], out["binding"] = limits[binding], binding
+    out["margin"] = out["max_mass_kg"] / mass_kg
     return out
 
 

@@ -22,6 +22,11 @@ from jfto_drake.sim.plan_io import load_plan
 from jfto_drake.sim.run import SimResult, simulate_plan
 
 
+#: where SimCfg.grip_force_N's default comes from (said in simulation.json's holding_margin)
+GRIP_FORCE_DEFAULT_SOURCE = ("the default, SimCfg.grip_force_N: the Piper model's finger effort limit (an "
+                             "assumption of models/piper/README.md), where the finger actuators saturate")
+
+
 def _finite(x):
     if isinstance(x, float) and not math.isfinite(x):
         return None
@@ -32,8 +37,41 @@ def _finite(x):
     return x
 
 
+def object_physics(demos, cfg: SimCfg, mass_kg: float | None = None) -> tuple[SimCfg, dict]:
+    """The object's mass, inertia and pad friction for the simulation, each with its source:
+    ``mass_kg`` (``jfto simulate --mass``) first, then the task's ``task.json``
+    (``object_mass_kg``, ``object_inertia_kg_m2``, ``object_friction``), else ``cfg``'s
+    defaults. Returns (a copy of ``cfg`` with them, {"mass_kg", "mass_source", ...})."""
+    from dataclasses import replace
+
+    md = demos.metadata
+    out = {}
+    if mass_kg is not None:
+        if not (math.isfinite(mass_kg) and mass_kg > 0):
+            raise JftoError(f"--mass must be a positive mass in kg (e.g. 0.45), got {mass_kg}")
+        mass, out["mass_source"] = float(mass_kg), "--mass"
+    elif md.object_mass_kg is not None:
+        mass, out["mass_source"] = float(md.object_mass_kg), "task.json object_mass_kg"
+    else:
+        mass, out["mass_source"] = float(cfg.object_mass_kg), \
+            "the default, SimCfg.object_mass_kg (task.json gives no object_mass_kg)"
+    inertia, out["inertia_source"] = None, "the mesh at uniform density"
+    if md.object_inertia_kg_m2 is not None:
+        I = np.asarray(md.object_inertia_kg_m2, dtype=float)
+        inertia = (I * (mass / float(md.object_mass_kg))).tolist()   # scaled with a --mass override
+        out["inertia_source"] = "task.json object_inertia_kg_m2" + (
+            f" scaled by {mass / float(md.object_mass_kg):.4g} to --mass" if mass_kg is not None else "")
+    if md.object_friction is not None:
+        mu, out["friction_source"] = float(md.object_friction), "task.json object_friction"
+    else:
+        mu, out["friction_source"] = float(cfg.friction), "the default, SimCfg.friction (rubber pads)"
+    out.update(mass_kg=mass, inertia_kg_m2=inertia, friction=mu)
+    return replace(cfg, object_mass_kg=mass, object_inertia_kg_m2=inertia, friction=mu), out
+
+
 def simulate_dir(plan_dir: str | Path, task: str | None = None, cfg: SimCfg | None = None, piper: Any = None,
-                 progress: Callable | None = None, density: Any = None) -> tuple[dict, SimResult, Any]:
+                 progress: Callable | None = None, density: Any = None, mass_kg: float | None = None,
+                 grip_force_source: str | None = None) -> tuple[dict, SimResult, Any]:
     """Simulate ``plan_dir/plan.npz``; write ``plan_dir/simulation.json``.
 
     Args:
@@ -41,6 +79,9 @@ def simulate_dir(plan_dir: str | Path, task: str | None = None, cfg: SimCfg | No
             ``task_dir``, else its ``task``).
         density: a FlowDensity for ``avg_log_density`` (default: the one in the report's
             ``model_cache``, when present).
+        mass_kg: the object's mass (kg), over the task's ``object_mass_kg`` (:func:`object_physics`).
+        grip_force_source: where ``cfg.grip_force_N`` came from, for the report (default:
+            the SimCfg default, the robot model's finger effort limit).
     Returns:
         (simulation.json content, the SimResult, the DemoSet).
     """
@@ -56,6 +97,7 @@ def simulate_dir(plan_dir: str | Path, task: str | None = None, cfg: SimCfg | No
         raise JftoError(f"{d} has no report.json naming the task: pass --task NAME_OR_DIR")
     task_dir = resolve_task(task)
     demos = DemoSet.load(task_dir)
+    cfg, physics = object_physics(demos, cfg or SimCfg(), mass_kg)
     if piper is None:
         from jfto_drake.robot.piper import Piper
 
@@ -73,6 +115,13 @@ def simulate_dir(plan_dir: str | Path, task: str | None = None, cfg: SimCfg | No
                         progress=progress, object_faces_O=faces_O, fixtures_W=task_fixtures(demos),
                         contact_phases=contact_phases(demos))
     out = res.to_json()
+    from jfto_drake.sim.grip import holding_margin
+
+    out["object_physics"] = physics
+    out["holding_margin"] = {**holding_margin(cfg.object_mass_kg, cfg.grip_force_N, cfg.friction,
+                                              res.tracking.get("grip")),
+                             "grip_force_source": grip_force_source or GRIP_FORCE_DEFAULT_SOURCE,
+                             "friction_source": physics["friction_source"], "mass_source": physics["mass_source"]}
     out["task"] = report.get("task") or Path(str(task)).name
     out["task_dir"] = str(task_dir)
     out["plan_dir"] = str(d)

@@ -9,8 +9,8 @@
   independent saturated fingers let the held object drift along the closing axis
   under any force along it);
 - the object as a free body: mass ``cfg.object_mass_kg``, inertia of its closed mesh
-  (else its convex hull) at uniform density; collision shape: the convex pieces of its
-  mesh (``object_shape.convex_pieces``: one per convex part, wall patches of thin
+  (else its convex hull) at uniform density, or ``cfg.object_inertia_kg_m2``; collision
+  shape: the convex pieces of its mesh (``object_shape.convex_pieces``: one per convex part, wall patches of thin
   shells), rigid hydroelastic against the compliant finger pads and table;
 - the static scene: with ``fixtures_W`` (``fixtures.task_fixtures``: the benchmark
   task's own fixture meshes) the table and each fixture as convex pieces, a fixture
@@ -134,18 +134,25 @@ def scene_boxes(scene_points_W: np.ndarray, voxel: float, keep_out: list[tuple[n
 
 
 def _object_inertia(V_O: np.ndarray, F_O: np.ndarray | None, mass: float, V_hull: np.ndarray,
-                    F_hull: np.ndarray):
-    """Spatial inertia about O of the object at uniform density and total ``mass`` (kg):
-    from its closed mesh when faces are given (a hollow cup is a shell), else its hull."""
+                    F_hull: np.ndarray, inertia_kg_m2=None):
+    """Spatial inertia about O of the object of total ``mass`` (kg): at uniform density
+    from its closed mesh when faces are given (a hollow cup is a shell), else its hull;
+    ``inertia_kg_m2`` (3, 3), about the centre of mass in O's axes, replaces the rotational
+    part (the centre of mass stays the uniform-density one)."""
     from pydrake.geometry import SurfaceTriangle, TriangleSurfaceMesh
-    from pydrake.multibody.tree import CalcSpatialInertia
+    from pydrake.multibody.tree import CalcSpatialInertia, RotationalInertia, SpatialInertia
 
     V, F = (V_hull, F_hull)
     if F_O is not None and mesh_volume(V_O, F_O) > 1e-8:
         V, F = np.asarray(V_O, dtype=float), np.asarray(F_O)
     vol = mesh_volume(V, F)
     mesh = TriangleSurfaceMesh([SurfaceTriangle(int(a), int(b), int(c)) for a, b, c in F], [v for v in V])
-    return CalcSpatialInertia(mesh, mass / vol)
+    M = CalcSpatialInertia(mesh, mass / vol)
+    if inertia_kg_m2 is None:
+        return M
+    I = np.asarray(inertia_kg_m2, dtype=float)
+    return SpatialInertia.MakeFromCentralInertia(mass, np.asarray(M.get_com()).ravel(),
+                                                 RotationalInertia(I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]))
 
 
 def _surface_samples_W(V_O: np.ndarray, F_O: np.ndarray | None, X_WO: np.ndarray, n: int = 20000) -> np.ndarray:
@@ -251,7 +258,7 @@ def build_world(piper: Any, object_points_O: np.ndarray, X_WO0: np.ndarray,
     if vol < 1e-8:
         raise SimSetupError(f"the object's hull has volume {vol:.3g} m^3: a flat or degenerate cloud")
     obj_model = plant.AddModelInstance("object")
-    M_BBo = _object_inertia(object_points_O, object_faces_O, cfg.object_mass_kg, V, F)
+    M_BBo = _object_inertia(object_points_O, object_faces_O, cfg.object_mass_kg, V, F, cfg.object_inertia_kg_m2)
     body = plant.AddRigidBody("object", obj_model, M_BBo)
     hull_equations = []
     from scipy.spatial import ConvexHull
