@@ -15,3 +15,11 @@ class DemoFormatError(JftoError, ValueError):
 
 class CheckpointError(JftoError, ValueError):
     """A saved model is missing, of an unknown format version, or of the wrong shape."""
+
+
+class RecordingError(JftoError):
+    """A recording directory is missing files or is malformed (the message names the file)."""
+
+
+class PlanFormatError(JftoError):
+    """A plan directory's plan.npz or report.json is missing, malformed or of a wrong shape."""
