@@ -59,8 +59,10 @@ import numpy as np
 
 from jfto_drake.collision.fields import DistanceField, ExactDistanceField
 from jfto_drake.collision.solid import SceneCloudError, check_points
+from jfto_drake import fileio
 from jfto_drake.errors import CheckpointError, JftoError
 
+FIELD_FORMAT = "jfto_learned_distance_field"
 FORMAT_VERSION = 3  # 3: dense + narrow-band (or hashed) feature grid + MLP; 2: hashed grid; 1: Fourier features
 
 
@@ -330,24 +332,30 @@ class LearnedDistanceField(DistanceField):
         out.mkdir(parents=True, exist_ok=True)
         save_file({k: v.contiguous() for k, v in self.net.state_dict().items()}, str(out / "model.safetensors"))
         (out / "config.json").write_text(json.dumps(
-            {"format": "jfto_learned_distance_field", "format_version": FORMAT_VERSION,
+            {"format": FIELD_FORMAT, "format_version": FORMAT_VERSION,
              "seed": self.seed, "lo_W": self.net.lo_W.tolist(), "hi_W": self.net.hi_W.tolist(),
              "config": asdict(self.cfg)}, indent=2))
 
     @classmethod
     def load(cls, directory: str | Path) -> "LearnedDistanceField":
         """Read a field written by :meth:`save`; CheckpointError on a wrong version or shape."""
-        from safetensors.torch import load_file
-
         d = Path(directory)
-        try:
-            meta = json.loads((d / "config.json").read_text())
-            state = load_file(str(d / "model.safetensors"))
-        except FileNotFoundError as e:
-            raise CheckpointError(f"learned distance field not found in {d}: {e}") from e
+        jf, wf = d / "config.json", d / "model.safetensors"
+        if not jf.is_file() or not wf.is_file():
+            raise CheckpointError(f"learned distance field not found in {d}: expected config.json and model.safetensors")
+        todo = "retrain the field"
+        meta = fileio.read_json(jf, error=CheckpointError, top=dict, todo=todo)
+        if meta.get("format") != FIELD_FORMAT:
+            raise fileio.fail(CheckpointError, jf, f"is {meta.get('format')!r}, expected {FIELD_FORMAT!r}",
+                              field="format", todo=todo)
         if meta.get("format_version") != FORMAT_VERSION:
             raise CheckpointError(
-                f"{d / 'config.json'}: format_version {meta.get('format_version')} is not {FORMAT_VERSION}; retrain the field")
+                f"{jf}: format_version {meta.get('format_version')} is not {FORMAT_VERSION}; retrain the field")
+        fileio.check_config(fileio.require(meta, "config", dict, jf, CheckpointError, todo=todo),
+                            LearnedFieldConfig, jf, CheckpointError)
+        if not isinstance(meta.get("seed", 0), int) or isinstance(meta.get("seed", 0), bool):
+            raise fileio.fail(CheckpointError, jf, f"is {meta['seed']!r}, expected an integer", field="seed", todo=todo)
+        state = fileio.read_safetensors(wf, error=CheckpointError, framework="pt", todo=todo)
         try:
             cfg = LearnedFieldConfig(**meta["config"])
             lo, hi = np.asarray(meta["lo_W"], dtype=np.float64), np.asarray(meta["hi_W"], dtype=np.float64)
@@ -358,11 +366,24 @@ class LearnedDistanceField(DistanceField):
             kinds = _level_kinds(cfg, lo, hi)
             if any((k == "band") != (t is not None) for k, t in zip(kinds, slots)):
                 raise ValueError("the band levels of the config and the saved block slots disagree")
-            net = _build_net(cfg, int(meta.get("seed", 0)), lo, hi, slots).double()
-        except (KeyError, TypeError, ValueError) as e:
-            raise CheckpointError(f"{d / 'config.json'} is not a valid learned-field config: {e}") from e
+            import torch
+
+            # shapes first, on the meta device (nothing allocated): a config declaring huge
+            # grids or layers fails here instead of allocating them
+            with torch.device("meta"):
+                shapes = {k: tuple(v.shape) for k, v in _build_net(cfg, int(meta.get("seed", 0)), lo, hi, slots)
+                          .state_dict().items()}
+        except (KeyError, TypeError, ValueError, IndexError, RuntimeError, OverflowError, MemoryError) as e:
+            raise CheckpointError(f"{d / 'config.json'} is not a valid learned-field config: {e}; {todo}") from e
+        wrong = sorted(set(shapes) ^ set(state)) or [k for k in shapes if tuple(state[k].shape) != shapes[k]]
+        if wrong:
+            k = wrong[0]
+            raise CheckpointError(f"{wf} does not match its config: tensor {k} is "
+                                  f"{tuple(state[k].shape) if k in state else 'missing'}, the config "
+                                  f"in {jf} makes it {shapes.get(k, 'absent')}; {todo}")
+        net = _build_net(cfg, int(meta.get("seed", 0)), lo, hi, slots).double()
         try:
             net.load_state_dict(state)
-        except RuntimeError as e:
-            raise CheckpointError(f"{d / 'model.safetensors'} does not match its config: {e}") from e
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise CheckpointError(f"{d / 'model.safetensors'} does not match its config: {e}; {todo}") from e
         return cls(net, cfg, int(meta.get("seed", 0)))

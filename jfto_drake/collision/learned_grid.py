@@ -98,7 +98,7 @@ class FeatureGrid(nn.Module):
             elif kind == "band":
                 s = torch.as_tensor(np.asarray(slots[lvl]), dtype=torch.int32)  # int32: half the checkpoint
                 self.register_buffer(f"slots_{lvl}", s)
-                rows = max(1, int(s.max()) + 1) * self.block ** 3
+                rows = max(1, int(np.asarray(slots[lvl]).max()) + 1) * self.block ** 3  # numpy: works on meta
             else:
                 raise ValueError(f"level kind must be 'dense', 'band' or 'hash', got {kind!r}")
             tables.append(nn.Parameter(1e-4 * (2 * torch.rand(rows, features, generator=generator) - 1)))

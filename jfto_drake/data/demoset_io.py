@@ -21,7 +21,6 @@ import re
 import shutil
 import tempfile
 import uuid
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +28,7 @@ import numpy as np
 from jfto_drake.data import validate as V
 from jfto_drake.data.demoset import DEFAULT_WIDTH_LIMITS, SCHEMA_VERSION, SUPPORTED_SCHEMA_VERSIONS, DemoSet, Demonstration, TaskMetadata
 from jfto_drake.data.ply import read_ply, write_ply
+from jfto_drake import fileio
 from jfto_drake.errors import DemoFormatError
 
 TASK_FILE = "task.json"
@@ -68,13 +68,8 @@ def _read_task_json(path: Path) -> dict:
         raise DemoFormatError(
             f"file {task_file}: missing; a demonstration-set directory needs {TASK_FILE} (see data/README.md)"
         )
-    try:
-        doc = json.loads(task_file.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise DemoFormatError(f"file {task_file}: not valid JSON ({err})") from None
+    doc = fileio.read_json(task_file, error=DemoFormatError, top=dict, todo="see data/README.md for the format")
     where = V.Where(file=str(task_file))
-    if not isinstance(doc, dict):
-        raise DemoFormatError(f"file {task_file}: must hold a JSON object, got {type(doc).__name__}")
     if "schema_version" not in doc:
         raise where.error("schema_version", "missing; add \"schema_version\": %d" % SCHEMA_VERSION)
     ver = doc["schema_version"]
@@ -113,28 +108,20 @@ def _load_demo(path: Path, i: int, entry) -> Demonstration:
     where = V.Where(file=str(file), demo=i, demo_name=name)
     if not file.is_file():
         raise DemoFormatError(f"file {file}: missing (listed as demonstration {i} ({name!r}) in {TASK_FILE})")
-    try:
-        with np.load(file, allow_pickle=False) as z:
-            keys = list(z.files)
-            missing = [k for k in _DEMO_KEYS_REQUIRED if k not in keys]
-            if missing:
-                raise where.error(missing[0], f"missing from the file (it holds {keys}); required: {list(_DEMO_KEYS_REQUIRED)}")
-            unknown = [k for k in keys if k not in _DEMO_KEYS_REQUIRED + _DEMO_KEYS_OPTIONAL]
-            if unknown:
-                raise where.error(unknown[0], f"unknown array(s) {unknown}; allowed: {list(_DEMO_KEYS_REQUIRED + _DEMO_KEYS_OPTIONAL)}")
-            arrays = {}
-            for k in keys:
-                try:
-                    arrays[k] = z[k]
-                except ValueError as err:  # object arrays need pickle, which we refuse
-                    raise where.error(k, f"cannot be read without pickle ({err}); store a numeric array") from None
-    except (zipfile.BadZipFile, OSError, EOFError) as err:
-        raise DemoFormatError(f"file {file}: not a readable .npz archive ({err})") from None
-    if "frames" in entry and entry["frames"] != len(arrays["X_WO"]):
-        raise where.error("X_WO", f"has {len(arrays['X_WO'])} frames but {TASK_FILE} says {entry['frames']!r}")
-    return Demonstration(
+    arrays = fileio.read_npz(file, error=DemoFormatError, todo="write the set again with DemoSet.save")
+    keys = list(arrays)
+    missing = [k for k in _DEMO_KEYS_REQUIRED if k not in keys]
+    if missing:
+        raise where.error(missing[0], f"missing from the file (it holds {keys}); required: {list(_DEMO_KEYS_REQUIRED)}")
+    unknown = [k for k in keys if k not in _DEMO_KEYS_REQUIRED + _DEMO_KEYS_OPTIONAL]
+    if unknown:
+        raise where.error(unknown[0], f"unknown array(s) {unknown}; allowed: {list(_DEMO_KEYS_REQUIRED + _DEMO_KEYS_OPTIONAL)}")
+    demo = Demonstration(
         arrays["t"], arrays["X_WO"], arrays.get("X_WH"), arrays.get("hand_keypoints_W"), name, _where=where
     )
+    if "frames" in entry and (isinstance(entry["frames"], bool) or entry["frames"] != demo.n_frames):
+        raise where.error("X_WO", f"has {demo.n_frames} frames but {TASK_FILE} says {entry['frames']!r}")
+    return demo
 
 
 def _load_ply(path: Path, fname: str, field: str, *, mesh: bool = False):

@@ -38,6 +38,7 @@ _SCALAR = {
     "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
     "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
 }
+MAX_PLY_BYTES = 2 << 30  #: largest PLY file read (bytes)
 _FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
 
 
@@ -84,6 +85,9 @@ def _parse_header(f, path: Path) -> tuple[str, list[_Element]]:
                 elements.append(_Element(words[1], int(words[2]), []))
             except (IndexError, ValueError):
                 raise PlyError(f"file {path}: malformed element line {raw!r}") from None
+            if elements[-1].count < 0:
+                raise PlyError(f"file {path}: element '{words[1]}' declares a negative count {words[2]}; "
+                               "the header is corrupt: write the file again")
         elif key == "property":
             if not elements:
                 raise PlyError(f"file {path}: property line {raw!r} before any element")
@@ -197,6 +201,12 @@ def read_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None]:
     malformed, truncated or unsupported, and ``FileNotFoundError`` when it is missing.
     """
     path = Path(path)
+    if path.is_symlink() and not Path(os.path.realpath(path)).is_file():
+        raise PlyError(f"file {path}: is a link to {os.path.realpath(path)}, which is not a file")
+    if path.exists() and not path.is_file():
+        raise PlyError(f"file {path}: is not a regular file (a directory, device or pipe)")
+    if path.exists() and path.stat().st_size > MAX_PLY_BYTES:
+        raise PlyError(f"file {path}: {path.stat().st_size} bytes, more than the {MAX_PLY_BYTES} a cloud may hold")
     data = path.read_bytes()
     f = io.BytesIO(data)
     fmt, elements = _parse_header(f, path)
@@ -206,11 +216,18 @@ def read_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None]:
         lines = iter(ln for ln in f.read().decode("ascii", errors="replace").splitlines() if ln.strip())
         for el in elements:
             values[el.name] = _read_ascii_element(lines, el, path)
+        extra = sum(1 for _ in lines)
+        if extra:
+            raise PlyError(f"file {path}: {extra} more row(s) than the header's element counts declare "
+                           f"({', '.join(f'{e.name} {e.count}' for e in elements)}); fix the counts or write the file again")
     else:
         buf = memoryview(data)
         offset = f.tell()
         for el in elements:
             values[el.name], offset = _read_binary_element(buf, offset, el, bo, path)
+        if offset != len(buf):
+            raise PlyError(f"file {path}: {len(buf) - offset} bytes after the elements the header declares "
+                           f"({', '.join(f'{e.name} {e.count}' for e in elements)}); fix the counts or write the file again")
     if "vertex" not in values:
         raise PlyError(f"file {path}: no 'vertex' element")
     vert = values["vertex"]

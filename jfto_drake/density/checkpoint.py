@@ -3,18 +3,21 @@
 ``density.json`` holds ``{"format": "jfto-flow-density", "format_version": 1, "config":
 {...}, "shapes": {...}}``; ``density.safetensors`` the velocity net (``vnet.*``), the
 fast net (``fnet.*``, optional) and the phase reference (``ref.*``). Nothing is
-unpickled. A missing file, another format version, or tensors whose shapes do not match
+unpickled. A missing file, another format version, a malformed JSON or safetensors file,
+wrongly typed settings, non-finite weights, or tensors whose shapes do not match
 the config raise :class:`jfto_drake.errors.CheckpointError`.
 """
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, fields
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
+
+from jfto_drake import fileio
 
 from jfto_drake.errors import CheckpointError
 
@@ -54,41 +57,58 @@ def load_density(cls, directory):
     jpath, tpath = d / JSON_NAME, d / TENSORS_NAME
     if not jpath.is_file() or not tpath.is_file():
         raise CheckpointError(f"{d} holds no density checkpoint (need {JSON_NAME} and {TENSORS_NAME}); train one with `jfto train density`")
-    try:
-        meta = json.loads(jpath.read_text())
-    except json.JSONDecodeError as err:
-        raise CheckpointError(f"{jpath} is not valid JSON: {err}") from err
+    todo = "retrain with `jfto train density`"
+    meta = fileio.read_json(jpath, error=CheckpointError, top=dict, todo=todo)
     if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
             f"{jpath}: format {meta.get('format')!r} version {meta.get('format_version')!r}; this jfto_drake reads "
             f"{FORMAT!r} version {FORMAT_VERSION}. Retrain with `jfto train density`."
         )
-    known = {f.name for f in fields(FlowDensityConfig)}
-    unknown = set(meta.get("config", {})) - known
-    if unknown:
-        raise CheckpointError(f"{jpath}: unknown config fields {sorted(unknown)}")
-    cfg = FlowDensityConfig(**meta["config"])
+    config = fileio.check_config(fileio.require(meta, "config", dict, jpath, CheckpointError, todo=todo),
+                                 FlowDensityConfig, jpath, CheckpointError)
+    if not isinstance(meta.get("has_fast", False), bool):
+        raise fileio.fail(CheckpointError, jpath, f"is {meta['has_fast']!r}, expected true or false",
+                          field="has_fast", todo=todo)
+    info = meta.get("info", {})
+    if not isinstance(info, dict):
+        raise fileio.fail(CheckpointError, jpath, "must be a JSON object", field="info", todo=todo)
     try:
-        tensors = load_file(str(tpath))
-    except Exception as err:  # safetensors raises its own error types
-        raise CheckpointError(f"{tpath} could not be read as safetensors: {err}") from err
-    vnet = VelocityNet(cfg.hidden, cfg.n_layers, cfg.n_freq)
-    fnet = ScalarNet(cfg.fast_hidden, cfg.fast_layers, cfg.n_freq) if meta.get("has_fast") else None
+        cfg = FlowDensityConfig(**config)
+    except (TypeError, ValueError) as err:
+        raise fileio.fail(CheckpointError, jpath, f"rejected ({err})", field="config", todo=todo) from None
+    tensors = fileio.read_safetensors(tpath, error=CheckpointError, framework="pt", todo=todo)
+    def build(device):
+        with torch.device(device):
+            vnet = VelocityNet(cfg.hidden, cfg.n_layers, cfg.n_freq)
+            fnet = ScalarNet(cfg.fast_hidden, cfg.fast_layers, cfg.n_freq) if meta.get("has_fast") else None
+        return vnet, fnet
+
+    try:
+        # the nets are first built on the meta device (shapes only, nothing allocated), so a
+        # config declaring huge layers fails on the shape check instead of allocating them
+        shapes_only = build("meta")
+    except (RuntimeError, ValueError, TypeError, OverflowError) as err:
+        raise fileio.fail(CheckpointError, jpath, f"network sizes rejected ({err})", field="config", todo=todo) from None
+    for net, prefix in zip(shapes_only, ("vnet.", "fnet.")):
+        if net is not None:
+            _check_shapes(net, tensors, prefix, tpath)
+    vnet, fnet = build("cpu")
     _load_into(vnet, tensors, "vnet.", tpath)
     if fnet is not None:
         _load_into(fnet, tensors, "fnet.", tpath)
     try:
         ref = PhaseReference(*(tensors[f"ref.{k}"].numpy() for k in ("R_ref", "p_ref", "sigma_t", "sigma_r")))
-    except (KeyError, ValueError) as err:
+    except (KeyError, ValueError, TypeError, IndexError) as err:
         raise CheckpointError(f"{tpath}: phase reference missing or malformed ({err})") from err
     if ref.n != cfg.n_phase:
         raise CheckpointError(f"{tpath}: phase reference has {ref.n} grid points, config says n_phase={cfg.n_phase}")
     model = cls(cfg, ref, vnet, fnet)
-    model.info.update(meta.get("info", {}))
+    model.info.update(info)
     return model
 
 
-def _load_into(net: torch.nn.Module, tensors: dict, prefix: str, path: Path) -> None:
+def _check_shapes(net: torch.nn.Module, tensors: dict, prefix: str, path: Path) -> dict:
+    """CheckpointError unless the ``prefix`` tensors are exactly ``net``'s parameters, shape for shape."""
     expected = net.state_dict()
     for k, v in expected.items():
         key = prefix + k
@@ -99,4 +119,9 @@ def _load_into(net: torch.nn.Module, tensors: dict, prefix: str, path: Path) -> 
     extra = [k for k in tensors if k.startswith(prefix) and k[len(prefix):] not in expected]
     if extra:
         raise CheckpointError(f"{path}: unexpected tensors {extra[:3]}")
+    return expected
+
+
+def _load_into(net: torch.nn.Module, tensors: dict, prefix: str, path: Path) -> None:
+    expected = _check_shapes(net, tensors, prefix, path)
     net.load_state_dict({k: tensors[prefix + k].float() for k in expected})

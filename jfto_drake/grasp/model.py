@@ -40,6 +40,7 @@ from typing import Callable
 import numpy as np
 
 from jfto_drake import geometry as G
+from jfto_drake import fileio
 from jfto_drake.errors import CheckpointError
 
 from .check import check_grasp
@@ -469,28 +470,30 @@ class GraspModel:
     @classmethod
     def load(cls, directory: str | Path) -> "GraspModel":
         """Read a model written by :meth:`save`; CheckpointError when missing or malformed."""
-        from safetensors.numpy import load_file
-
         d = Path(directory)
         jf, wf = d / "grasp_model.json", d / "grasp_model.safetensors"
         if not jf.is_file() or not wf.is_file():
             raise CheckpointError(f"no grasp model in {d}: expected grasp_model.json and grasp_model.safetensors "
                                   "(train one with `jfto train grasp --task NAME --out DIR`)")
-        try:
-            meta = json.loads(jf.read_text())
-        except json.JSONDecodeError as err:
-            raise CheckpointError(f"{jf} is not valid JSON: {err}") from err
+        todo = "retrain the grasp model (`jfto train grasp --task NAME --out DIR`)"
+        meta = fileio.read_json(jf, error=CheckpointError, top=dict, todo=todo)
         if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
             raise CheckpointError(f"{jf}: format {meta.get('format')!r} version {meta.get('format_version')!r}; "
                                   f"this code reads {FORMAT!r} version {FORMAT_VERSION} (retrain the grasp model)")
+        enc_d = fileio.check_config(fileio.require(meta, "encoding", dict, jf, CheckpointError, todo=todo),
+                                    EncodingConfig, jf, CheckpointError, field="encoding")
+        hidden_l = fileio.require(meta, "hidden", list, jf, CheckpointError, todo=todo)
+        if not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden_l):
+            raise fileio.fail(CheckpointError, jf, f"must be a list of positive layer widths, got {hidden_l!r:.80}",
+                              field="hidden", todo=todo)
         try:
-            enc_d = dict(meta["encoding"])
-            enc_d["center"] = tuple(enc_d["center"])
+            if "center" in enc_d:
+                enc_d["center"] = tuple(enc_d["center"])
             enc = EncodingConfig(**enc_d)
-            hidden = tuple(int(h) for h in meta["hidden"])
+            hidden = tuple(int(h) for h in hidden_l)
         except (KeyError, TypeError, ValueError) as err:
             raise CheckpointError(f"{jf}: bad encoding/hidden fields: {err}") from err
-        t = load_file(str(wf))
+        t = fileio.read_safetensors(wf, error=CheckpointError, framework="numpy", todo=todo)
         sizes = [enc.dim, *hidden, 1]
         weights = []
         for i in range(len(sizes) - 1):

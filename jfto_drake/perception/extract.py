@@ -106,7 +106,7 @@ def _frame_points(rec: Recording, k: int, cfg: ExtractConfig, cams, use_pm: bool
             raise ExtractionError(f"frame {k}: point maps missing for some camera in {rec.root / 'pointmaps'}")
         left, right = cams[0], cams[1]
         R_LR = (G.se3_inverse(left.X_WC) @ right.X_WC)[:3, :3]
-        scale = estimate_scale(pm[right.name].astype(float), right, R_LR, float(rec.meta["baseline_m"]))
+        scale = estimate_scale(pm[right.name].astype(float), right, R_LR, rec.baseline_m)
     for cam in cams:
         if use_pm:
             P_W = to_world(pm[cam.name].astype(float) / scale, cams[0].X_WC)

@@ -18,22 +18,18 @@ Optional inputs extract also accepts, instead of label images or depth:
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from jfto_drake.data.scenes import Camera
-from jfto_drake.errors import JftoError
+from jfto_drake.errors import DemoFormatError, RecordingError
+from jfto_drake import fileio
 
 FORMAT = "jfto-recording"
 FORMAT_VERSION = 1
 DEPTH_SCALE_M = 1e-4  # 0.1 mm per unit in the 16-bit depth PNGs (max 6.5 m)
-
-
-class RecordingError(JftoError):
-    """A recording directory is missing files or is malformed (the message names the file)."""
 
 
 def frame_name(kind: str, k: int) -> str:
@@ -55,9 +51,64 @@ def read_png(path: Path) -> np.ndarray:
 
     if not path.is_file():
         raise RecordingError(f"file {path}: missing")
-    with Image.open(path) as im:
-        a = np.array(im)
+    try:
+        with Image.open(path) as im:
+            a = np.array(im)
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError) as err:  # UnidentifiedImageError is an OSError
+        raise RecordingError(f"file {path}: not a readable PNG image ({err}); {_TODO}") from None
     return a
+
+
+_TODO = "record it again with `jfto data record`"
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def _check_meta(meta: dict, f: Path) -> list[Camera]:
+    """The cameras of recording.json ``meta`` after checking every field extraction reads."""
+    cams = fileio.require(meta, "cameras", list, f, RecordingError, todo=_TODO)
+    if not cams:
+        raise fileio.fail(RecordingError, f, "is empty; a recording needs its cameras", field="cameras", todo=_TODO)
+    out = []
+    for i, c in enumerate(cams):
+        field = f"cameras[{i}]"
+        if not isinstance(c, dict):
+            raise fileio.fail(RecordingError, f, f"must be an object, got {type(c).__name__}", field=field, todo=_TODO)
+        for k in ("name", "X_WC", "width", "height", "fx", "fy", "cx", "cy"):
+            if k not in c:
+                raise fileio.fail(RecordingError, f, "missing (required)", field=f"{field}.{k}", todo=_TODO)
+        if not isinstance(c["name"], str):
+            raise fileio.fail(RecordingError, f, "must be a string", field=f"{field}.name", todo=_TODO)
+        for k in ("width", "height"):
+            if not (isinstance(c[k], int) and not isinstance(c[k], bool) and 0 < c[k] <= 100_000):
+                raise fileio.fail(RecordingError, f, f"must be a positive pixel count, got {c[k]!r}", field=f"{field}.{k}",
+                                  todo=_TODO)
+        for k in ("fx", "fy", "cx", "cy"):
+            if not _finite_number(c[k]):
+                raise fileio.fail(RecordingError, f, f"must be a finite number, got {c[k]!r}", field=f"{field}.{k}",
+                                  todo=_TODO)
+        try:
+            X = np.asarray(c["X_WC"], dtype=float)
+        except (TypeError, ValueError):
+            X = None
+        if X is None or X.shape != (4, 4) or not np.all(np.isfinite(X)):
+            raise fileio.fail(RecordingError, f, "must be a finite 4x4 pose (rows of numbers)", field=f"{field}.X_WC",
+                              todo=_TODO)
+        out.append(Camera.from_dict(c))
+    t = fileio.require(meta, "t", list, f, RecordingError, todo=_TODO)
+    if not t or not all(_finite_number(v) for v in t):
+        raise fileio.fail(RecordingError, f, "must be a non-empty list of frame times in s", field="t", todo=_TODO)
+    d = fileio.require(meta, "depth_scale_m", (int, float), f, RecordingError, todo=_TODO)
+    if not (np.isfinite(d) and d > 0):
+        raise fileio.fail(RecordingError, f, f"must be a positive number of metres, got {d!r}", field="depth_scale_m",
+                          todo=_TODO)
+    for k, types in (("baseline_m", (int, float)), ("task", str), ("demo", str), ("sam2_ids", dict)):
+        if meta.get(k) is not None:
+            fileio.require(meta, k, types, f, RecordingError, todo=_TODO)
+
+    return out
 
 
 @dataclass
@@ -69,19 +120,35 @@ class Recording:
 
     @staticmethod
     def open(root) -> "Recording":
+        """Read and check ``root/recording.json``; RecordingError naming the file and field."""
         root = Path(root)
         f = root / "recording.json"
-        if not f.is_file():
+        if not f.is_file() and not f.is_symlink():
             raise RecordingError(f"file {f}: missing; is {root} a directory written by `jfto data record`?")
-        meta = json.loads(f.read_text())
+        meta = fileio.read_json(f, error=RecordingError, top=dict, todo=_TODO)
         if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
             raise RecordingError(f"file {f}: format {meta.get('format')!r} version {meta.get('format_version')!r}; "
                                  f"this jfto_drake reads {FORMAT!r} version {FORMAT_VERSION}")
-        return Recording(root, meta)
+        rec = Recording(root, meta)
+        rec._cameras = _check_meta(meta, f)
+        return rec
 
     @property
     def cameras(self) -> list[Camera]:
-        return [Camera.from_dict(c) for c in self.meta["cameras"]]
+        if getattr(self, "_cameras", None) is None:
+            self._cameras = _check_meta(self.meta, self.root / "recording.json")
+        return self._cameras
+
+    @property
+    def baseline_m(self) -> float:
+        """The stereo baseline (m) that fixes the scale of point maps; RecordingError when absent."""
+        f = self.root / "recording.json"
+        b = fileio.require(self.meta, "baseline_m", (int, float), f, RecordingError,
+                           todo="point maps need the stereo baseline in m; " + _TODO)
+        if not (np.isfinite(b) and b > 0):
+            raise fileio.fail(RecordingError, f, f"must be a positive number of metres, got {b!r}", field="baseline_m",
+                              todo=_TODO)
+        return float(b)
 
     @property
     def n_frames(self) -> int:
@@ -112,17 +179,26 @@ class Recording:
 
     def pointmap(self, cam: str, k: int) -> np.ndarray | None:
         p = self.root / "pointmaps" / f"{cam}_{k:06d}.npy"
-        return np.load(p) if p.is_file() else None
+        if not p.is_file() and not p.is_symlink():
+            return None
+        a = fileio.read_npy(p, error=RecordingError, kinds="f", todo=_TODO)
+        if a.ndim != 3 or a.shape[2] != 3:
+            raise fileio.fail(RecordingError, p, f"point map must be (H, W, 3), got {a.shape}", todo=_TODO)
+        return a
 
     def has_pointmaps(self) -> bool:
         return (self.root / "pointmaps").is_dir()
 
     def hand_keypoints_C(self) -> np.ndarray | None:
         p = self.root / "hand_keypoints.npz"
-        if not p.is_file():
+        if not p.is_file() and not p.is_symlink():
             return None
-        with np.load(p) as z:
-            return np.array(z["keypoints_C"])
+        z = fileio.read_npz(p, error=RecordingError, required=("keypoints_C",), kinds="biufU", todo=_TODO)
+        kp = z["keypoints_C"]
+        if kp.ndim != 3 or kp.shape[1:] != (21, 3) or kp.dtype.kind not in "iuf":
+            raise fileio.fail(RecordingError, p, f"must be (T, 21, 3) numbers, got {kp.shape} {kp.dtype}",
+                              field="keypoints_C", todo=_TODO)
+        return np.array(kp, dtype=float)
 
     def object_model_O(self) -> np.ndarray:
         from jfto_drake.data.ply import read_ply
@@ -130,12 +206,16 @@ class Recording:
         p = self.root / "object_model.ply"
         if not p.is_file():
             raise RecordingError(f"file {p}: missing; extraction needs the object's model cloud in O")
-        out = read_ply(p)
-        return np.asarray(out[0] if isinstance(out, tuple) else out, dtype=float)
+        try:
+            V, _ = read_ply(p)
+        except DemoFormatError as err:
+            raise RecordingError(f"{err}; {_TODO}") from None
+        if not len(V) or not np.all(np.isfinite(V)):
+            raise fileio.fail(RecordingError, p, "the object model must hold finite points", todo=_TODO)
+        return V
 
     def ground_truth(self) -> dict:
         p = self.root / "ground_truth.npz"
         if not p.is_file():
             raise RecordingError(f"file {p}: missing (only recordings made by `jfto data record` have it)")
-        with np.load(p) as z:
-            return {k: np.array(z[k]) for k in z.files}
+        return fileio.read_npz(p, error=RecordingError, required=("X_WO",), todo=_TODO)

@@ -18,7 +18,7 @@ import numpy as np
 from jfto_drake.errors import JftoError
 from jfto_drake.sim.config import SimCfg
 from jfto_drake.sim.fixtures import task_fixtures
-from jfto_drake.sim.plan_io import load_plan
+from jfto_drake.sim.plan_io import load_plan, read_plan_json
 from jfto_drake.sim.run import SimResult, simulate_plan
 
 
@@ -49,7 +49,7 @@ def simulate_dir(plan_dir: str | Path, task: str | None = None, cfg: SimCfg | No
 
     d = Path(plan_dir)
     plan = load_plan(d)
-    report = json.loads((d / "report.json").read_text()) if (d / "report.json").is_file() else {}
+    report = read_plan_json(d / "report.json")
     # report.json's "task_dir" (the demonstration set the planner read) wins over its name.
     task = task or report.get("task_dir") or report.get("task") or plan.task
     if not task:

@@ -19,11 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from jfto_drake.errors import JftoError
+from jfto_drake import fileio
+from jfto_drake.errors import PlanFormatError
 
-
-class PlanFormatError(JftoError):
-    """plan.npz is missing, lacks a key or has a wrong shape."""
+__all__ = ["PlanData", "PlanFormatError", "load_plan", "read_plan_json", "save_plan"]
 
 
 @dataclass
@@ -70,25 +69,61 @@ _ALIASES = {"q": ("q", "q_traj", "joint_trajectory"), "X_OG": ("X_OG",), "X_WO":
 
 
 def load_plan(path: str | Path) -> PlanData:
-    """Read ``path`` (a ``plan.npz`` or the directory holding one)."""
+    """Read ``path`` (a ``plan.npz`` or the directory holding one); PlanFormatError naming the file."""
     path = Path(path)
     if path.is_dir():
         path = path / "plan.npz"
-    if not path.is_file():
+    if not path.is_file() and not path.is_symlink():
         raise PlanFormatError(f"no plan at {path}: run `jfto plan --out DIR` first")
-    with np.load(path, allow_pickle=False) as z:
-        found = {}
-        for key, names in _ALIASES.items():
-            for n in names:
-                if n in z.files:
-                    found[key] = z[n]
-                    break
-        for key in ("q", "X_OG"):
-            if key not in found:
-                raise PlanFormatError(f"{path} has no '{key}' (keys: {sorted(z.files)})")
+    todo = "write the plan again with `jfto plan --out DIR`"
+    z = fileio.read_npz(path, error=PlanFormatError, kinds="biufU", todo=todo)  # other arrays are ignored
+    found = {}
+    for key, alias in _ALIASES.items():
+        for n in alias:
+            if n in z:
+                found[key] = z[n]
+                break
+    for key in ("q", "X_OG"):
+        if key not in found:
+            raise fileio.fail(PlanFormatError, path, f"missing (the file holds {sorted(z)})", field=key, todo=todo)
+    for key, v in found.items():
+        if key != "task" and v.dtype.kind not in "biuf":
+            raise fileio.fail(PlanFormatError, path, f"has dtype {v.dtype}, expected numbers", field=key, todo=todo)
+    if "opening" in found:
+        if found["opening"].size != 1 or not np.isfinite(found["opening"]).all():
+            raise fileio.fail(PlanFormatError, path, f"must be one finite number, got shape {found['opening'].shape}",
+                              field="opening", todo=todo)
+    for key in ("q", "X_OG", "X_WO", "t", "phase"):
+        if key in found and not np.all(np.isfinite(found[key])):
+            raise fileio.fail(PlanFormatError, path, "contains NaN or inf", field=key, todo=todo)
     if "task" in found:
-        found["task"] = str(found["task"])
-    return PlanData(**found)
+        if found["task"].size != 1:
+            raise fileio.fail(PlanFormatError, path, "must be one string", field="task", todo=todo)
+        found["task"] = str(found["task"].reshape(()))
+    try:
+        return PlanData(**found)
+    except PlanFormatError as err:
+        raise PlanFormatError(f"file {path}: {err}") from None
+
+
+def read_plan_json(path: str | Path, *, required: bool = False) -> dict:
+    """The JSON object in ``path`` (a plan directory's report.json or simulation.json); {} when absent."""
+    path = Path(path)
+    if not path.exists() and not path.is_symlink():
+        if required:
+            raise PlanFormatError(f"file {path}: missing")
+        return {}
+    todo = f"write it again (`jfto plan --out {path.parent}` or `jfto simulate {path.parent}`)"
+    doc = fileio.read_json(path, error=PlanFormatError, top=dict, todo=todo)
+    for key, types in _JSON_FIELDS.items():
+        if doc.get(key) is not None:
+            fileio.require(doc, key, types, path, PlanFormatError, todo=todo)
+    return doc
+
+
+#: Fields of report.json / simulation.json that readers use, with their JSON types.
+_JSON_FIELDS = {"task": str, "task_dir": str, "model_cache": str, "opening": (int, float), "metrics": dict,
+                "recording": dict, "object_trajectory": dict}
 
 
 def save_plan(path: str | Path, plan: PlanData) -> Path:

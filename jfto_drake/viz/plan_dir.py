@@ -6,7 +6,6 @@ demonstration set.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -26,18 +25,18 @@ def draw_plan_dir(meshcat, plan_dir: str | Path, piper: Any = None, task: str | 
     """
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import resolve_task
-    from jfto_drake.sim.plan_io import load_plan
+    from jfto_drake.sim.plan_io import PlanFormatError, load_plan, read_plan_json
 
     d = Path(plan_dir)
     plan = load_plan(d)
-    report = json.loads((d / "report.json").read_text()) if (d / "report.json").is_file() else {}
+    report = read_plan_json(d / "report.json")
     task = task or report.get("task") or plan.task
     demos = DemoSet.load(resolve_task(task)) if task else None
     if piper is None:
         from jfto_drake.robot.piper import Piper
 
         piper = Piper()
-    sim = json.loads((d / "simulation.json").read_text()) if (d / "simulation.json").is_file() else None
+    sim = read_plan_json(d / "simulation.json") or None
     kw: dict[str, Any] = {}
     if demos is not None:
         kw.update(object_mesh=demos.object_mesh, object_points_O=demos.object_points_O,
@@ -47,13 +46,19 @@ def draw_plan_dir(meshcat, plan_dir: str | Path, piper: Any = None, task: str | 
 
         kw.update(object_points_O=box_points_O())
     if sim is not None:
-        rec = sim["recording"]
-        t = np.asarray(rec["t"])
-        # simulation.json keeps object positions at every sample and full poses at the waypoints;
-        # draw the object at the waypoints' full poses (times of the plan's waypoints).
-        X_wp = np.asarray(sim["object_trajectory"]["X_WO"])
-        t_wp = np.asarray(sim["object_trajectory"]["t"])
-        q_rec = np.asarray(rec["q"])
+        try:
+            rec = sim["recording"]
+            t = np.asarray(rec["t"], dtype=float)
+            # simulation.json keeps object positions at every sample and full poses at the waypoints;
+            # draw the object at the waypoints' full poses (times of the plan's waypoints).
+            X_wp = np.asarray(sim["object_trajectory"]["X_WO"], dtype=float)
+            t_wp = np.asarray(sim["object_trajectory"]["t"], dtype=float)
+            q_rec = np.asarray(rec["q"], dtype=float)
+            if t.ndim != 1 or t_wp.ndim != 1 or X_wp.shape != (len(t_wp), 4, 4) or q_rec.ndim != 2 or not len(q_rec):
+                raise ValueError("recording t/q or object_trajectory t/X_WO have inconsistent shapes")
+        except (KeyError, TypeError, ValueError) as err:
+            raise PlanFormatError(f"file {d / 'simulation.json'}: malformed ({type(err).__name__}: {err}); "
+                                  f"run `jfto simulate {d}` again") from None
         rows = np.searchsorted(t, t_wp)
         kw.update(X_WO_sim=X_wp, t_sim=t_wp, q_sim=q_rec[np.clip(rows, 0, len(q_rec) - 1)])
     info = draw_plan(meshcat, piper, plan.q, plan.t, X_OG=plan.X_OG,
