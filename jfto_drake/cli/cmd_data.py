@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import sys
 import warnings
+from pathlib import Path
 
 from jfto_drake.errors import JftoError
 
@@ -45,6 +46,13 @@ def register(sub) -> None:
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
 
 
+def _check_out(out) -> None:
+    """JftoError now, not after the work, when ``--out`` cannot be written."""
+    from jfto_drake.fileio import check_output_path
+
+    check_output_path(out, flag="--out", kind="dir")
+
+
 def _bar(desc: str):
     from tqdm import tqdm
 
@@ -62,6 +70,7 @@ def run_generate(args) -> int:
     from jfto_drake.data.registry import TASK_NAMES
     from jfto_drake.data.tasks import generate
 
+    _check_out(args.out)
     tasks = list(TASK_NAMES) if args.task == "all" else [args.task]
     for t in tasks:
         if t not in TASK_NAMES:
@@ -79,6 +88,7 @@ def run_record(args) -> int:
     from jfto_drake.data.registry import TASK_NAMES, resolve_task
     from jfto_drake.perception.record import record_demo
 
+    _check_out(args.out)
     if args.task not in TASK_NAMES:
         raise JftoError(f"unknown task {args.task!r}; known tasks: {', '.join(TASK_NAMES)}")
     demos = DemoSet.load(resolve_task(args.demos or args.task))
@@ -97,6 +107,7 @@ def run_extract(args) -> int:
     from jfto_drake.perception.extract import ExtractConfig, ExtractionWarning, extract_demoset, pose_errors
     from jfto_drake.perception.recording import Recording
 
+    _check_out(args.out)
     cfg = ExtractConfig(mask_source=args.masks, use_pointmaps=False if args.depth else None)
     bar, prog = _bar("extract")
     with warnings.catch_warnings(record=True) as caught:
@@ -124,8 +135,12 @@ def run_extract(args) -> int:
 def run_show(args) -> int:
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import resolve_task
+    from jfto_drake.fileio import check_output_path
     from jfto_drake.viz.task_figure import write_task_figure
 
+    check_output_path(args.out, flag="--out", kind="file")
+    if Path(args.out).suffix.lower() != ".png":
+        raise JftoError(f"--out {args.out}: the figure is a PNG; give a path ending in .png")
     try:
         d = resolve_task(args.task)
     except FileNotFoundError as err:

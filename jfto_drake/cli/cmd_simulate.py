@@ -71,6 +71,10 @@ def run(args) -> int:
         info = rep["reference_plan"]
         print(f"reference plan of {rep['task']}: demonstration {info['demo_index']}, {info['grasp_source']} grasp "
               f"(written to {args.dir}/plan.npz)")
+    from jfto_drake.sim.plan_io import load_plan, read_plan_json
+
+    load_plan(args.dir)  # a corrupt plan directory fails here, before the progress bar is drawn
+    read_plan_json(Path(args.dir) / "report.json")
     bar = tqdm(desc="simulate", leave=False, mininterval=1.0)
 
     def progress(done, total, info):

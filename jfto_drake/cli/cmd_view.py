@@ -30,9 +30,17 @@ def run(args) -> int:
         print(f"wrote {args.screenshot} ({shot.n_meshes} robot meshes drawn, {len(shot.errors)} page errors)")
         return 0 if not shot.errors else 1
 
+    from pathlib import Path
+
+    from jfto_drake.sim.plan_io import load_plan, read_plan_json
     from jfto_drake.viz.meshcat_scene import new_meshcat
     from jfto_drake.viz.plan_dir import draw_plan_dir
 
+    # the plan directory's files are checked before Meshcat starts: a corrupt one is a
+    # one-line error, not a server left serving an empty scene
+    load_plan(args.dir)
+    for name in ("report.json", "simulation.json"):
+        read_plan_json(Path(args.dir) / name)
     meshcat = new_meshcat(args.port)
     info = draw_plan_dir(meshcat, args.dir, task=args.task, n_density_samples=args.density_samples,
                          n_grasps=args.grasps)
