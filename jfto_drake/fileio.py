@@ -202,8 +202,8 @@ def read_npz(path, *, error: type[JftoError], allowed: Iterable[str] | None = No
         raise
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError, RuntimeError,
             struct.error, OverflowError) as err:
-        raise fail(error, p, f"not a readable .npz archive ({type(err).__name__}: {err})",
-                   todo=todo or "the file is truncated or corrupt: write it again") from None
+        raise fail(error, p, f"not a readable .npz archive, truncated or corrupt ({type(err).__name__}: {err})",
+                   todo=todo or "write it again") from None
     missing = [k for k in required if k not in out]
     if missing:
         raise fail(error, p, f"missing from the file (it holds {sorted(out)})", field=missing[0], todo=todo)
@@ -282,6 +282,16 @@ def read_json(path, *, error: type[JftoError], top: type | tuple = dict, max_byt
     return doc
 
 
+def finite_number(v) -> bool:
+    """A JSON number (not a bool) that is finite as a float (10**400 is not)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
+
+
 def _type_ok(value, annotation: str) -> bool | None:
     """Whether ``value`` fits a dataclass field annotation (None: not checked)."""
     a = annotation.replace(" ", "")
@@ -293,10 +303,10 @@ def _type_ok(value, annotation: str) -> bool | None:
         return None if None in results else any(results)
     if a == "bool":
         return isinstance(value, bool)
-    if a == "int":
-        return isinstance(value, int) and not isinstance(value, bool)
+    if a == "int":  # beyond int64 is not a count or size of ours
+        return isinstance(value, int) and not isinstance(value, bool) and abs(value) < 2**63
     if a == "float":
-        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        return finite_number(value)
     if a == "str":
         return isinstance(value, str)
     if a.startswith(("tuple[", "list[", "tuple", "list")):
@@ -305,7 +315,7 @@ def _type_ok(value, annotation: str) -> bool | None:
         inner = a[a.find("[") + 1:-1].split(",") if "[" in a else []
         kinds = {k for k in inner if k != "..."}
         if kinds <= {"float", "int"} and kinds:
-            return all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+            return all(finite_number(v) for v in value)
         return True
     return None
 
@@ -345,6 +355,22 @@ def require(doc: dict, key: str, types, path, error: type[JftoError], *, todo: s
     if isinstance(v, bool) and bool not in types or not isinstance(v, types):
         raise fail(error, path, f"is {v!r:.80}, expected {' or '.join(t.__name__ for t in types)}", field=key, todo=todo)
     return v
+
+
+def check_poses(value, path, error: type[JftoError], field: str, *, n: int | None = None, single: bool = False,
+                todo: str | None = None) -> np.ndarray:
+    """``value`` as rigid transforms ((n, 4, 4), or one (4, 4) with ``single``) in metres, else ``error``.
+
+    The checks are those of the demonstration format (finite, last row [0, 0, 0, 1],
+    orthonormal rotation, positions within 5 m), reported as ``error`` with the file.
+    """
+    from jfto_drake.data import validate as V
+    from jfto_drake.errors import DemoFormatError
+
+    try:
+        return V.check_poses(value, field, V.Where(file=str(path)), n=n, single=single)
+    except DemoFormatError as err:
+        raise error(f"{err}" + (f"; {todo}" if todo else "")) from None
 
 
 # -- safetensors -------------------------------------------------------------------------

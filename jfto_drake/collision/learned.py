@@ -371,11 +371,17 @@ class LearnedDistanceField(DistanceField):
             # shapes first, on the meta device (nothing allocated): a config declaring huge
             # grids or layers fails here instead of allocating them
             with torch.device("meta"):
-                shapes = {k: tuple(v.shape) for k, v in _build_net(cfg, int(meta.get("seed", 0)), lo, hi, slots)
-                          .state_dict().items()}
+                built = _build_net(cfg, int(meta.get("seed", 0)), lo, hi, slots).state_dict()
+                shapes = {k: tuple(v.shape) for k, v in built.items()}
         except (KeyError, TypeError, ValueError, IndexError, RuntimeError, OverflowError, MemoryError) as e:
             raise CheckpointError(f"{d / 'config.json'} is not a valid learned-field config: {e}; {todo}") from e
         wrong = sorted(set(shapes) ^ set(state)) or [k for k in shapes if tuple(state[k].shape) != shapes[k]]
+        if not wrong:  # weights are floats, block slots integers, as the field writes them
+            floats = [k for k in shapes if state[k].dtype.is_floating_point != built[k].dtype.is_floating_point]
+            if floats:
+                k = floats[0]
+                raise CheckpointError(f"{wf}: tensor {k} is {state[k].dtype}, expected "
+                                      f"{'a float' if built[k].dtype.is_floating_point else 'an integer'} tensor; {todo}")
         if wrong:
             k = wrong[0]
             raise CheckpointError(f"{wf} does not match its config: tensor {k} is "

@@ -106,7 +106,7 @@ def _load_demo(path: Path, i: int, entry) -> Demonstration:
         raise task_where.error("file", f"{fname!r} is not a demo file name like 'demo_000.npz' in the set directory")
     file = path / fname
     where = V.Where(file=str(file), demo=i, demo_name=name)
-    if not file.is_file():
+    if not file.is_file() and not file.is_symlink():  # a dangling link is reported as one by read_npz
         raise DemoFormatError(f"file {file}: missing (listed as demonstration {i} ({name!r}) in {TASK_FILE})")
     arrays = fileio.read_npz(file, error=DemoFormatError, todo="write the set again with DemoSet.save")
     keys = list(arrays)
@@ -121,12 +121,20 @@ def _load_demo(path: Path, i: int, entry) -> Demonstration:
     )
     if "frames" in entry and (isinstance(entry["frames"], bool) or entry["frames"] != demo.n_frames):
         raise where.error("X_WO", f"has {demo.n_frames} frames but {TASK_FILE} says {entry['frames']!r}")
+    # task.json's flags say which optional arrays the file holds; a disagreement means one was lost
+    for flag, key in (("has_X_WH", "X_WH"), ("has_hand_keypoints", "hand_keypoints_W")):
+        if flag in entry:
+            if not isinstance(entry[flag], bool):
+                raise task_where.error(flag, f"must be true or false, got {entry[flag]!r:.40}")
+            if entry[flag] != (key in arrays):
+                raise where.error(key, f"{'missing from' if entry[flag] else 'present in'} the file, but "
+                                  f"{TASK_FILE} says {flag}: {str(entry[flag]).lower()}; write the set again with DemoSet.save")
     return demo
 
 
 def _load_ply(path: Path, fname: str, field: str, *, mesh: bool = False):
     file = path / fname
-    if not file.is_file():
+    if not file.is_file() and not file.is_symlink():  # read_ply reports a dangling link as one
         raise DemoFormatError(f"file {file}: missing; field '{field}' is required (see data/README.md)")
     Vtx, F = read_ply(file)
     where = V.Where(file=str(file))

@@ -77,6 +77,11 @@ def load_density(cls, directory):
     except (TypeError, ValueError) as err:
         raise fileio.fail(CheckpointError, jpath, f"rejected ({err})", field="config", todo=todo) from None
     tensors = fileio.read_safetensors(tpath, error=CheckpointError, framework="pt", todo=todo)
+    known = ("vnet.", "fnet.", "ref.") if meta.get("has_fast") else ("vnet.", "ref.")
+    stray = sorted(k for k in tensors if not k.startswith(known))
+    if stray:
+        raise fileio.fail(CheckpointError, tpath, f"unknown tensors {stray[:3]} (a density checkpoint holds vnet.*, "
+                          "ref.* and, when has_fast is true, fnet.*)", todo=todo)
     def build(device):
         with torch.device(device):
             vnet = VelocityNet(cfg.hidden, cfg.n_layers, cfg.n_freq)
@@ -96,12 +101,22 @@ def load_density(cls, directory):
     _load_into(vnet, tensors, "vnet.", tpath)
     if fnet is not None:
         _load_into(fnet, tensors, "fnet.", tpath)
+    for k in ("R_ref", "p_ref", "sigma_t", "sigma_r"):
+        if f"ref.{k}" in tensors and not tensors[f"ref.{k}"].dtype.is_floating_point:
+            raise fileio.fail(CheckpointError, tpath, f"is {tensors[f'ref.{k}'].dtype}, expected floats",
+                              field=f"ref.{k}", todo=todo)
     try:
         ref = PhaseReference(*(tensors[f"ref.{k}"].numpy() for k in ("R_ref", "p_ref", "sigma_t", "sigma_r")))
     except (KeyError, ValueError, TypeError, IndexError) as err:
         raise CheckpointError(f"{tpath}: phase reference missing or malformed ({err})") from err
     if ref.n != cfg.n_phase:
         raise CheckpointError(f"{tpath}: phase reference has {ref.n} grid points, config says n_phase={cfg.n_phase}")
+    R = ref.R_ref
+    if np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max() > 1e-4 or np.abs(np.linalg.det(R) - 1.0).max() > 1e-4:
+        raise fileio.fail(CheckpointError, tpath, "holds matrices that are not rotations", field="ref.R_ref", todo=todo)
+    for k in ("sigma_t", "sigma_r"):
+        if not np.all(getattr(ref, k) > 0):
+            raise fileio.fail(CheckpointError, tpath, "must hold positive scales", field=f"ref.{k}", todo=todo)
     model = cls(cfg, ref, vnet, fnet)
     model.info.update(info)
     return model
@@ -116,6 +131,9 @@ def _check_shapes(net: torch.nn.Module, tensors: dict, prefix: str, path: Path) 
             raise CheckpointError(f"{path}: tensor {key} missing")
         if tuple(tensors[key].shape) != tuple(v.shape):
             raise CheckpointError(f"{path}: tensor {key} has shape {tuple(tensors[key].shape)}, expected {tuple(v.shape)} from the config")
+        if not tensors[key].dtype.is_floating_point:
+            raise CheckpointError(f"{path}: tensor {key} is {tensors[key].dtype}, expected float weights; "
+                                  "retrain with `jfto train density`")
     extra = [k for k in tensors if k.startswith(prefix) and k[len(prefix):] not in expected]
     if extra:
         raise CheckpointError(f"{path}: unexpected tensors {extra[:3]}")

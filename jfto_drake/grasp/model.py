@@ -486,6 +486,9 @@ class GraspModel:
         if not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden_l):
             raise fileio.fail(CheckpointError, jf, f"must be a list of positive layer widths, got {hidden_l!r:.80}",
                               field="hidden", todo=todo)
+        if "center" in enc_d and len(enc_d["center"]) != 3:
+            raise fileio.fail(CheckpointError, jf, f"must be 3 numbers (m), got {enc_d['center']!r:.80}",
+                              field="encoding.center", todo=todo)
         try:
             if "center" in enc_d:
                 enc_d["center"] = tuple(enc_d["center"])
@@ -502,6 +505,8 @@ class GraspModel:
                 raise CheckpointError(
                     f"{wf}: layer {i} should be weight {(sizes[i + 1], sizes[i])} and bias {(sizes[i + 1],)}, "
                     f"got {None if W is None else W.shape} and {None if b is None else b.shape}")
+            if W.dtype.kind != "f" or b.dtype.kind != "f":
+                raise CheckpointError(f"{wf}: layer {i} is {W.dtype}/{b.dtype}, expected float weights; {todo}")
             weights.append((W.astype(float), b.astype(float)))
         if len(t) != 2 * (len(sizes) - 1):
             raise CheckpointError(f"{wf}: {len(t)} tensors, expected {2 * (len(sizes) - 1)}")

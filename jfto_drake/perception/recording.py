@@ -62,8 +62,7 @@ def read_png(path: Path) -> np.ndarray:
 _TODO = "record it again with `jfto data record`"
 
 
-def _finite_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+_finite_number = fileio.finite_number
 
 
 def _check_meta(meta: dict, f: Path) -> list[Camera]:
@@ -91,17 +90,19 @@ def _check_meta(meta: dict, f: Path) -> list[Camera]:
                                   todo=_TODO)
         try:
             X = np.asarray(c["X_WC"], dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             X = None
-        if X is None or X.shape != (4, 4) or not np.all(np.isfinite(X)):
+        if X is None or X.shape != (4, 4):
             raise fileio.fail(RecordingError, f, "must be a finite 4x4 pose (rows of numbers)", field=f"{field}.X_WC",
                               todo=_TODO)
+        fileio.check_poses(X, f, RecordingError, f"{field}.X_WC", single=True, todo=_TODO)
         out.append(Camera.from_dict(c))
     t = fileio.require(meta, "t", list, f, RecordingError, todo=_TODO)
-    if not t or not all(_finite_number(v) for v in t):
-        raise fileio.fail(RecordingError, f, "must be a non-empty list of frame times in s", field="t", todo=_TODO)
+    if not t or not all(_finite_number(v) for v in t) or any(b <= a for a, b in zip(t, t[1:])):
+        raise fileio.fail(RecordingError, f, "must be a non-empty, strictly increasing list of frame times in s",
+                          field="t", todo=_TODO)
     d = fileio.require(meta, "depth_scale_m", (int, float), f, RecordingError, todo=_TODO)
-    if not (np.isfinite(d) and d > 0):
+    if not (_finite_number(d) and d > 0):
         raise fileio.fail(RecordingError, f, f"must be a positive number of metres, got {d!r}", field="depth_scale_m",
                           todo=_TODO)
     for k, types in (("baseline_m", (int, float)), ("task", str), ("demo", str), ("sam2_ids", dict)):
@@ -145,7 +146,7 @@ class Recording:
         f = self.root / "recording.json"
         b = fileio.require(self.meta, "baseline_m", (int, float), f, RecordingError,
                            todo="point maps need the stereo baseline in m; " + _TODO)
-        if not (np.isfinite(b) and b > 0):
+        if not (_finite_number(b) and b > 0):
             raise fileio.fail(RecordingError, f, f"must be a positive number of metres, got {b!r}", field="baseline_m",
                               todo=_TODO)
         return float(b)
@@ -198,6 +199,9 @@ class Recording:
         if kp.ndim != 3 or kp.shape[1:] != (21, 3) or kp.dtype.kind not in "iuf":
             raise fileio.fail(RecordingError, p, f"must be (T, 21, 3) numbers, got {kp.shape} {kp.dtype}",
                               field="keypoints_C", todo=_TODO)
+        if not np.all(np.isfinite(kp)):
+            raise fileio.fail(RecordingError, p, f"holds {int(np.sum(~np.isfinite(kp)))} NaN/inf values",
+                              field="keypoints_C", todo=_TODO)
         return np.array(kp, dtype=float)
 
     def object_model_O(self) -> np.ndarray:
@@ -216,6 +220,16 @@ class Recording:
 
     def ground_truth(self) -> dict:
         p = self.root / "ground_truth.npz"
-        if not p.is_file():
+        if not p.is_file() and not p.is_symlink():
             raise RecordingError(f"file {p}: missing (only recordings made by `jfto data record` have it)")
-        return fileio.read_npz(p, error=RecordingError, required=("X_WO",), todo=_TODO)
+        z = fileio.read_npz(p, error=RecordingError, required=("X_WO",), todo=_TODO)
+        # the poses the extraction is scored against: one per frame of recording.json, rigid, in m
+        z["X_WO"] = fileio.check_poses(z["X_WO"], p, RecordingError, "X_WO", n=self.n_frames, todo=_TODO)
+        for k in ("X_WH", "X_OH"):
+            if k in z:
+                z[k] = fileio.check_poses(z[k], p, RecordingError, k, single=True, todo=_TODO)
+        if "t" in z and (z["t"].dtype.kind not in "iuf" or z["t"].shape != (self.n_frames,)
+                         or not np.all(np.isfinite(z["t"]))):
+            raise fileio.fail(RecordingError, p, f"must be {self.n_frames} finite frame times like recording.json's "
+                              f"'t', got {z['t'].shape} {z['t'].dtype}", field="t", todo=_TODO)
+        return z

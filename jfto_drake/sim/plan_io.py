@@ -96,6 +96,11 @@ def load_plan(path: str | Path) -> PlanData:
     for key in ("q", "X_OG", "X_WO", "t", "phase"):
         if key in found and not np.all(np.isfinite(found[key])):
             raise fileio.fail(PlanFormatError, path, "contains NaN or inf", field=key, todo=todo)
+    # the grasp and the object poses are rigid transforms in m (a corrupt one would be drawn
+    # and simulated as a sheared gripper)
+    found["X_OG"] = fileio.check_poses(found["X_OG"], path, PlanFormatError, "X_OG", single=True, todo=todo)
+    if "X_WO" in found:
+        found["X_WO"] = fileio.check_poses(found["X_WO"], path, PlanFormatError, "X_WO", todo=todo)
     if "task" in found:
         if found["task"].size != 1:
             raise fileio.fail(PlanFormatError, path, "must be one string", field="task", todo=todo)
