@@ -60,9 +60,9 @@ def _plan_dir(tmp_path):
 
 
 @pytest.mark.parametrize("corrupt, needle", [
-    ("plan_bytes", "plan.npz"), ("plan_truncated", "plan.npz"), ("plan_nan", "'q'"),
-    ("report_list", "report.json"), ("report_deep", "nested"), ("report_type", "'task'"),
-    ("simulation_bad", "simulation.json"),
+    ("plan_bytes", "pickle"), ("plan_truncated", "truncated"), ("plan_nan", "'q'"), ("plan_sheared", "'X_OG'"),
+    ("report_list", "JSON array"), ("report_deep", "nested"), ("report_type", "'task'"),
+    ("simulation_bad", "'recording'"),
 ])
 @pytest.mark.parametrize("command", ["simulate", "view"])
 def test_corrupt_plan_directory_is_one_line(tmp_path, capsys, command, corrupt, needle):
@@ -74,6 +74,8 @@ def test_corrupt_plan_directory_is_one_line(tmp_path, capsys, command, corrupt, 
         (d / "plan.npz").write_bytes(b[: len(b) // 2])
     elif corrupt == "plan_nan":
         np.savez(d / "plan.npz", q=np.full((5, 6), np.nan), X_OG=np.eye(4))
+    elif corrupt == "plan_sheared":
+        np.savez(d / "plan.npz", q=np.zeros((5, 6)), X_OG=np.eye(4) + np.triu(np.full((4, 4), 0.1), 1) * [1, 1, 1, 0])
     elif corrupt == "report_list":
         (d / "report.json").write_text("[1, 2]")
     elif corrupt == "report_deep":
@@ -86,4 +88,5 @@ def test_corrupt_plan_directory_is_one_line(tmp_path, capsys, command, corrupt, 
         (d / "simulation.json").write_text('{"recording": [1, 2]}')
     args = [command, str(d)] + (["--seconds", "0"] if command == "view" else ["--no-html", "--no-figures"])
     assert main(args) == 2
-    _one_line_error(capsys, needle)
+    file = {"plan": "plan.npz", "repo": "report.json", "simu": "simulation.json"}[corrupt[:4]]
+    _one_line_error(capsys, needle, str(d / file))
