@@ -3,8 +3,8 @@
 Each check raises :class:`jfto_drake.errors.JftoError` with the flag, the value and what
 to do, so a run that cannot succeed ends within seconds, not after minutes of training.
 The task check here is about its files and units (the set loads, poses are finite rigid
-transforms in metres); whether the frames are within the arm's reach is the job of the
-data check that ``jfto plan`` runs next.
+transforms in metres); whether the frames are within the arm's reach is found by the
+planner's IK starts, after the models are trained.
 """
 from __future__ import annotations
 
@@ -25,9 +25,7 @@ def check_plan_args(args):
 
     Runs before torch, Drake or any model is loaded: integers in range, ``--out`` (and
     ``--cache``) writable, the task's files readable and in metres (``DemoSet.load``
-    validates every field and flags values that look like millimetres). Cheap
-    properties of the task itself (frames within the arm's reach) are checked after
-    this, on the returned set, before any model is trained.
+    validates every field and flags values that look like millimetres).
     """
     from jfto_drake.cli._common import load_task
     from jfto_drake.fileio import check_output_path

@@ -50,8 +50,7 @@ def _scene_writer(path, ctx, result) -> None:
 def run(args) -> int:
     from jfto_drake.cli.checks import check_plan_args
 
-    # arguments, --out, --cache and the task's files, before torch or any model is loaded;
-    # the task's reach check (`jfto data check`) runs on the same loaded set right after
+    # arguments, --out, --cache and the task's files, before torch or any model is loaded
     check_plan_args(args)
     import torch
     from threadpoolctl import threadpool_limits
