@@ -90,3 +90,22 @@ def test_corrupt_plan_directory_is_one_line(tmp_path, capsys, command, corrupt, 
     assert main(args) == 2
     file = {"plan": "plan.npz", "repo": "report.json", "simu": "simulation.json"}[corrupt[:4]]
     _one_line_error(capsys, needle, str(d / file))
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("{not json", "not valid JSON"), ("[]", "JSON array"),
+    ('{"format": "jfto-recording", "format_version": 1, "t": [0.0]}', "'cameras': missing"),
+])
+def test_extract_from_a_broken_recording_is_one_line(tmp_path, capsys, text, needle):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from _file_fixtures import write_recording
+
+    rec = write_recording(tmp_path / "rec")
+    (rec / "recording.json").write_text(text)
+    out = tmp_path / "out"
+    assert main(["data", "extract", str(rec), "--out", str(out)]) == 2
+    _one_line_error(capsys, needle, str(rec / "recording.json"))
+    assert not out.exists()
