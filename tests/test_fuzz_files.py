@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _file_fixtures as FX  # noqa: E402
@@ -289,12 +291,32 @@ def _snapshot(root: Path) -> dict:
     return out
 
 
+def classify(name: str, case: Path, what: str) -> tuple[str, str | None]:
+    """Load the corrupted ``case`` of format ``name``: (outcome, why it is a failure or None)."""
+    _, load, error, _ = FORMATS[name]
+    before = _snapshot(case)
+    try:
+        ok = load(case)
+    except error as err:
+        if str(case) in str(err):
+            outcome, why = "clear errors", None
+        else:
+            outcome, why = "errors without the path", f"{what}: {type(err).__name__} without the path: {err}"
+    except Exception as err:  # noqa: BLE001 - every other exception is what the test looks for
+        outcome, why = "other exceptions", f"{what}: {type(err).__name__}: {err!s:.300}"
+    else:
+        outcome, why = ("harmless loads", None) if ok else ("silent loads", f"{what}: loaded but fails the format's checks")
+    if _snapshot(case) != before:
+        outcome, why = "disk changed", f"{what}: the loader changed files on disk"
+    return outcome, why
+
+
 def run_format(name: str, root: Path, n_cases: int | None = None, log: list | None = None) -> tuple[Counter, list[str]]:
     """Run the cases of format ``name`` under ``root``; (counts, descriptions of the failures).
 
     ``log``, when given, receives one line per case: the corruption and how it ended.
     """
-    write, load, error, n_default = FORMATS[name]
+    write, _, _, n_default = FORMATS[name]
     pristine = write(root / "pristine")
     files = sorted(p for p in pristine.iterdir() if p.is_file())
     counts, bad = Counter(), []
@@ -304,30 +326,13 @@ def run_format(name: str, root: Path, n_cases: int | None = None, log: list | No
         shutil.copytree(pristine, case)
         target = case / files[i % len(files)].name
         what = f"{name} case {i} {target.name}: " + mutate(rng, target)
-        before = _snapshot(case)
+        outcome, why = classify(name, case, what)
         counts["cases"] += 1
-        try:
-            ok = load(case)
-        except error as err:
-            if str(case) in str(err):
-                counts["clear errors"] += 1
-            else:
-                counts["errors without the path"] += 1
-                bad.append(f"{what}: {type(err).__name__} without the path: {err}")
-        except Exception as err:  # noqa: BLE001 - every other exception is what the test looks for
-            counts["other exceptions"] += 1
-            bad.append(f"{what}: {type(err).__name__}: {err!s:.300}")
-        else:
-            if ok:
-                counts["harmless loads"] += 1
-                if log is not None:
-                    log.append(f"{what}: harmless load")
-            else:
-                counts["silent loads"] += 1
-                bad.append(f"{what}: loaded but fails the format's checks")
-        if _snapshot(case) != before:
-            counts["disk changed"] += 1
-            bad.append(f"{what}: the loader changed files on disk")
+        counts[outcome] += 1
+        if why:
+            bad.append(why)
+        if log is not None:
+            log.append(f"{what}: {outcome}")
     return counts, bad
 
 
@@ -350,6 +355,43 @@ def test_every_corruption_is_a_clear_error_or_a_harmless_load(name, tmp_path):
     assert not bad, "\n".join(bad)
 
 
+_JSON_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=6),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=4), inner, max_size=3),
+    max_leaves=6)
+
+
+@pytest.fixture(scope="module")
+def pristine(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pristine")
+    return {name: FORMATS[name][0](root / name) for name in FORMATS}
+
+
+@pytest.mark.parametrize("name", list(FORMATS))
+@settings(derandomize=True, max_examples=25, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(data=st.data())
+def test_any_json_value_in_any_field(name, pristine, tmp_path_factory, data):
+    """Hypothesis puts arbitrary JSON (odd floats, huge ints, unicode, nesting) in one field."""
+    src = pristine[name]
+    jsons = sorted(p.name for p in src.iterdir() if p.suffix == ".json")
+    fname = data.draw(st.sampled_from(jsons))
+    doc = json.loads((src / fname).read_text())
+    nodes = _nodes(doc)
+    path, _ = nodes[data.draw(st.integers(0, len(nodes) - 1))]
+    value = data.draw(_JSON_VALUES)
+    parent = doc
+    for k in path[:-1]:
+        parent = parent[k]
+    parent[path[-1]] = value
+    case = Path(shutil.copytree(src, tmp_path_factory.mktemp(name) / "case"))
+    (case / fname).write_text(json.dumps(doc))
+    outcome, why = classify(name, case, f"{name} {fname} {path}={value!r:.60}")
+    assert why is None, why
+    assert outcome in ("clear errors", "harmless loads")
+
+
 def test_the_suite_holds_at_least_150_cases():
     assert sum(f[3] for f in FORMATS.values()) >= 150
 
@@ -363,7 +405,8 @@ if __name__ == "__main__":
             log = [] if "-v" in sys.argv else None
             counts, bad = run_format(name, Path(tmp) / name, log=log)
             for line in log or []:
-                print("   ", line)
+                if "harmless" in line:
+                    print("   ", line)
             total += counts
             print(f"{name:10s} " + ", ".join(f"{k} {v}" for k, v in counts.items()))
             for b in bad:

@@ -496,6 +496,9 @@ class GraspModel:
             hidden = tuple(int(h) for h in hidden_l)
         except (KeyError, TypeError, ValueError) as err:
             raise CheckpointError(f"{jf}: bad encoding/hidden fields: {err}") from err
+        if not isinstance(meta.get("report") or {}, dict):
+            raise fileio.fail(CheckpointError, jf, "must be a JSON object (the training report)", field="report",
+                              todo=todo)
         t = fileio.read_safetensors(wf, error=CheckpointError, framework="numpy", todo=todo)
         sizes = [enc.dim, *hidden, 1]
         weights = []
