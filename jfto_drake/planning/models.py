@@ -23,6 +23,7 @@ import numpy as np
 
 from jfto_drake.errors import JftoError
 
+from .cache_dir import default_cache_dir  # noqa: F401 - part of this module's API
 from .problem import PlanningContext, ProblemCfg
 
 MODEL_CACHE_VERSION = 4  # 2: grasp model trained on mesh points and normals; 3: grasp defaults with three mining
@@ -56,10 +57,6 @@ class ModelCfg:
         soldering_iron, see GraspModelConfig)."""
         return cls(density={"n_iters": 300, "fast_iters": 300, "fast_points": 1024, "hidden": 64},
                    grasp={"epochs": 30, **QUICK_GRASP_MINING}, field="grid")
-
-
-def default_cache_dir() -> Path:
-    return Path(os.environ.get("JFTO_CACHE", Path.home() / ".cache" / "jfto_drake"))
 
 
 def task_content_hash(task_dir: str | Path) -> str:
