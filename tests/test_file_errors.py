@@ -308,3 +308,34 @@ def test_plan_fails_before_any_model_is_loaded(tmp_path, extra, needle):
 def test_data_show_to_an_unwritable_path(tmp_path):
     rc, err, _ = _cli(["data", "show", "--task", "cup", "--out", "/proc/x.png"], tmp_path)
     assert rc == 2 and "Traceback" not in err and "/proc/x.png" in err and "cannot write" in err, err
+
+
+def test_out_of_reach_task_fails_within_seconds(tmp_path):
+    """Every frame 1.5 m beyond the shipped tasks: refused before torch is imported."""
+    import time
+
+    from jfto_drake.data.demoset import DemoSet
+
+    d = FX.write_demoset(tmp_path / "far")
+    ds = DemoSet.load(d)
+    for x in ds:
+        x.X_WO[:, 0, 3] += 1.5
+    ds.save(d)
+    t0 = time.perf_counter()
+    rc, err, torch_loaded = _cli(["plan", "--task", str(d), "--out", str(tmp_path / "out")], tmp_path)
+    assert rc == 2 and "Traceback" not in err and str(d) in err and "within the arm's reach" in err, err
+    assert not torch_loaded and time.perf_counter() - t0 < 60, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_reach_bound_and_the_shipped_tasks_within_it():
+    from jfto_drake.cli.checks import arm_reach, check_task_reach
+    from jfto_drake.data.demoset import DemoSet
+    from jfto_drake.data.registry import TASK_NAMES, resolve_task
+
+    shoulder, reach = arm_reach()
+    np.testing.assert_allclose(shoulder, [0.0, 0.0, 0.123])
+    # 0.28503 + |(0.021984, 0.25075)| + |(0, 0.091, 0.0014165)| + 0.1172 (joint3 .. G in piper.urdf)
+    assert abs(reach - 0.74495) < 1e-4
+    for name in TASK_NAMES:
+        check_task_reach(name, DemoSet.load(resolve_task(name)))
