@@ -40,7 +40,8 @@ def check_plan_args(args):
     _positive_int(args.waypoints, "--waypoints", 2, "the plan needs T + 1 >= 2 waypoints (default 33)")
     _positive_int(args.starts, "--starts", 1, "the number of initial guesses (default 4)")
     _positive_int(args.workers, "--workers", 1, "the number of local processes (default 1)")
-    _positive_int(args.iterations, "--iterations", 1, "a positive number of solver iterations")
+    if args.iterations is not None and args.iterations < 1:  # the wording `jfto plan` has always used
+        raise JftoError(f"--iterations must be a positive number of iterations, got {args.iterations}")
     _positive_int(args.seed, "--seed", 0, "seeds are non-negative integers")
     if args.parameterization == "bspline":
         from jfto_drake.planning.bspline import BsplineCfg
