@@ -156,6 +156,10 @@ def summary_lines(rep: dict) -> list[str]:
 
 
 def run(args) -> int:
+    from jfto_drake.cli.checks import check_plan_args
+
+    # arguments, --out, --cache and the task's files, before torch or any model is loaded
+    check_plan_args(args)
     import torch
     from threadpoolctl import threadpool_limits
 
