@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from jfto_drake.planning.planner import PlannerCfg, ProgramStrategy, q0_constraints, solve_start, waypoint_strategy
+from jfto_drake.planning.planner import PlannerCfg, PlannerConfigError, ProgramStrategy, q0_constraints, solve_start, waypoint_strategy
 from jfto_drake.planning.program import _difference_matrix, _difference_matrix_sparse, build_trajectory_program
 from jfto_drake.planning.solvers import SnoptCfg, SolveStatus, solve_program
 from jfto_drake.planning.starts import Start
@@ -67,6 +67,24 @@ def test_waypoint_strategy_imposes_every_constraint_from_the_first_step(toy):
     assert "velocity_limits" in tp.bindings
     names = {a.name for a in tp.constraints}
     assert {c.name for c in s.q0_constraints} <= names
+
+
+def test_q0_is_scaled_for_snopt_only(toy):
+    """SNOPT works on q_0 / q0_scale (Drake's variable scaling, set on q_0's six variables only);
+    IPOPT's program and a configuration with ``q0_scale=None`` are unscaled; a bad scale is refused."""
+    ctx, _, start = toy
+    obj = ctx.objective("joint", ref_demo=0)
+    s = waypoint_strategy(ctx, PlannerCfg(n_starts=1), start, obj)
+    assert s.q0_scale == PlannerCfg().q0_scale == 0.1
+    tp = s.build(ctx, PlannerCfg(n_starts=1), start.q)
+    scaling = tp.prog.GetVariableScaling()
+    q0_idx = {int(tp.prog.FindDecisionVariableIndex(v)) for v in tp.q_vars[0]}
+    assert set(scaling) == q0_idx and all(v == 0.1 for v in scaling.values())
+    assert waypoint_strategy(ctx, PlannerCfg(n_starts=1, solver="ipopt"), start, obj).q0_scale is None
+    assert waypoint_strategy(ctx, PlannerCfg(n_starts=1, q0_scale=None), start, obj).build(
+        ctx, PlannerCfg(n_starts=1), start.q).prog.GetVariableScaling() == {}
+    with pytest.raises(PlannerConfigError, match="q0_scale"):
+        PlannerCfg(q0_scale=0.0)
 
 
 def test_a_binding_q0_constraint_holds_and_moves_the_optimum(toy):

@@ -60,6 +60,12 @@ class PlannerCfg:
     #: max(1, |v0|) above its own start's objective v0; one that lost more is kept and the next
     #: starts are solved too (the best verified wins). None: the first verified plan ends it
     first_verified_max_loss: float | None = 0.05
+    #: SNOPT works on q_0 / q0_scale in the waypoint programs without the smooth grasp tests (Drake's
+    #: ``SetVariableScaling``): q_0 moves the grasp and with it every later object pose, so the cost's
+    #: curvature along q_0 is 10-1000x that along the other waypoints, and SNOPT's first quasi-Newton
+    #: steps assume it uniform. Without it saw's SNOPT solve stalls at its start. None: unscaled
+    #: (``docs/decisions.md``, "one solve path")
+    q0_scale: float | None = 0.1
     reach_pos_tol_m: float = 0.01       # an initial guess "reaches" a waypoint within these
     reach_rot_tol_rad: float = 0.1
     snopt: SnoptCfg = field(default_factory=SnoptCfg)
@@ -104,6 +110,8 @@ class PlannerCfg:
             raise PlannerConfigError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.n_starts < 1:
             raise PlannerConfigError(f"n_starts must be >= 1, got {self.n_starts}")
+        if self.q0_scale is not None and not (np.isfinite(self.q0_scale) and self.q0_scale > 0):
+            raise PlannerConfigError(f"q0_scale must be a positive number or None, got {self.q0_scale}")
         if self.first_verified_max_loss is not None and not self.first_verified_max_loss >= 0:
             raise PlannerConfigError(f"first_verified_max_loss must be >= 0 or None, got {self.first_verified_max_loss}")
         if self.method == "sequential" and self.solver == "adam":
@@ -294,7 +302,8 @@ class ProgramStrategy:
     sequential baseline's grasp stage; ``fix_q0``: q_0 pinned (its trajectory stage); ``limits``: the
     velocity (and acceleration) rows; ``q0_constraints``: the constraints on the grasp configuration
     (:func:`q0_constraints`); ``collision``: the per-waypoint scene clearance and self-collision
-    constraints; ``solver``: the solver's settings."""
+    constraints; ``solver``: the solver's settings; ``q0_scale``: SNOPT works on q_0 / q0_scale
+    (``PlannerCfg.q0_scale``), None: unscaled."""
 
     cost_name: str
     objective: Any
@@ -304,6 +313,7 @@ class ProgramStrategy:
     q0_constraints: tuple
     collision: bool
     solver: Any
+    q0_scale: float | None = None
 
     def build(self, ctx: PlanningContext, cfg: PlannerCfg, q_init: np.ndarray):
         """The :class:`~jfto_drake.planning.program.TrajectoryProgram` this strategy describes."""
@@ -316,14 +326,20 @@ class ProgramStrategy:
         if self.collision:
             _add_clearance_constraint(tp, ctx, self.objective)
             _add_self_collision(tp, ctx)
+        if self.q0_scale is not None:
+            for v in tp.q_vars[0]:
+                tp.prog.SetVariableScaling(v, float(self.q0_scale))
         return tp
 
 
 def waypoint_strategy(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj) -> ProgramStrategy:
     """The joint or distance method's program for ``start``: every waypoint free, the limits, the
-    constraints on q_0 (the grasp-on-object bound taken at ``start``'s grasp), the collision ones."""
+    constraints on q_0 (the grasp-on-object bound taken at ``start``'s grasp), the collision ones;
+    q_0 scaled for SNOPT where the smooth grasp tests are not held (with them, figure8's scaled
+    second-pass plan verified but dropped the object in simulation)."""
+    scale = cfg.q0_scale if cfg.solver == "snopt" and _grasp_geometry(ctx, cfg) is None else None
     return ProgramStrategy(f"jfto_{cfg.method}", obj, len(start.q), None, True,
-                           tuple(q0_constraints(ctx, obj, cfg, start.q[0])), True, cfg.solver_cfg())
+                           tuple(q0_constraints(ctx, obj, cfg, start.q[0])), True, cfg.solver_cfg(), scale)
 
 
 def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj, q_init: np.ndarray):
