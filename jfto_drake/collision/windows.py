@@ -119,11 +119,14 @@ class CollisionWindows:
         liftoff_phase: lift-off window as a fraction of the waypoints from t = 0.
         contacts: the contact phases.
         source: where ``liftoff_phase`` came from (for reports).
+        contacts_source: where ``contacts`` came from: the task's ``extra.contact_phases`` or,
+            when it declares none, what was detected in the demonstrations and why.
     """
 
     liftoff_phase: float = LIFTOFF_FRACTION
     contacts: tuple[ContactPhase, ...] = field(default_factory=tuple)
     source: str = "default"
+    contacts_source: str = "none"
 
     def __post_init__(self) -> None:
         lp = float(self.liftoff_phase)
@@ -137,7 +140,7 @@ class CollisionWindows:
 
     def to_dict(self) -> dict:
         return {"liftoff_phase": self.liftoff_phase, "source": self.source,
-                "contacts": [c.to_dict() for c in self.contacts]}
+                "contacts": [c.to_dict() for c in self.contacts], "contacts_source": self.contacts_source}
 
 
 def contact_phase_from_demos(demos, fixture: str, start: float, end: float, n_samples: int | None = None,
@@ -167,17 +170,48 @@ def task_windows(demos) -> CollisionWindows:  # noqa: ANN001
         lp, source = float(ph.liftoff_phase(demos)), "jfto_drake.data.phases.liftoff_phase(demos)"
     else:
         lp, source = LIFTOFF_FRACTION, f"default LIFTOFF_FRACTION = {LIFTOFF_FRACTION}"
-    if ph is not None and hasattr(ph, "contact_phases"):
+    if "contact_phases" in extra:
         try:
-            spec = ph.contact_phases(demos)
+            spec = ph.contact_phases(demos) if ph is not None else extra["contact_phases"]
         except ValueError as e:  # a malformed entry: the same error type as the checks below
             raise SceneCloudError(str(e)) from e
+        contacts_source = f"task.json extra.contact_phases ({len(spec)} declared)"
     else:
-        spec = extra.get("contact_phases", [])
+        spec, contacts_source = detected_contact_phases(demos)
     contacts = []
     for c in spec or []:
         try:
             contacts.append(contact_phase_from_demos(demos, str(c["fixture"]), float(c["start"]), float(c["end"])))
         except (KeyError, TypeError) as e:
             raise SceneCloudError(f"contact phase {c!r} must be a dict with 'fixture', 'start', 'end': {e}") from e
-    return CollisionWindows(lp, tuple(contacts), source)
+    return CollisionWindows(lp, tuple(contacts), source, contacts_source)
+
+
+def detected_contact_phases(demos) -> tuple[list[dict], str]:  # noqa: ANN001
+    """Contact phases found in the demonstrations when the task declares none: the phases where the
+    carried object's points come within a few mm of the scene cloud while it moves, or where it is
+    put down at the end (:func:`jfto_drake.data.check.detect_scene_contacts`), merged over the
+    demonstrations into ``{"fixture": "scene", "start", "end"}`` intervals; and a sentence for the
+    report saying what was found and why."""
+    if getattr(demos, "scene_points_W", None) is None or len(demos.scene_points_W) == 0 or len(demos) == 0:
+        return [], "none declared; no scene cloud to detect contacts against"
+    from jfto_drake.data.check import CONTACT_DIST_M, detect_scene_contacts
+
+    rows = sorted(detect_scene_contacts(demos), key=lambda r: r["start"])
+    merged: list[dict] = []
+    for r in rows:
+        if merged and r["start"] <= merged[-1]["end"]:
+            m = merged[-1]
+            m["end"] = max(m["end"], r["end"])
+            m["demos"].add(r["demo"])
+            m["kinds"].add(r["kind"])
+        else:
+            merged.append({"start": r["start"], "end": r["end"], "demos": {r["demo"]}, "kinds": {r["kind"]}})
+    if not merged:
+        return [], (f"none declared; none detected (no demonstration brings the object within "
+                    f"{CONTACT_DIST_M * 1000:.0f} mm of the scene after lift-off)")
+    words = "; ".join(f"[{m['start']:.3f}, {m['end']:.3f}] ({' and '.join(sorted(k.replace('_', '-') for k in m['kinds']))}"
+                      f" in {len(m['demos'])} of {len(demos)} demonstrations)" for m in merged)
+    return ([{"fixture": "scene", "start": m["start"], "end": m["end"]} for m in merged],
+            f"none declared; detected in the demonstrations (object within {CONTACT_DIST_M * 1000:.0f} mm of the "
+            f"scene cloud after lift-off): {words}")

@@ -259,41 +259,23 @@ def _gpg_grasps_cached(P_O, N_O, gripper, seed: int, cache_dir: Path | None) -> 
     return X_gpg
 
 
-def reference_grasps_O(demos) -> np.ndarray:
-    """``task.json`` ``extra.reference_grasps_O`` (K, 4, 4) when the task ships them, else (0, 4, 4).
-
-    These are *not* human grasps: the benchmark generator designed each demonstration so
-    that the Piper can follow it with that grasp. The planner never plans with them; it only
-    uses the GPG grasps nearest to them as extra initial guesses (``grasp_candidates_O``).
-    """
-    md = getattr(demos, "metadata", None)
-    refs = (getattr(md, "extra", None) or {}).get("reference_grasps_O") if md is not None else None
-    if refs is None:
-        return np.zeros((0, 4, 4))
-    r = np.asarray(refs, float)
-    return r.reshape(-1, 4, 4) if r.size and r.size % 16 == 0 else np.zeros((0, 4, 4))
-
-
 #: a parallel-gripper grasp turned half a turn about its approach axis z_G: the same grasp
 #: with the fingers swapped, reached with the wrist turned by pi
 X_FLIP_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
 
 
 def grasp_candidates_O(demos, gripper, X_OG_human: np.ndarray, n_near: int = 32, n_spread: int | None = 256,
-                       seed: int = 0, cache_dir: str | Path | None = None, n_near_reference: int = 2,
+                       seed: int = 0, cache_dir: str | Path | None = None,
                        return_sources: bool = False, flipped: bool = True):
     """Grasp candidates for the initial guesses (K, 4, 4) in O.
 
     In this order: the human grasps mapped to the gripper; the ``n_near`` GPG grasps nearest
-    to them (D_SE3); for a benchmark task that ships ``extra.reference_grasps_O`` (grasps the
-    Piper can follow each demonstration with; not human grasps), the ``n_near_reference``
-    GPG grasps nearest to each of them -- GPG grasps sampled on the object like every other
-    candidate, used as *seeds* only (the report's ``starts[].source`` says so); then
-    ``n_spread`` more GPG grasps in a seeded random order (None: all of them). With
+    to them (D_SE3); then ``n_spread`` more GPG grasps in a seeded random order (None: all of
+    them). Only user inputs (the human grasps, the object's points) seed them. With
     ``flipped``, each GPG grasp is followed by its twin turned half a turn about z_G
     (:data:`X_FLIP_Z`; the same contacts, the wrist turned by pi: on cup the GPG grasps
     nearest the reachable ones were the flipped twins). With ``return_sources``: also the
-    (K,) source of each ("human", "gpg_near_human", "gpg_near_reference", "gpg", and
+    (K,) source of each ("human", "gpg_near_human", "gpg", and
     "...+flip" for a twin).
     """
     from .starts import rank_grasps_near_human
@@ -303,26 +285,13 @@ def grasp_candidates_O(demos, gripper, X_OG_human: np.ndarray, n_near: int = 32,
     order = rank_grasps_near_human(X_gpg, X_OG_human)
     near = [int(i) for i in order[:n_near]]
     used = set(near)
-    ref_idx: list[int] = []
-    X_ref = reference_grasps_O(demos)
-    if len(X_gpg) and len(X_ref) and n_near_reference > 0:
-        from jfto_drake import geometry as G
-
-        X2 = np.concatenate([X_gpg, X_gpg @ X_FLIP_Z])
-        D = G.pose_distance(X2[:, None], X_ref[None], 0.5)                 # (2N, K_ref)
-        for k in range(D.shape[1]):
-            for i in np.argsort(D[:, k], kind="stable")[:n_near_reference]:
-                i = int(i) % len(X_gpg)
-                if i not in used:
-                    used.add(i)
-                    ref_idx.append(i)
     rest = np.array([i for i in order[n_near:] if int(i) not in used], dtype=np.int64)
     rng = np.random.default_rng(seed)
     n_rest = len(rest) if n_spread is None else min(n_spread, len(rest))
     spread = rng.choice(rest, size=n_rest, replace=False) if len(rest) else rest
     X = [np.asarray(X_OG_human, float).reshape(-1, 4, 4)]
     src = ["human"] * len(X[0])
-    for idx, name in ((near, "gpg_near_human"), (ref_idx, "gpg_near_reference"), (list(spread), "gpg")):
+    for idx, name in ((near, "gpg_near_human"), (list(spread), "gpg")):
         for i in idx:
             X.append(X_gpg[int(i)][None])
             src.append(name)
@@ -392,12 +361,31 @@ def grasp_geometry_rank_cached(geometry, X_OG: np.ndarray, cache_dir: str | Path
     return _per_grasp_cached(f, len(X), lambda: geometry.rank(X), float)
 
 
-def carry_opening(demos, piper, clearance_m: float = 0.005) -> float:
-    """Gripper opening while carrying (m): the task's ``object_grasp_width_m`` (metadata
-    extra) plus ``clearance_m``, capped at the maximum opening; the maximum without it."""
+def carry_opening(demos, piper, X_OG: np.ndarray | None = None, clearance_m: float = 0.005) -> float:
+    """Gripper opening while carrying (m): the object's width between the pads
+    (``jfto_drake.grasp.grasp_width`` on the object points) plus ``clearance_m``, capped at
+    the maximum opening.
+
+    With ``X_OG`` (4, 4), at that grasp; without it, the median over the human grasps mapped
+    to the gripper (the grasps a user brings: the opening the optimisation starts from).
+    The maximum opening when no grasp holds object points between its pads.
+    """
+    from jfto_drake.grasp import grasp_width
+
     max_o = float(getattr(piper, "max_opening", 2 * piper.finger_travel))
-    w = (demos.metadata.extra or {}).get("object_grasp_width_m")
-    return max_o if w is None else float(min(max_o, float(w) + clearance_m))
+    X = human_grasps_gripper_O(demos) if X_OG is None else np.asarray(X_OG, float).reshape(-1, 4, 4)
+    w = grasp_width(X, demos.object_points_O, grasp_gripper(piper)) if len(X) else np.zeros(0)
+    w = w[np.isfinite(w)]
+    return max_o if len(w) == 0 else float(min(max_o, float(np.median(w)) + clearance_m))
+
+
+def grasp_carry_opening(ctx, X_OG: np.ndarray) -> float:
+    """The carrying opening at the planned grasp ``X_OG`` (:func:`carry_opening`); the context's
+    ``opening`` for a context without demonstrations or robot."""
+    demos, piper = getattr(ctx, "demos", None), getattr(ctx, "piper", None)
+    if demos is None or piper is None or getattr(demos, "object_points_O", None) is None:
+        return float(ctx.opening)
+    return carry_opening(demos, piper, X_OG)
 
 
 @dataclass

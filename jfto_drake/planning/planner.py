@@ -439,7 +439,9 @@ def default_path_checker(ctx: PlanningContext, interp: int = 10) -> Callable[[np
     kw = {} if windows is None else {"windows": windows}
 
     def check(q: np.ndarray, X_OG: np.ndarray) -> PathCheck:
-        r = verifier.verify(np.asarray(q, float), X_OG=X_OG, opening=ctx.opening, **kw)
+        from .models import grasp_carry_opening  # the opening follows from the grasp checked
+
+        r = verifier.verify(np.asarray(q, float), X_OG=X_OG, opening=grasp_carry_opening(ctx, X_OG), **kw)
         selfc = any(c.kind == "self" for c in r.collisions)
         where = "; ".join(f"{c.kind} {c.body_A}-{c.body_B} "
                           f"at waypoint {c.waypoint:.1f} ({c.distance_m:.4f} m)" for c in r.collisions[:3])
@@ -695,7 +697,14 @@ def _plan_pass(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | No
     return PlanResult(q=best.q, X_OG=X_OG, X_WO=X_WO, t_s=np.arange(len(best.q)) * ctx.dt,
                       success=bool(best.verification.success), best=best, candidates=cands, metrics=metrics,
                       terms=terms, starts_info=starts_info, unreachable_phases=unreachable, timing=timing,
-                      opening=float(ctx.opening), phase=np.asarray(ctx.phase, float))
+                      opening=_carry_opening_at(ctx, X_OG), phase=np.asarray(ctx.phase, float))
+
+
+def _carry_opening_at(ctx: PlanningContext, X_OG: np.ndarray) -> float:
+    """The carrying opening of the plan: at its grasp (``models.grasp_carry_opening``)."""
+    from .models import grasp_carry_opening
+
+    return grasp_carry_opening(ctx, X_OG)
 
 
 def plan_metrics(ctx: PlanningContext, best: Candidate, X_OG: np.ndarray, X_WO: np.ndarray,

@@ -159,8 +159,8 @@ class PlanningContext:
     X_OG_human: np.ndarray
     cfg: ProblemCfg = field(default_factory=ProblemCfg)
     X_OG_candidates: np.ndarray | None = None
-    #: (K,) where each candidate came from ("human", "gpg_near_human", "gpg_near_reference",
-    #: "gpg_random"), or None
+    #: (K,) where each candidate came from ("human", "gpg_near_human", "gpg", "...+flip"),
+    #: or None
     X_OG_candidate_sources: np.ndarray | None = None
     #: (K,) bool: the geometric grasp check of each candidate (precomputed, cached), or None
     X_OG_candidate_valid: np.ndarray | None = None

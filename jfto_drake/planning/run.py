@@ -62,6 +62,9 @@ def run_plan_job(job: PlanJob, progress: Callable | None = None, scene_writer: C
                           extra_timing={"load_models_s": t_load, "models_trained": info["trained"]})
     report["model_cache"] = info["cache_dir"]
     report["task_dir"] = str(Path(task_dir).resolve())
+    windows = ctx.collision_windows() if hasattr(ctx, "collision_windows") else None
+    if windows is not None:  # the lift-off window and the contact phases, and where each came from
+        report["collision_windows"] = windows.to_dict()
     paths = write_outputs(job.out_dir, report, result)
     if scene_writer is not None:
         try:

@@ -109,11 +109,15 @@ def simulate_dir(plan_dir: str | Path, task: str | None = None, cfg: SimCfg | No
         plan.opening = float(report["opening"])
     points_O = np.asarray(demos.object_mesh[0]) if demos.object_mesh is not None else demos.object_points_O
     faces_O = np.asarray(demos.object_mesh[1]) if demos.object_mesh is not None else None
+    from jfto_drake.collision.windows import detected_contact_phases
     from jfto_drake.data.phases import contact_phases
 
+    declared = "contact_phases" in ((demos.metadata.extra or {}) if demos.metadata is not None else {})
+    # the planner's contacts: the declared ones, else those found in the demonstrations
+    intended = contact_phases(demos) if declared else detected_contact_phases(demos)[0]
     res = simulate_plan(piper, plan, points_O, demos.scene_points_W, cfg, X_WO_demos=X_WO_demos,
                         progress=progress, object_faces_O=faces_O, fixtures_W=task_fixtures(demos),
-                        contact_phases=contact_phases(demos))
+                        contact_phases=intended)
     out = res.to_json()
     from jfto_drake.sim.grip import holding_margin
 
