@@ -381,9 +381,10 @@ def carry_opening(demos, piper, X_OG: np.ndarray | None = None, clearance_m: flo
 
 def grasp_carry_opening(ctx, X_OG: np.ndarray) -> float:
     """The carrying opening at the planned grasp ``X_OG`` (:func:`carry_opening`); the context's
-    ``opening`` for a context without demonstrations or robot."""
+    ``opening`` for a context without demonstrations, robot or gripper geometry (a stand-in arm)."""
     demos, piper = getattr(ctx, "demos", None), getattr(ctx, "piper", None)
-    if demos is None or piper is None or getattr(demos, "object_points_O", None) is None:
+    if demos is None or piper is None or getattr(demos, "object_points_O", None) is None or \
+            not (hasattr(piper, "max_opening") or hasattr(piper, "finger_travel")):
         return float(ctx.opening)
     return carry_opening(demos, piper, X_OG)
 
