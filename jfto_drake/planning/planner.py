@@ -95,6 +95,9 @@ class PlannerCfg:
     #: every demonstration, as the distance baseline's S_T) or "reference" (the one demonstration its
     #: initial guess follows); Table I depends on it (``docs/decisions.md``)
     sequential_target: str = "all"
+    #: the user's constraints (``jfto_drake.constraints``): in the waypoint programs (joint, distance,
+    #: the sequential second stage), as penalties in Adam's score, and in the verification
+    user_constraints: tuple = ()
 
     def __post_init__(self) -> None:
         if self.grasp_geometry not in GRASP_GEOMETRY_MODES:
@@ -266,6 +269,26 @@ def _add_self_collision(tp, ctx: PlanningContext) -> None:
         tp.bindings[f"self_collision_t{k}"] = b
 
 
+def user_constraints(ctx: PlanningContext, cfg: PlannerCfg, obj=None, tp=None, score=None, verification=None,
+                     plan: tuple | None = None):
+    """Where ``cfg.user_constraints`` (:mod:`jfto_drake.constraints`) enter the planner: added to the
+    waypoint program ``tp``; as penalties subtracted from Adam's ``score`` (the score is returned);
+    checked on a solved ``plan`` ``(q, X_OG, X_WO)``, each recorded by name in ``verification`` (a
+    broken one is a failure). Without user constraints nothing changes and ``score`` comes back."""
+    if not cfg.user_constraints:
+        return score
+    from jfto_drake import constraints as UC
+
+    if tp is not None:
+        UC.add_to_program(tp, ctx, obj, cfg.user_constraints)
+    if verification is not None:
+        UC.verify_constraints(verification, ctx, cfg.user_constraints, *plan)
+    if score is not None:
+        pen = UC.adam_penalty(ctx, obj, cfg.user_constraints)
+        return lambda q: score(q) - pen(q)
+    return score
+
+
 def _adam_score(ctx: PlanningContext, obj, cfg: PlannerCfg | None, q0_start: np.ndarray):
     """The objective minus the quadratic penalties of the constraints on q_0 that have one (Adam's form
     of them, :mod:`~jfto_drake.planning.terms`); the verification then checks the constraints."""
@@ -326,6 +349,8 @@ class ProgramStrategy:
         if self.collision:
             _add_clearance_constraint(tp, ctx, self.objective)
             _add_self_collision(tp, ctx)
+        if self.n_waypoints > 1:  # every waypoint program (not the sequential baseline's grasp stage)
+            user_constraints(ctx, cfg, self.objective, tp=tp)
         if self.q0_scale is not None:
             for v in tp.q_vars[0]:
                 tp.prog.SetVariableScaling(v, float(self.q0_scale))
@@ -387,7 +412,8 @@ def solve_adam_batch(ctx: PlanningContext, cfg: PlannerCfg, starts: list[Start])
     for demo in sorted({s.demo for s in starts}):
         idx = [i for i, s in enumerate(starts) if s.demo == demo]
         obj = ctx.objective(cfg.method, ref_demo=demo)
-        r = solve_adam(_adam_score(ctx, obj, cfg, starts[idx[0]].q[0]), np.stack([starts[i].q for i in idx]), lo, hi, vmax, ctx.dt, cfg.adam)
+        score = user_constraints(ctx, cfg, obj, score=_adam_score(ctx, obj, cfg, starts[idx[0]].q[0]))
+        r = solve_adam(score, np.stack([starts[i].q for i in idx]), lo, hi, vmax, ctx.dt, cfg.adam)
         objective = float(-obj.score(torch.as_tensor(r.q)[None]).detach()[0])  # the objective itself, no penalty
         out.append(Candidate(r.q, objective, r.status, r.note, True, r.solve_s, r.evaluations, idx[r.best_index],
                              demo, r.history, []))
@@ -663,6 +689,7 @@ def _plan_pass(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | No
         X_OG, X_WO = executed_object_trajectory(X_WG, ctx.X_WO_demos[c.demo, 0])
         c.verification = verify_plan(c.q, X_OG, lo, hi, vmax, ctx.dt, checker, gf, cfg.verify, gcheck,
                                      X_WO_exec=X_WO, X_WO_demos=ctx.X_WO_demos, phase=ctx.phase)
+        user_constraints(ctx, cfg, verification=c.verification, plan=(c.q, X_OG, X_WO))
         return bool(c.verification.success)
 
     best = None

@@ -1,7 +1,8 @@
 """``report.json`` and ``plan.npz`` for a :class:`~jfto_drake.planning.planner.PlanResult`.
 
 Fields follow docs/architecture.md ("report.json"); extras are welcome and documented here:
-``verification`` (every check and why it failed), ``terms`` (objective terms at the
+``verification`` (every check and why it failed), ``user_constraints`` (each user
+constraint: name, satisfied, worst violation, the phases where it is broken), ``terms`` (objective terms at the
 plan), ``candidates`` (per start: objective, status, verified), ``unreachable_phases``
 (phases no initial guess could reach by IK), ``cost_errors`` (caught exceptions).
 """
@@ -53,6 +54,7 @@ def build_report(result, task: str, method: str, solver: str, seed: int, extra_t
         "timing": timing,
         "versions": versions(),
         "verification": best.verification.to_dict(),
+        "user_constraints": list(getattr(best.verification, "user_constraints", [])),
         "terms": result.terms,
         # verified: True / False, or None when not checked (a better candidate verified first)
         "candidates": [{"start": c.start_index, "demo": c.demo, "objective": c.objective,

@@ -131,6 +131,9 @@ class Verification:
     # what the path checker said beside its verdict (PathCheck.details: where the least
     # clearance is, the clearance without the object's resting contact, ...)
     path_details: dict = field(default_factory=dict)
+    #: the user's constraints (``jfto_drake.constraints.verify_constraints``): name, satisfied, worst
+    #: violation, where (phases)
+    user_constraints: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
