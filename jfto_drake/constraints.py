@@ -170,6 +170,9 @@ class UserConstraint:
     units: str = "m"
     penalty_weight: float = 1e4
     penalty_margin: float = 0.0
+    #: configurations per segment the program's rows are taken at (1: the waypoints only); more
+    #: keep a constraint between the waypoints too, where the verification checks the dense path
+    program_samples: int = 1
 
     # the ctx-dependent parts (the object's up axis, the robot's spheres) are resolved here
     def bind(self, ctx) -> None:
@@ -201,40 +204,57 @@ class UserConstraint:
             return []
         T1, n_j = pc.q_vars.shape
         n = T1 * n_j
+        # the configurations the rows are taken at: the window's waypoints and, with
+        # ``program_samples`` > 1, points along each segment between two of them
+        inw = set(int(t) for t in idx)
+        ts, al = [], []
+        for t in sorted(inw):
+            ts.append(t)
+            al.append(0.0)
+            if t + 1 in inw:
+                for a in np.arange(1, self.program_samples) / self.program_samples:
+                    ts.append(t)
+                    al.append(float(a))
+        ts, al = np.asarray(ts), np.asarray(al)
+        N = len(ts)
+        W = np.zeros((N, T1))  # dense configurations = W @ q
+        W[np.arange(N), ts] = 1.0 - al
+        nxt = al > 0
+        W[np.flatnonzero(nxt), ts[nxt] + 1] = al[nxt]
+        Wt = torch.as_tensor(W)
         with torch.no_grad():
-            z = torch.zeros(1, T1, n_j, dtype=torch.float64)
-            k = int(self.residual_torch(z, *pc.poses_torch(z)).shape[-1])
+            z = torch.zeros(1, N, n_j, dtype=torch.float64)
+            k = int(self.residual_torch(z, z.new_zeros(1, N, 4, 4) + torch.eye(4, dtype=z.dtype),
+                                        z.new_zeros(1, N, 4, 4) + torch.eye(4, dtype=z.dtype)).shape[-1])
 
-        ii = torch.as_tensor(idx)
-
-        def rows(q, X_WG, X_OG):
-            return self.residual_torch(q, X_WG, X_WG @ GT.se3_inverse(X_OG)[:, None])[0][ii]  # (n_idx, k)
+        def rows(Q, X_WG, X_OG):
+            return self.residual_torch(Q, X_WG, X_WG @ GT.se3_inverse(X_OG)[:, None])[0]  # (N, k)
 
         def value_and_jac(x: np.ndarray):
             qn = np.asarray(x, float).reshape(1, T1, n_j)
-            q = torch.tensor(qn, requires_grad=True)
-            J = np.zeros((len(idx) * k, n))
+            Q = (Wt @ torch.as_tensor(qn[0]))[None].requires_grad_(True)
+            J = np.zeros((N * k, n))
             with torch.enable_grad():
-                X_WG = pc.X_WG_torch(q)
-                X_OG = pc.X_OG_torch(q[:, :1]).detach()
-                g = rows(q, X_WG, X_OG)
-                for j in range(k):  # with the grasp held, each row depends on its own waypoint only
-                    (gr,) = torch.autograd.grad(g[:, j].sum(), q, retain_graph=j < k - 1, allow_unused=True)
-                    gr = np.zeros((T1, n_j)) if gr is None else gr[0].numpy()
-                    for r, t in enumerate(idx):
-                        J[r * k + j, t * n_j:(t + 1) * n_j] = gr[t]
+                X_WG = pc.X_WG_torch(Q)
+                X_OG = pc.X_OG_torch(torch.as_tensor(qn[:, :1])).detach()
+                g = rows(Q, X_WG, X_OG)
+                for j in range(k):  # with the grasp held, each row depends on its own configuration only
+                    (gr,) = torch.autograd.grad(g[:, j].sum(), Q, retain_graph=j < k - 1, allow_unused=True)
+                    gr = np.zeros((N, n_j)) if gr is None else gr[0].numpy()
+                    # chain rule through the interpolation: d row_r / d q_t = W[r, t] * gr[r]
+                    J[j::k] = (W[:, :, None] * gr[:, None, :]).reshape(N, n)
             with torch.no_grad():  # q_0's part through the grasp
-                qd, X_WGd = q.detach(), X_WG.detach()
+                Qd, X_WGd = Q.detach(), X_WG.detach()
                 for i in range(n_j):
                     gs = []
                     for h in (GRASP_FD_STEP, -GRASP_FD_STEP):
                         q0 = torch.tensor(qn[:, :1])
                         q0[0, 0, i] += h
-                        gs.append(rows(qd, X_WGd, pc.X_OG_torch(q0)).reshape(-1).numpy())
+                        gs.append(rows(Qd, X_WGd, pc.X_OG_torch(q0)).reshape(-1).numpy())
                     J[:, i] += (gs[0] - gs[1]) / (2 * GRASP_FD_STEP)
             return g.detach().numpy().reshape(-1), J
 
-        m = len(idx) * k
+        m = N * k
         a = add_vector_constraint(pc.tp, value_and_jac, m, np.full(m, -np.inf), np.zeros(m), f"user:{self.name}")
         return [pc.tp.bindings[a.name]]
 
@@ -560,6 +580,7 @@ class Obstacles(UserConstraint):
     penalty_weight: float = 1e5
     penalty_margin: float = 0.003
     units: str = "m"
+    program_samples: int = 4
 
     def __post_init__(self) -> None:
         self.boxes = [(_vec3(c, "box center"), _vec3(s, "box size")) for c, s in self.boxes]
@@ -607,12 +628,29 @@ class Obstacles(UserConstraint):
         self._piper = ctx.piper
         self._object_points_O = np.asarray(ctx.demos.object_points_O, float)
         self._opening = float(ctx.opening)
-        if self._rsc is None:
-            raise ConstraintError("extra obstacles need the collision module's robot spheres (a Piper context)")
+        self._fk = ctx.fk
+        if self._rsc is None and not (hasattr(ctx.fk, "sphere_centers_W") and hasattr(ctx.fk, "radii")):
+            raise ConstraintError("extra obstacles need the robot's collision spheres: a Piper context "
+                                  "(its RobotSceneCollision) or an FK with sphere_centers_W(q) and radii")
+
+    def _points_torch(self, q: torch.Tensor, X_OG: torch.Tensor):
+        """The robot's spheres and the carried object's points (B, T+1, P, 3), their radii (P,) and
+        which count (B, T+1, P): the collision module's set, or a stand-in FK's spheres plus the
+        object's cloud."""
+        if self._rsc is not None:
+            return self._rsc.points_W(q, X_OG)
+        B, T1 = q.shape[:2]
+        c = self._fk.sphere_centers_W(q.reshape(B * T1, -1)).reshape(B, T1, -1, 3)
+        X_WO = self._fk.X_WG(q.reshape(B * T1, -1)).reshape(B, T1, 4, 4) @ GT.se3_inverse(X_OG)[:, None]
+        P = torch.as_tensor(self._object_points_O, dtype=q.dtype)
+        o = (X_WO[..., :3, :3] @ P.T + X_WO[..., :3, 3:4]).transpose(-1, -2)
+        pts = torch.cat([c, o], dim=2)
+        radii = torch.cat([torch.as_tensor(self._fk.radii, dtype=q.dtype), torch.zeros(len(P), dtype=q.dtype)])
+        return pts, radii, torch.ones(pts.shape[:3], dtype=torch.bool)
 
     def _clearances_torch(self, q: torch.Tensor, X_WG: torch.Tensor, X_WO: torch.Tensor) -> torch.Tensor:
         X_OG = (GT.se3_inverse(X_WO[:, 0]) @ X_WG[:, 0])
-        pts, radii, active = self._rsc.points_W(q, X_OG)
+        pts, radii, active = self._points_torch(q, X_OG)
         d = self.distance_torch(pts) - radii
         return torch.where(active, d, torch.full_like(d, 1.0))
 
@@ -623,9 +661,17 @@ class Obstacles(UserConstraint):
         return (self.margin_m - soft)[..., None]
 
     def penalty_torch(self, q, X_WO, X_WG=None, phase=None):
+        """The squared shortfall of clearance at the window's waypoints and ``program_samples``
+        points along each segment between them (as the program's rows)."""
         ph = np.linspace(0, 1, q.shape[1]) if phase is None else phase
-        idx = torch.as_tensor(self.waypoints(ph))
-        d = self._clearances_torch(q, X_WG, X_WO)[:, idx]
+        idx = self.waypoints(ph)
+        seg = idx[np.isin(idx + 1, idx)]
+        a = torch.as_tensor(np.arange(1, self.program_samples) / self.program_samples, dtype=q.dtype)
+        between = (q[:, seg, None] + a[:, None] * (q[:, seg + 1] - q[:, seg])[:, :, None]).reshape(q.shape[0], -1, q.shape[2])
+        Q = torch.cat([q[:, :1], q[:, idx], between], dim=1)  # q_0 first: the grasp is read from it
+        X_OG = GT.se3_inverse(X_WO[:, 0]) @ X_WG[:, 0]
+        pts, radii, active = self._points_torch(Q, X_OG)
+        d = torch.where(active, self.distance_torch(pts) - radii, torch.full_like(pts[..., 0], 1.0))[:, 1:]
         return self.penalty_weight * (torch.relu(self.margin_m + self.penalty_margin - d) ** 2).sum(dim=(1, 2))
 
     def violation_numpy(self, q, X_WG, X_WO):
@@ -637,6 +683,15 @@ class Obstacles(UserConstraint):
         out = np.full(len(q), -np.inf)
         P_O = self._object_points_O
         X_GO = np.linalg.inv(X_OG)
+        if self._rsc is None:  # a stand-in FK: its spheres and the object's cloud on the dense path
+            dense = np.vstack([(q[:-1, None] + s[:, None] * (q[1:] - q[:-1])[:, None]).reshape(-1, q.shape[1]), q[-1:]])
+            with torch.no_grad():
+                qt = torch.as_tensor(dense.reshape(1, -1, q.shape[1]))
+                d = self._clearances_torch(qt, self._fk.X_WG(qt[0])[None],
+                                           self._fk.X_WG(qt[0])[None] @ torch.as_tensor(np.linalg.inv(X_OG)))[0]
+            d = d.amin(-1).numpy()
+            return np.array([self.margin_m - d[t * len(s):(t + 1) * len(s)].min() if t < len(q) - 1
+                             else self.margin_m - d[-1] for t in range(len(q))])
         for t in range(len(q)):
             seg = [q[t]] if t == len(q) - 1 else [q[t] + a * (q[t + 1] - q[t]) for a in s]
             worst = np.inf
@@ -936,3 +991,44 @@ def verify_constraints(verification, ctx, constraints, q: np.ndarray, X_OG: np.n
 def obstacles_of(constraints) -> list[Obstacles]:
     """The :class:`Obstacles` among ``constraints``."""
     return [c for c in constraints if isinstance(c, Obstacles)]
+
+
+def find_conflicts(ctx, constraints) -> list[str]:
+    """The user constraints that no plan can meet, whatever the solver does, each named with the
+    phases: joint bounds (:class:`JointBounds`, :class:`FinalConfiguration`, ...) that leave a joint
+    no value within the robot's limits or each other's, and "inside a box" constraints on the same
+    point whose boxes do not overlap at a waypoint both cover. Empty when none is found (others,
+    e.g. an orientation no reachable pose has, show up as violations in the verification)."""
+    phase = np.asarray(ctx.phase, float)
+    p = ctx.piper
+    lo_l, hi_l = np.asarray(p.q_lower, float), np.asarray(p.q_upper, float)
+    T1 = len(phase)
+    lo_t, hi_t = np.tile(lo_l, (T1, 1)), np.tile(hi_l, (T1, 1))
+    who: dict = {}
+    for c in constraints:
+        if isinstance(c, JointBounds):
+            for t in c.waypoints(phase):
+                lo_t[t] = np.maximum(lo_t[t], c.lower)
+                hi_t[t] = np.minimum(hi_t[t], c.upper)
+                for j in range(6):
+                    if np.isfinite(c.lower[j]) or np.isfinite(c.upper[j]):
+                        who.setdefault((int(t), j), []).append(c.name)
+    out, seen = [], {}
+    for t, j in zip(*np.nonzero(lo_t > hi_t + 1e-12)):
+        key = (j, tuple(who.get((int(t), j), [])))
+        seen.setdefault(key, []).append(round(float(phase[t]), 4))
+    for (j, names), phases in seen.items():
+        out.append(f"joint {j + 1}: {', '.join(repr(n) for n in names)} and the joint limits "
+                   f"[{lo_l[j]:.3f}, {hi_l[j]:.3f}] rad leave no value at phases {phases}")
+    boxes = [c for c in constraints if isinstance(c, _PointBox) and c.inside]
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            if a.of != b.of or not np.allclose(a.point_O, b.point_O):
+                continue
+            both = np.intersect1d(a.waypoints(phase), b.waypoints(phase))
+            lo = np.maximum(a.center - a.size / 2 + a.margin_m, b.center - b.size / 2 + b.margin_m)
+            hi = np.minimum(a.center + a.size / 2 - a.margin_m, b.center + b.size / 2 - b.margin_m)
+            if len(both) and np.any(lo > hi):
+                out.append(f"{a.name!r} and {b.name!r} ask the {a.of}'s point to be inside two boxes that do not "
+                           f"overlap, at phases {[round(float(phase[t]), 4) for t in both]}")
+    return out
