@@ -1,7 +1,22 @@
 """jfto-drake: Joint Flow Trajectory Optimization for the AgileX Piper, in Drake.
 
 Heavy dependencies (pydrake, torch, open3d) load lazily: ``import jfto_drake`` is light,
-and ``DemoSet`` / ``FlowDensity`` import their modules on first use.
+and every name below imports its module on first use.
+
+The planning API (``jfto_drake.api``)::
+
+    import jfto_drake as jfto
+
+    task = jfto.load_task("cup")
+    planner = jfto.Planner(task, solver="snopt", seed=0, quick=True)
+    planner.constrain(jfto.ObjectUpright(until_phase=0.4, tol_rad=0.15))
+    plan = planner.plan()              # plan.success, plan.metrics, plan.report, plan.q, plan.X_OG
+    plan.show(); plan.save("out/cup"); sim = plan.simulate()
+
+User constraints (``jfto_drake.constraints``): ``ObjectOrientationCone``, ``ObjectUpright``,
+``ObjectInBox``, ``ObjectOutsideBox``, ``GripperInBox``, ``GripperOutsideBox``, ``PoseAtPhase``,
+``FinalConfiguration``, ``InitialConfiguration``, ``JointBounds``, ``Obstacles``, ``AvoidBox`` and
+``DrakeHook`` (your own pydrake constraints on the program).
 """
 from __future__ import annotations
 
@@ -11,6 +26,14 @@ _LAZY = {
     "DemoSet": ("jfto_drake.data.demoset", "DemoSet"),
     "Demonstration": ("jfto_drake.data.demoset", "Demonstration"),
     "FlowDensity": ("jfto_drake.density", "FlowDensity"),
+    "load_task": ("jfto_drake.api", "load_task"),
+    "Task": ("jfto_drake.api", "Task"),
+    "Planner": ("jfto_drake.api", "Planner"),
+    "Plan": ("jfto_drake.api", "Plan"),
+    **{n: ("jfto_drake.constraints", n) for n in (
+        "UserConstraint", "ObjectOrientationCone", "ObjectUpright", "ObjectInBox", "ObjectOutsideBox",
+        "GripperInBox", "GripperOutsideBox", "PoseAtPhase", "FinalConfiguration", "InitialConfiguration",
+        "JointBounds", "Obstacles", "AvoidBox", "DrakeHook", "ProgramContext", "ConstraintError")},
 }
 
 
