@@ -16,12 +16,12 @@ NOTEBOOKS = sorted((REPO / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 HERE = [p for p in NOTEBOOKS if p.stem[:2] in ("01", "02", "05")]
 
 
-def test_the_five_notebooks_exist_and_are_stripped():
+def test_the_notebooks_exist_and_are_stripped():
     import nbformat
 
     names = [p.stem for p in NOTEBOOKS]
     assert names == ["01_quickstart", "02_solver_comparison", "03_multimodality",
-                     "04_your_own_demonstrations", "05_simulate"], names
+                     "04_your_own_demonstrations", "05_simulate", "06_constraints"], names
     for p in NOTEBOOKS:
         nb = nbformat.read(p, as_version=4)
         for c in nb.cells:
