@@ -575,7 +575,10 @@ class Obstacles(UserConstraint):
     margin_m: float = 0.005
     window: tuple = (0.0, 1.0)
     name: str = "obstacles"
-    softmin_m: float = 0.001
+    #: the smooth minimum's temperature (m): a lower bound of the exact clearance, smooth enough for
+    #: SNOPT (measured on the toy arm of tests/test_constraints.py, a 1 cm ball on the path: 1 mm left
+    #: 5.7 mm of violation at SNOPT's iteration limit, 5 mm 0.3 mm, 10 mm none with 8 mm to spare)
+    softmin_m: float = 0.005
     interp: int = 10
     penalty_weight: float = 1e5
     penalty_margin: float = 0.003

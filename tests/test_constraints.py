@@ -151,20 +151,20 @@ def test_ipopt_and_nlopt_honour_a_final_configuration(toy, solver):
 
 
 @pytest.mark.slow
-def test_an_extra_obstacle_on_the_path_is_pushed_out_of_the_way(toy, free_plan):
-    """A 1 cm sphere at the demonstrated phase-0.5 position of the object: the carried object's
-    cloud runs 2.3 cm into it (its margin included). With the obstacle's rows (waypoints and
-    points between them) SNOPT leaves at most 6 mm on the densely checked path, and the report
-    names what is left (measured: 5.7 mm at phase 0.75, about 2 min on the toy)."""
+def test_an_extra_obstacle_on_the_path_is_cleared_between_the_waypoints(toy, free_plan):
+    """A 1 cm ball at the demonstrated phase-0.5 position of the object: the carried object's cloud
+    runs 1.3 cm into it (its 5 mm margin included). With the obstacle's rows (at the waypoints and
+    three points between each two) the plan clears it on the densely checked path (about 1.5 min)."""
     ctx = toy[0]
-    c = C.Obstacles(spheres=[(ctx.X_WO_demos[0, 4, :3, 3], 0.01)], margin_m=0.005, name="ball")
-    free = _check(c, free_plan, ctx)
-    assert not free["satisfied"] and free["worst_violation"] > 0.02
-    p = _planner(toy, "snopt", C.Obstacles(spheres=[(ctx.X_WO_demos[0, 4, :3, 3], 0.01)], margin_m=0.005,
-                                           name="ball")).plan()
+
+    def ball():
+        return C.Obstacles(spheres=[(ctx.X_WO_demos[0, 4, :3, 3], 0.01)], margin_m=0.005, softmin_m=0.01, name="ball")
+
+    free = _check(ball(), free_plan, ctx)
+    assert not free["satisfied"] and free["worst_violation"] > 0.01
+    p = _planner(toy, "snopt", ball()).plan()
     u = _only(p)
-    assert u["worst_violation"] <= 0.3 * free["worst_violation"]
-    assert u["satisfied"] == (u["worst_violation"] <= TOL) and p.success == u["satisfied"]
+    assert u["satisfied"] and u["min_clearance_m"] >= 0.005 - TOL and p.success, p.failures
     assert u["min_clearance_m"] == pytest.approx(0.005 - u["worst_violation"])
 
 
