@@ -252,3 +252,45 @@ def test_bad_settings_name_the_field():
         C.Obstacles()
     with pytest.raises(C.ConstraintError, match="DrakeHook needs a function"):
         C.DrakeHook(42)
+
+
+def test_adam_honours_a_raw_drake_hook_as_a_penalty(toy):
+    """The hook's bindings give Adam a penalty (their values and Drake's AutoDiff gradients)."""
+    p = _planner(toy, "adam", C.DrakeHook(lambda pc: [pc.prog.AddLinearConstraint(pc.q_vars[4, 0] >= 0.3)],
+                                          name="joint1_at_half")).plan()
+    assert _only(p)["satisfied"] and p.q[4, 0] >= 0.3 - TOL and p.success, p.failures
+
+
+def test_a_drake_position_constraint_on_the_piper_is_checked_at_its_waypoint():
+    """An inverse_kinematics.PositionConstraint on the real Piper plant, bound to waypoint 2's
+    plant positions (the arm's variables and the fingers held at the carry opening): it holds at
+    the configuration whose G it was made from, and elsewhere fails by the position error beyond
+    its 1 cm box, at that waypoint's phase."""
+    from types import SimpleNamespace
+
+    from pydrake.multibody.inverse_kinematics import PositionConstraint
+
+    from jfto_drake.robot.piper import Piper
+
+    piper = Piper()
+    ctx = SimpleNamespace(piper=piper, opening=0.04, phase=np.linspace(0.0, 1.0, 5))
+    q = np.tile(piper.q_home, (5, 1))
+    q[2] += [0.3, 0.2, -0.2, 0.1, 0.2, 0.0]
+    target = piper.X_WG(q[2])[:3, 3]
+
+    def reach(pc):
+        p = pc.plant
+        c = PositionConstraint(p, p.world_frame(), target - 0.01, target + 0.01, p.GetFrameByName("G"),
+                               np.zeros(3), pc.plant_context())
+        return [pc.prog.AddConstraint(c, pc.full_position_vars(2))]
+
+    h = C.DrakeHook(reach, name="reach")
+    h.bind(ctx)
+    r = h.check(q, None, ctx.phase)
+    assert r["satisfied"] and r["worst_violation"] == pytest.approx(-0.01, abs=1e-9)
+    far = np.tile(piper.q_home, (5, 1))
+    err = np.abs(piper.X_WG(far[2])[:3, 3] - target).max()
+    assert err > 0.02
+    r = h.check(far, None, ctx.phase)
+    assert not r["satisfied"] and r["worst_violation"] == pytest.approx(err - 0.01, abs=1e-9)
+    assert r["where_phase"] == [0.5]
