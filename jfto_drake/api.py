@@ -174,11 +174,12 @@ class Planner:
         return self
 
     def _context(self):
-        """The planning context, with the user's extra obstacles in its distance field."""
+        """The planning context, with the user's extra obstacles in its distance field (so in the
+        collision cost S_C and the scene-clearance rows too)."""
         from jfto_drake.constraints import ObstacleField, obstacles_of
 
         obs = obstacles_of(self.constraints)
-        if not obs:
+        if not obs or self.ctx.field is None:  # no scene field (a stand-in's own collision score): rows only
             return self.ctx
         key = tuple(id(o) for o in obs)
         if key not in self._obstacle_ctx:
