@@ -343,6 +343,9 @@ class Plan:
         (the scene is the task's)."""
         from jfto_drake.sim.job import simulate_dir
 
+        if self.task.dir is None:
+            raise JftoError("simulate() needs the task's folder (the scene to simulate); this plan was made by "
+                            "Planner.from_context without one: plan with Planner(task) instead")
         if out_dir is not None or self.dir is None:
             self.save(out_dir if out_dir is not None else tempfile.mkdtemp(prefix="jfto_plan_"))
         out, _, _ = simulate_dir(self.dir, task=str(self.task.dir), cfg=cfg, piper=self.ctx.piper,

@@ -27,7 +27,7 @@ The planner reads them from ``PlannerCfg.user_constraints`` through :func:`add_t
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np

@@ -8,11 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 import jfto_drake as jfto
 from jfto_drake import constraints as C
-from jfto_drake.planning.planner import PlannerCfg, plan
 
 from test_planning_pipeline import _starts, floor_checker, make_toy_context
 
