@@ -159,9 +159,12 @@ def test_snopt_and_adam_recover_demonstrated_motion(toy):
 
 
 def test_flow_picks_a_mode_distance_averages(toy):
-    """Two demonstrated modes +-6 cm in y: the mixture density ends in one, the distance term between."""
+    """Two demonstrated modes +-6 cm in y mid-way, a start 2 cm towards the +y mode and 4 cm above
+    both: the mixture density climbs into the nearer mode (|dy| = 6 cm, dz = 0); the distance term,
+    whose minimum is the whole segment between the modes, comes down onto it and stays between them
+    (|dy| < 4 cm). The start satisfies neither, so a solve that does nothing fails both."""
     fk, s, q_star, X_WO_demo = toy
-    shift = torch.zeros(4, 4, dtype=torch.float64)
+    T1 = s.shape[0]
     bump = torch.sin(np.pi * s)  # modes agree at t=0 and t=T, separate mid-way
     modes = []
     for sign in (1.0, -1.0):
@@ -169,19 +172,33 @@ def test_flow_picks_a_mode_distance_averages(toy):
         m[:, 1, 3] += sign * 0.06 * bump
         modes.append(m)
     modes = torch.stack(modes)
-    T1 = s.shape[0]
-    q_init = q_star.numpy() + np.random.default_rng(2).normal(scale=0.01, size=(T1, 6))
+
+    def mid_offset(obj, q):
+        X_WO = obj.grasp_and_object(torch.as_tensor(q)[None])[2][0]
+        return (X_WO[T1 // 2, :3, 3] - X_WO_demo[T1 // 2, :3, 3]).numpy()
+
+    # the start: a plan that tracks the demonstration shifted by (0, +2, +4) cm mid-way
+    off = X_WO_demo.clone()
+    off[:, 1, 3] += 0.02 * bump
+    off[:, 2, 3] += 0.04 * bump
+    obj0 = _objective(toy, cfg=ObjectiveCfg(beta=0.0, gamma=0.0, smooth_weight=1e-3),
+                      log_prob=make_gaussian_log_prob(off[None], sigma_p=0.02))
+    tp = build_trajectory_program(T1, fk.q_lower, fk.q_upper, fk.v_max, dt=0.25, q_init=q_star.numpy())
+    add_cost(tp, obj0.flat_cost(), "jfto_objective")
+    q_init = solve_program(tp, SnoptCfg()).q
+    np.testing.assert_allclose(mid_offset(obj0, q_init)[1:], [0.02, 0.04], atol=2e-3)
     out = {}
     for term in ("flow", "distance"):
         obj = _objective(toy, cfg=ObjectiveCfg(beta=0.0, gamma=0.0, smooth_weight=1e-3, trajectory_term=term),
                          log_prob=make_gaussian_log_prob(modes, sigma_p=0.02), X_WO_demos=modes)
         tp = build_trajectory_program(T1, fk.q_lower, fk.q_upper, fk.v_max, dt=0.25, q_init=q_init)
         add_cost(tp, obj.flat_cost(), "jfto_objective")
-        res = solve_program(tp, SnoptCfg())
-        X_WO = obj.grasp_and_object(torch.tensor(res.q)[None])[2][0]
-        out[term] = (X_WO[T1 // 2, 1, 3] - X_WO_demo[T1 // 2, 1, 3]).item()
-    assert abs(abs(out["flow"]) - 0.06) < 0.01     # in a mode
-    assert abs(out["distance"]) < 0.01              # the mean, between the modes
+        # the distance term's valley floor is flat along the segment: SNOPT stalls there (info 41)
+        out[term] = mid_offset(obj, solve_program(tp, SnoptCfg(major_iterations_limit=300)).q)
+    dy, dz = out["flow"][1:]
+    assert abs(dy - 0.06) < 0.01 and abs(dz) < 0.01       # in the nearer mode
+    dy, dz = out["distance"][1:]
+    assert abs(dy) < 0.04 and abs(dz) < 0.01              # on the segment, between the modes
 
 
 def test_project_velocity_closed_form():
