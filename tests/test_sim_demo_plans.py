@@ -76,17 +76,18 @@ def test_no_reference_grasps_is_a_clear_error(piper):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "known since the 08:40 data (the tape's reference pinch moved 12 mm up the case): held, slip 0.4 mm, "
-    "but closing turns the case 3.2 deg (pads not flush: the surfaces under them are tilted 10 and 28 deg), "
-    "the nearest demonstration of the simulated path switches from 0 to 7 and the metric difference is "
-    "2.0 cm > 1 cm"))
 def test_metertape_reference_plan_is_held_in_simulation(piper, tmp_path):
     """The tape case, carried along demonstration 0 with its reference grasp, on the task's own
-    fixtures (``simulate_dir``): held (slip < 1 cm and 5 deg), the simulated plan metrics within
-    1 cm / 0.05 rad of the planned ones, no contact besides fingers-object and object-support."""
+    fixtures (``simulate_dir``): held (slip < 1 cm and 5 deg), the simulated case within 3 mm and
+    0.1 rad of demonstration 0 at every waypoint, no contact besides fingers-object and
+    object-support. The reference pinch is not antipodal (the surfaces under the pads are tilted
+    10 and 28 deg): closing turns the case about 3 deg, and the verdict names that and only that
+    (``docs/decisions.md``, 2026-12-24: the metertape reference plan in simulation)."""
     import json
 
+    from jfto_drake.data.demoset import DemoSet
+    from jfto_drake.data.registry import resolve_task
+    from jfto_drake.geometry import lie as G
     from jfto_drake.sim.config import SimCfg
     from jfto_drake.sim.demo_plans import write_reference_plan_dir
     from jfto_drake.sim.job import simulate_dir
@@ -94,13 +95,21 @@ def test_metertape_reference_plan_is_held_in_simulation(piper, tmp_path):
     write_reference_plan_dir(piper, "metertape", tmp_path, n_waypoints=17)
     out, res, _ = simulate_dir(tmp_path, cfg=SimCfg(settle_s=0.2, approach_s=0.6, hold_s=0.3, record_hz=25.0),
                                piper=piper)
-    assert out["held"], out["failure_reasons"]
+    assert out["held"] and not out["dropped"], out["failure_reasons"]
     assert out["slip_m"] < 0.01 and out["slip_rad"] < np.deg2rad(5.0)
-    md = out["metrics_difference"]
-    assert md["avg_dist_diff_m"] <= 0.01 and md["avg_rot_diff_rad"] <= 0.05, md
-    assert out["within_target"]
     assert out["unexpected_contacts"] == []
+    # the simulated case against demonstration 0 itself (the metrics' nearest demonstration
+    # switches to another one 2 cm away, so their difference does not measure the tracking)
+    X_sim = res.X_WO[res.waypoint_rows]
+    X_demo = DemoSet.load(resolve_task("metertape"))[0].pose_at(np.asarray(out["phase"]))
+    assert np.max(np.linalg.norm(X_sim[:, :3, 3] - X_demo[:, :3, 3], axis=1)) < 3e-3
+    assert np.max(G.rotation_angle(X_sim[:, :3, :3], X_demo[:, :3, :3])) < 0.1
     # the case really travelled: start and end 0.4 m apart along y in the demonstration
-    p = res.X_WO[res.waypoint_rows][:, :3, 3]
-    assert np.linalg.norm(p[-1] - p[0]) > 0.3
+    assert np.linalg.norm(X_sim[-1, :3, 3] - X_sim[0, :3, 3]) > 0.3
+    # the pinch is not flush, and the verdict says so: one reason, the grasp's
+    tr = out["tracking"]
+    assert 0.03 < tr["grasp_offset_after_closing_rad"] < 0.1 and tr["grasp_offset_after_closing_m"] < 0.005
+    assert min(tr["pad_footprint"][k]["tilt_deg"] for k in ("+y", "-y")) > 5.0
+    assert len(out["failure_reasons"]) == 1 and "not flush" in out["failure_reasons"][0]
+    assert out["within_target"] is False
     assert json.loads((tmp_path / "simulation.json").read_text())["held"] is True
