@@ -249,10 +249,21 @@ def test_adam_solver_runs_the_same_objective(toy_ctx):
                starts=_starts(q_star, X_OG_true))
     assert res.success, res.best.verification.failures
     assert res.metrics["avg_dist_diff_m"] < 0.02
-    # the reported objective is the objective function's value at the returned plan
+    # the reported objective is the cost the Drake programs minimise (``flat_cost``), evaluated
+    # afresh on the returned joints by a new objective
     obj = ctx.objective("joint", ref_demo=res.best.demo)
-    assert res.best.objective == pytest.approx(-obj.evaluate_numpy(res.q)["score"], rel=1e-9)
-
+    x = np.asarray(res.q, float).reshape(-1)
+    assert res.best.objective == pytest.approx(obj.flat_cost()(x)[0], rel=1e-9, abs=1e-12)
+    # its S_T part recomputed apart from the objective's code: the grasp the arm holds at q_0, the
+    # object it carries by the toy arm's numpy FK, the density's numpy log p on the phase grid
+    X_WG = ctx.piper.X_WG_batch(res.q)
+    X_OG = np.linalg.inv(ctx.X_WO_demos[res.best.demo, 0]) @ X_WG[0]
+    X_WO = X_WG @ np.linalg.inv(X_OG)
+    S_T = float(np.mean(ctx.density.log_prob(X_WO, np.linspace(0.0, 1.0, len(res.q)))))
+    assert obj.evaluate_numpy(res.q)["S_T"] == pytest.approx(S_T, rel=1e-9, abs=1e-12)
+    # Adam improved on its start
+    start = _starts(q_star, X_OG_true)[res.best.start_index]
+    assert res.best.objective < obj.flat_cost()(np.asarray(start.q, float).reshape(-1))[0] - 1e-3
 
 def test_verification_rejects_planted_faults(toy_ctx):
     ctx, q_star, X_OG_true = toy_ctx
