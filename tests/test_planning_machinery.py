@@ -9,7 +9,7 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from jfto_drake.planning.adapter import FAILED_COST_VALUE, TorchCostAdapter, torch_value_and_grad
 from jfto_drake.planning.program import (ProgramSpecError, add_cost, add_vector_constraint,
                                          build_trajectory_program)
-from jfto_drake.planning.solvers import IpoptCfg, NloptCfg, SnoptCfg, solve_program
+from jfto_drake.planning.solvers import IpoptCfg, NloptCfg, SnoptCfg, SolveStatus, solve_program
 
 
 def _rosen_like(x: torch.Tensor) -> torch.Tensor:
@@ -149,7 +149,7 @@ def test_solver_survives_planted_exception():
     add_cost(tp, vg, "fragile")
     res = solve_program(tp, SnoptCfg(major_iterations_limit=50))
     # it returns (no hang, no raise) and reports what happened
-    assert isinstance(res.solver_status, str)
+    assert isinstance(res.status, SolveStatus) and res.solver_status.startswith(res.status.value)
     assert len(res.cost_errors) == 2
     assert all("planted inside solver" in e.message for e in res.cost_errors)
     assert np.all(np.isfinite(res.q))

@@ -15,7 +15,8 @@ import torch
 
 from jfto_drake.data.demoset import DemoSet, Demonstration
 from jfto_drake.geometry import lie_torch as GT
-from jfto_drake.planning.planner import PlannerCfg, plan
+from jfto_drake.planning.planner import PlannerCfg, plan, worse_status
+from jfto_drake.planning.solvers import SolveStatus
 from jfto_drake.planning.problem import PlanningContext, ProblemCfg
 from jfto_drake.planning.starts import Start, make_starts
 from jfto_drake.planning.report import build_report, write_outputs
@@ -165,8 +166,13 @@ def test_methods_run_and_verify(toy_ctx, method):
     assert res.metrics["closest_demonstration"] == 0
     # the executed object starts exactly at the demonstrated start
     np.testing.assert_allclose(res.X_WO[0], ctx.X_WO_demos[0, 0], atol=1e-9)
-    if method == "sequential":
-        assert "stage1" in res.best.solver_status
+    assert isinstance(res.best.status, SolveStatus)
+    assert res.best.solver_status.startswith(res.best.status.value)
+    if method == "sequential":  # two solves: the note names each stage's own status
+        stage1, stage2 = res.best.note.split("; stage2 ")
+        assert stage1.startswith("stage1 ")
+        st = [SolveStatus(stage1.split(" ")[1]), SolveStatus(stage2.split(" ")[0])]
+        assert res.best.status == worse_status(*st)
 
 
 def test_serial_plan_stops_at_the_first_verified_start(toy_ctx):
