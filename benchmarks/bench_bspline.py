@@ -48,7 +48,7 @@ def main() -> int:
 def _main(args) -> int:
     from jfto_drake.data.registry import resolve_task
     from jfto_drake.planning.bspline import BsplineCfg
-    from jfto_drake.planning.models import ModelCfg, load_context
+    from jfto_drake.task_models import ModelCfg, load_context
     from jfto_drake.planning.planner import PlannerCfg, plan
     from jfto_drake.planning.problem import ProblemCfg
     from jfto_drake.planning.report import _clean, git_commit, machine_info, versions

@@ -88,7 +88,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tasks", nargs="*", default=None, help="benchmark tasks (default: all)")
     ap.add_argument("--learned-steps", type=int, default=None,
-                    help="training steps of the learned field (default: LearnedFieldConfig's)")
+                    help="training steps of the learned field (default: LearnedFieldCfg's)")
     ap.add_argument("--learned-tasks", nargs="*", default=None, help="train the learned field only on these")
     ap.add_argument("--no-learned", action="store_true", help="skip the learned field")
     ap.add_argument("--threads", type=int, default=1, help="torch threads")
@@ -98,9 +98,9 @@ def main() -> int:
     import torch
 
     torch.set_num_threads(args.threads)
-    from jfto_drake.collision import (CollisionConfig, ExactDistanceField, GridDistanceField, RobotSceneCollision,
+    from jfto_drake.collision import (CollisionCfg, ExactDistanceField, GridDistanceField, RobotSceneCollision,
                                       collision_score_torch, scene_verifier, task_windows, verify_trajectory)
-    from jfto_drake.collision.learned import LearnedDistanceField, LearnedFieldConfig
+    from jfto_drake.collision.learned import LearnedDistanceField, LearnedFieldCfg
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import TASK_NAMES, resolve_task
     from jfto_drake.robot import Piper, PiperTorchFK
@@ -125,7 +125,7 @@ def main() -> int:
         rec["grid_vs_exact"] = field_accuracy(grid, exact, rng)
         if not args.no_learned and (args.learned_tasks is None or task in args.learned_tasks):
             t = time.perf_counter()
-            lcfg = LearnedFieldConfig() if args.learned_steps is None else LearnedFieldConfig(steps=args.learned_steps)
+            lcfg = LearnedFieldCfg() if args.learned_steps is None else LearnedFieldCfg(steps=args.learned_steps)
             learned = LearnedDistanceField.fit(scene, seed=0, config=lcfg, exact=exact)
             rec["learned_train_s"], rec["learned_steps"] = time.perf_counter() - t, lcfg.steps
             rec["learned_train_loadavg"] = os.getloadavg()
@@ -139,7 +139,7 @@ def main() -> int:
         X_OG[:3, 3] = [0.0, 0.0, -0.02]
         windows = task_windows(demos)
         rec["windows"] = windows.to_dict()
-        rc = RobotSceneCollision(piper, grid, demos.object_points_O, config=CollisionConfig(n_object_points=128), fk=fk,
+        rc = RobotSceneCollision(piper, grid, demos.object_points_O, config=CollisionCfg(n_object_points=128), fk=fk,
                                  windows=windows)
         rec["contact_depths_grid_m"] = rc.contact_depths_m
         qt = torch.tensor(q64[None], requires_grad=True)

@@ -8,7 +8,7 @@
   ``jfto_drake.data.objects`` (5000 surface points with the mesh's normals) and on the YCB
   meshes in ../shared/reference/ycb when present: distinct valid grasps, candidates the
   independent check rejected, seconds (wall and CPU; GPG's reference batches run on
-  ``GPGConfig.threads`` threads, by default min(2, cores), recorded per row; sampling
+  ``GPGCfg.threads`` threads, by default min(2, cores), recorded per row; sampling
   stops once ``target_grasps`` distinct grasps exist, 300 by default, ``--gpg-target 200``
   times the target count). Then the same objects from the
   cloud alone (normals estimated by ``grasp.cloud.outward_normals``; "cloud" rows).
@@ -70,12 +70,12 @@ def bench_feasibility(repeats: int) -> dict:
 
     from jfto_drake import geometry as G
     from jfto_drake.geometry import lie_torch as GT
-    from jfto_drake.grasp import GraspModel, GraspModelConfig
-    from jfto_drake.grasp.encoding import EncodingConfig
+    from jfto_drake.grasp import GraspModel, GraspModelCfg
+    from jfto_drake.grasp.encoding import EncodingCfg
     from jfto_drake.grasp.mlp import make_torch_mlp, torch_mlp_weights
 
-    cfg = GraspModelConfig()
-    enc = EncodingConfig(half_width=0.15, rotation=cfg.rotation, n_bands_pos=cfg.n_bands_pos, n_bands_rot=cfg.n_bands_rot)
+    cfg = GraspModelCfg()
+    enc = EncodingCfg(half_width=0.15, rotation=cfg.rotation, n_bands_pos=cfg.n_bands_pos, n_bands_rot=cfg.n_bands_rot)
     torch.manual_seed(0)
     model = GraspModel(enc, cfg.hidden, torch_mlp_weights(make_torch_mlp(enc.dim, cfg.hidden)))
     rng = np.random.default_rng(0)
@@ -104,10 +104,10 @@ def bench_feasibility(repeats: int) -> dict:
 
 
 def bench_gpg(name: str, P: np.ndarray, N: np.ndarray | None, gripper, threads: int = 0, target: int = 0) -> dict:
-    from jfto_drake.grasp import GPGConfig, sample_gpg
+    from jfto_drake.grasp import GPGCfg, sample_gpg
 
-    cfg = GPGConfig()
-    cfg = GPGConfig(**{**cfg.__dict__, **({"threads": threads} if threads else {}), **({"target_grasps": target} if target else {})})
+    cfg = GPGCfg()
+    cfg = GPGCfg(**{**cfg.__dict__, **({"threads": threads} if threads else {}), **({"target_grasps": target} if target else {})})
     t, c = time.perf_counter(), time.process_time()
     res = sample_gpg(P, gripper, cfg, seed=0, normals_O=N)
     dt, dc = time.perf_counter() - t, time.process_time() - c
@@ -152,9 +152,9 @@ def main() -> int:
     ap.add_argument("--no-ycb", action="store_true")
     ap.add_argument("--accuracy", nargs="*", default=[], help="objects (benchmark or YCB names) to fit and score")
     ap.add_argument("--repeats", type=int, default=50)
-    ap.add_argument("--gpg-threads", type=int, default=0, help="GPGConfig.threads (0: its default, min(2, cores))")
+    ap.add_argument("--gpg-threads", type=int, default=0, help="GPGCfg.threads (0: its default, min(2, cores))")
     ap.add_argument("--gpg-target", type=int, default=0,
-                    help="GPGConfig.target_grasps: reference batches stop once this many distinct grasps exist "
+                    help="GPGCfg.target_grasps: reference batches stop once this many distinct grasps exist "
                          "(0: its default, 300; 200 is the target count)")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "bench_grasp.json"))
     args = ap.parse_args()

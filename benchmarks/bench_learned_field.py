@@ -123,7 +123,7 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=1, help="torch threads")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0],
                     help="training seeds (each scene is trained once per seed; the table gives the max over seeds)")
-    ap.add_argument("--config", default=None, help="JSON of LearnedFieldConfig overrides, e.g. '{\"steps\": 2000}'")
+    ap.add_argument("--config", default=None, help="JSON of LearnedFieldCfg overrides, e.g. '{\"steps\": 2000}'")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "bench_learned_field.json"))
     args = ap.parse_args()
 
@@ -131,14 +131,14 @@ def main() -> int:
 
     torch.set_num_threads(args.threads)
     from jfto_drake.collision import ExactDistanceField
-    from jfto_drake.collision.learned import LearnedDistanceField, LearnedFieldConfig
+    from jfto_drake.collision.learned import LearnedDistanceField, LearnedFieldCfg
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import TASK_NAMES, resolve_task
 
     over = json.loads(args.config) if args.config else {}
     if args.steps is not None:
         over["steps"] = args.steps
-    cfg = LearnedFieldConfig(**over)
+    cfg = LearnedFieldCfg(**over)
     out = {"machine": machine_info(), "config": asdict(cfg), "seeds": args.seeds, "tasks": {}, "table": []}
     for task in args.tasks or list(TASK_NAMES):
         scene = DemoSet.load(resolve_task(task)).scene_points_W

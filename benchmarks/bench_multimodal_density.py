@@ -38,8 +38,8 @@ def main() -> int:
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import resolve_task
     from jfto_drake.density import FlowDensity
-    from jfto_drake.planning import bench as B
-    from jfto_drake.planning.models import ModelCfg
+    from jfto_drake.bench import harness as B
+    from jfto_drake.task_models import ModelCfg
     from jfto_drake.provenance import run_info
 
     demos = DemoSet.load(resolve_task(args.task))

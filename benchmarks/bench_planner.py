@@ -75,7 +75,7 @@ def _main(args) -> int:
     from jfto_drake.data.registry import resolve_task
     from dataclasses import replace
 
-    from jfto_drake.planning.models import ModelCfg, load_context
+    from jfto_drake.task_models import ModelCfg, load_context
     from jfto_drake.planning.objective import ObjectiveCfg
     from jfto_drake.planning.planner import PlannerCfg, solve_start
     from jfto_drake.planning.problem import ProblemCfg
@@ -232,7 +232,7 @@ def _grasp_geometry_cfg(items: list[str]):
     """``GraspGeometryCfg`` with ``FIELD=VALUE`` overrides (bool, int, float or str by the field's default)."""
     from dataclasses import fields, replace
 
-    from jfto_drake.planning.grasp_geometry import GraspGeometryCfg
+    from jfto_drake.grasp.grasp_geometry import GraspGeometryCfg
 
     base = GraspGeometryCfg()
     kinds = {f.name: type(getattr(base, f.name)) for f in fields(base)}

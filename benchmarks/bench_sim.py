@@ -13,9 +13,9 @@ simulated-minus-planned metric differences, within target, peak torque ratio,
 unexpected and intended contacts (``contact_phases``), the grip's torsion demand and
 capacity (``sim.grip``) and the failure reasons.
 
-Simulates (unless ``--no-box``) the plan of ``jfto_drake.sim.selfplan.simple_box_plan`` (lift 10 cm,
+Simulates (unless ``--no-box``) the plan of ``jfto_drake.bench.selfplan.simple_box_plan`` (lift 10 cm,
 carry 10 cm, turn 0.4 rad; SimCfg defaults). ``--reference`` builds, per task, the
-*reference plan* of ``jfto_drake.sim.demo_plans`` (IK along a demonstration with the
+*reference plan* of ``jfto_drake.bench.reference_plans`` (IK along a demonstration with the
 task's reference grasp, or a clear candidate grasp: NOT the optimizer's plan) into
 ``OUT/reference_plans/<task>/`` and simulates it with ``simulate_dir``; each ``--plans``
 directory (``jfto plan`` output) is simulated the same way. Prints a markdown table per
@@ -60,7 +60,7 @@ def lift_task(piper, name: str, lift_m: float = 0.08, n_grasps: int = 300) -> di
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import resolve_task
     from jfto_drake.grasp import sample_gpg_grasps
-    from jfto_drake.planning.models import grasp_gripper
+    from jfto_drake.task_models import grasp_gripper
     from jfto_drake.sim.plan_io import PlanData
     from jfto_drake.sim.run import simulate_plan
 
@@ -147,7 +147,7 @@ def main() -> int:
     from jfto_drake.robot.piper import Piper
     from jfto_drake.sim.job import simulate_dir
     from jfto_drake.sim.run import simulate_plan
-    from jfto_drake.sim.selfplan import box_points_O, simple_box_plan
+    from jfto_drake.bench.selfplan import box_points_O, simple_box_plan
 
     from jfto_drake.sim.config import SimCfg
 
@@ -179,7 +179,7 @@ def main() -> int:
     ref_rows = []
     if args.reference is not None:
         from jfto_drake.data.registry import TASK_NAMES
-        from jfto_drake.sim.demo_plans import write_reference_plan_dir
+        from jfto_drake.bench.reference_plans import write_reference_plan_dir
 
         for name in args.reference or list(TASK_NAMES):
             d = args.out / "reference_plans" / name
@@ -235,7 +235,7 @@ def main() -> int:
               f"(real-time factor {tm['realtime_factor']:.2f}); load {load_before}")
     md = [f"# bench_sim (commit {commit}, load before {load_before}, after {os.getloadavg()})", ""]
     if ref_rows:
-        md += _table("Reference IK plans (sim.demo_plans: NOT the optimizer's plans)", ref_rows)
+        md += _table("Reference IK plans (bench.reference_plans: NOT the optimizer's plans)", ref_rows)
     if plan_rows:
         md += _table("Plan directories (--plans)", plan_rows)
     print("\n".join(md))

@@ -67,7 +67,7 @@ def load_task(name_or_dir, generate_into: str | Path | None = None) -> Task:
             raise JftoError(str(exc)) from exc
         from jfto_drake.data.tasks.generate import generate
 
-        from .planning.models import default_cache_dir
+        from .planning.cache_dir import default_cache_dir
 
         root = Path(generate_into) if generate_into is not None else default_cache_dir() / "tasks"
         d = root / str(name_or_dir)
@@ -78,7 +78,7 @@ def load_task(name_or_dir, generate_into: str | Path | None = None) -> Task:
 
 
 def _model_cfg(quick):
-    from jfto_drake.planning.models import ModelCfg
+    from jfto_drake.task_models import ModelCfg
 
     if isinstance(quick, ModelCfg):
         return quick
@@ -112,7 +112,7 @@ class Planner:
     def __init__(self, task, solver: str = "snopt", method: str = "joint", seed: int = 0, quick=False,
                  cache: str | Path | None = None, n_starts: int = 4, waypoints: int = 33,
                  planner_cfg=None, problem=None, progress: Callable | None = None):
-        from jfto_drake.planning.models import load_context
+        from jfto_drake.task_models import load_context
         from jfto_drake.planning.planner import PlannerCfg
         from jfto_drake.planning.problem import ProblemCfg
 
@@ -213,7 +213,7 @@ class Planner:
         if cfg.workers > 1 or cfg.ray_address:
             if self.constraints:
                 raise PlannerConfigError("user constraints are solved in this process; use workers=1 and no Ray")
-            from jfto_drake.planning.models import ContextFactory
+            from jfto_drake.task_models import ContextFactory
 
             factory = ContextFactory(str(self.task.dir), self.models, self.problem, self.cache)
         result = plan(ctx, cfg, ctx_factory=factory, progress=self.progress, path_checker=self._path_checker,

@@ -11,10 +11,10 @@ def cup_context(n_waypoints: int, density=None, field=None, grasp_score_fn=None)
     """``(ctx, q0, X_WG0)``: the context (smooth grasp tests off) and the grasp at t = 0."""
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import resolve_task
-    from jfto_drake.grasp.encoding import EncodingConfig
-    from jfto_drake.grasp.model import GraspModel, GraspModelConfig, make_torch_mlp, torch_mlp_weights
+    from jfto_drake.grasp.encoding import EncodingCfg
+    from jfto_drake.grasp.model import GraspModel, GraspModelCfg, make_torch_mlp, torch_mlp_weights
     from jfto_drake.planning.fk_cache import SharedFK
-    from jfto_drake.planning.models import carry_opening, human_grasps_gripper_O
+    from jfto_drake.task_models import carry_opening, human_grasps_gripper_O
     from jfto_drake.planning.problem import PlanningContext, ProblemCfg
     from jfto_drake.robot import Piper, PiperTorchFK
 
@@ -22,7 +22,7 @@ def cup_context(n_waypoints: int, density=None, field=None, grasp_score_fn=None)
     demos = DemoSet.load(resolve_task("cup"))
     piper = Piper()
     opening = carry_opening(demos, piper)
-    enc, hidden = EncodingConfig(), GraspModelConfig().hidden
+    enc, hidden = EncodingCfg(), GraspModelCfg().hidden
     model = GraspModel(enc, hidden, torch_mlp_weights(make_torch_mlp(enc.dim, hidden)))
     density = density(demos) if callable(density) else density
     field = field(demos) if callable(field) else field

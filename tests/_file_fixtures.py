@@ -103,12 +103,12 @@ def write_density(d: Path, seed: int = 0) -> Path:
 
     from jfto_drake.density import FlowDensity
     from jfto_drake.density.chart import PhaseReference
-    from jfto_drake.density.model import FlowDensityConfig
+    from jfto_drake.density.model import FlowDensityCfg
     from jfto_drake.density.networks import ScalarNet, VelocityNet
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    cfg = FlowDensityConfig(n_phase=4, hidden=8, n_layers=1, n_freq=2, fast_hidden=8, fast_layers=1)
+    cfg = FlowDensityCfg(n_phase=4, hidden=8, n_layers=1, n_freq=2, fast_hidden=8, fast_layers=1)
     ref = PhaseReference(G.random_rotations(4, rng), rng.uniform(-0.3, 0.3, (4, 3)), np.full(4, 0.02), np.full(4, 0.1))
     m = FlowDensity(cfg, ref, VelocityNet(cfg.hidden, cfg.n_layers, cfg.n_freq),
                     ScalarNet(cfg.fast_hidden, cfg.fast_layers, cfg.n_freq))
@@ -137,10 +137,10 @@ def load_density(d: Path):
 
 def write_grasp(d: Path, seed: int = 0) -> Path:
     from jfto_drake.grasp import GraspModel
-    from jfto_drake.grasp.encoding import EncodingConfig
+    from jfto_drake.grasp.encoding import EncodingCfg
 
     rng = np.random.default_rng(seed)
-    enc = EncodingConfig(n_bands_pos=2, n_bands_rot=1)
+    enc = EncodingCfg(n_bands_pos=2, n_bands_rot=1)
     sizes = [enc.dim, 8, 1]
     weights = [(rng.normal(0, 0.3, (b, a)), rng.normal(0, 0.1, b)) for a, b in zip(sizes[:-1], sizes[1:])]
     GraspModel(enc, (8,), weights, {"note": "random weights"}).save(d)
@@ -158,9 +158,9 @@ def load_grasp(d: Path):
 
 
 def write_field(d: Path, seed: int = 0) -> Path:
-    from jfto_drake.collision.learned import LearnedDistanceField, LearnedFieldConfig, _build_net
+    from jfto_drake.collision.learned import LearnedDistanceField, LearnedFieldCfg, _build_net
 
-    cfg = LearnedFieldConfig(levels=2, coarsest_cell=0.1, finest_cell=0.05, hidden=8, layers=1,
+    cfg = LearnedFieldCfg(levels=2, coarsest_cell=0.1, finest_cell=0.05, hidden=8, layers=1,
                              dense_max_nodes=10**6, features_per_level=2)
     lo, hi = np.array([-0.2, -0.2, 0.0]), np.array([0.2, 0.2, 0.3])
     LearnedDistanceField(_build_net(cfg, seed, lo, hi, [None, None]).double(), cfg, seed).save(d)

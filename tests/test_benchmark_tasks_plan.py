@@ -16,7 +16,7 @@ TASKS = ("cup",)
 @pytest.mark.slow
 @pytest.mark.parametrize("task", TASKS)
 def test_benchmark_task_plans_verifies_and_is_held(task, tmp_path):
-    from jfto_drake.planning.models import ModelCfg
+    from jfto_drake.task_models import ModelCfg
     from jfto_drake.planning.run import PlanJob, run_plan_job
     from jfto_drake.sim.job import simulate_dir
 

@@ -103,7 +103,7 @@ def test_expected_steps_skip_the_models_the_cache_holds(tmp_path):
     model's; with both only planning (4 initial guesses at the typical 5 s each)."""
     from jfto_drake.cli.cmd_plan import TYPICAL_STEP_S, expected_step_s
     from jfto_drake.data.registry import resolve_task
-    from jfto_drake.planning.models import ModelCfg, cache_key, grasp_cache_key, models_to_train
+    from jfto_drake.task_models import ModelCfg, cache_key, grasp_cache_key, models_to_train
 
     cfg, task = ModelCfg.quick(), resolve_task("cup")
     assert models_to_train(task, cfg, tmp_path) == ["density", "grasp"]

@@ -116,11 +116,11 @@ def test_contact_outside_its_interval_or_away_from_the_demonstration_is_caught(p
 
 
 def test_cost_prices_only_what_goes_beyond_the_demonstrated_contact(piper, setup):
-    from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+    from jfto_drake.collision import CollisionCfg, RobotSceneCollision
 
     q, X_OG, obj_O, scene, X_WO_t = setup
     grid = GridDistanceField.from_points(scene)
-    cfg = CollisionConfig(liftoff_fraction=0.0)
+    cfg = CollisionCfg(liftoff_fraction=0.0)
     win = CollisionWindows(0.0, (_contact(X_WO_t, 0.3, 0.7),), "test")
     rc = RobotSceneCollision(piper, grid, obj_O, config=cfg, windows=win)
     plain = RobotSceneCollision(piper, grid, obj_O, config=cfg)
@@ -151,13 +151,13 @@ def test_numpy_offsets_equal_the_torch_offsets_bit_for_bit(piper, setup):
     with lift-off and set-down windows (a margin wide enough that the resting object's points lie
     within it) and a contact phase, for plans on, near and away from the demonstrated contact;
     planted: one offset changed is told apart."""
-    from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+    from jfto_drake.collision import CollisionCfg, RobotSceneCollision
 
     q, X_OG, obj_O, scene, X_WO_t = setup
     grid = GridDistanceField.from_points(scene)
     win = CollisionWindows(0.2, (_contact(X_WO_t, 0.3, 0.7, shift=(0.0, 0.0, 0.004)),), "test")  # lift-off 20%
     m = 0.2
-    cfg = CollisionConfig(margin=m, liftoff_fraction=0.2, setdown_fraction=0.2)
+    cfg = CollisionCfg(margin=m, liftoff_fraction=0.2, setdown_fraction=0.2)
     rc = RobotSceneCollision(piper, grid, obj_O, config=cfg, windows=win)
     n, N = rc.n_spheres, len(rc.object_points_O)
     seen_contact, seen_ends = set(), set()

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from jfto_drake.collision import ExactDistanceField
-from jfto_drake.collision.learned import LearnedDistanceField, LearnedFieldConfig, LearnedFieldConfigError
+from jfto_drake.collision.learned import LearnedDistanceField, LearnedFieldCfg, LearnedFieldConfigError
 from jfto_drake.collision.synthetic import box_surface, table_top
 from jfto_drake.errors import CheckpointError
 
@@ -113,7 +113,7 @@ def test_band_level_allocation_and_zero_outside():
 
 @pytest.mark.parametrize("storage", ["band", "hash"])
 def test_save_load_round_trip_and_checkpoint_errors(scene, tmp_path, storage):
-    cfg = LearnedFieldConfig(steps=5, batch=256, hidden=16, layers=1, levels=3, finest_cell=0.02,
+    cfg = LearnedFieldCfg(steps=5, batch=256, hidden=16, layers=1, levels=3, finest_cell=0.02,
                              log2_table=14, pool=2000, fine_storage=storage, dense_max_nodes=20000)
     f = LearnedDistanceField.fit(scene, seed=3, config=cfg)
     assert f.net.grid.kinds == ["dense", "dense", storage]
@@ -145,14 +145,14 @@ def test_save_load_round_trip_and_checkpoint_errors(scene, tmp_path, storage):
 
 def test_bad_config_is_rejected(scene):
     with pytest.raises(ValueError, match="finest_cell"):
-        LearnedDistanceField.fit(scene, config=LearnedFieldConfig(finest_cell=0.2, coarsest_cell=0.1))
+        LearnedDistanceField.fit(scene, config=LearnedFieldCfg(finest_cell=0.2, coarsest_cell=0.1))
     with pytest.raises(LearnedFieldConfigError, match="steps"):
-        LearnedDistanceField.fit(scene, config=LearnedFieldConfig(steps=0))
+        LearnedDistanceField.fit(scene, config=LearnedFieldCfg(steps=0))
     with pytest.raises(LearnedFieldConfigError, match="pool"):
-        LearnedDistanceField.fit(scene, config=LearnedFieldConfig(pool=1))
+        LearnedDistanceField.fit(scene, config=LearnedFieldCfg(pool=1))
     with pytest.raises(LearnedFieldConfigError, match="loss"):
-        LearnedDistanceField.fit(scene, config=LearnedFieldConfig(loss="l3"))
+        LearnedDistanceField.fit(scene, config=LearnedFieldCfg(loss="l3"))
     with pytest.raises(LearnedFieldConfigError, match="hard_fraction"):
-        LearnedDistanceField.fit(scene, config=LearnedFieldConfig(hard_fraction=1.0))
+        LearnedDistanceField.fit(scene, config=LearnedFieldCfg(hard_fraction=1.0))
     with pytest.raises(LearnedFieldConfigError, match="fine_storage"):
-        LearnedDistanceField.fit(scene, config=LearnedFieldConfig(fine_storage="octree"))
+        LearnedDistanceField.fit(scene, config=LearnedFieldCfg(fine_storage="octree"))

@@ -139,13 +139,13 @@ def _resting_object_on_table(piper, depth: float = 0.0):
 
 
 def test_lift_off_resting_as_at_t0_costs_zero_and_only_sinking_costs(piper, fk, grid):
-    from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+    from jfto_drake.collision import CollisionCfg, RobotSceneCollision
 
     q0, X_OG, obj_O = _resting_object_on_table(piper, depth=0.004)
     q = torch.tensor(np.repeat(q0[None, None], 10, axis=1))  # never lifts
     X = torch.tensor(X_OG)
-    with_lift = RobotSceneCollision(piper, grid, obj_O, config=CollisionConfig(liftoff_fraction=0.3), fk=fk)
-    no_lift = RobotSceneCollision(piper, grid, obj_O, config=CollisionConfig(liftoff_fraction=0.0), fk=fk)
+    with_lift = RobotSceneCollision(piper, grid, obj_O, config=CollisionCfg(liftoff_fraction=0.3), fk=fk)
+    no_lift = RobotSceneCollision(piper, grid, obj_O, config=CollisionCfg(liftoff_fraction=0.0), fk=fk)
     pts, radii, active, off = with_lift.points_and_offsets_W(q, X)
     n, l = with_lift.n_spheres, 0.01
     assert active.all() and torch.all(off[0, :, :n] == 0) and torch.all(off[0, 3:] == 0)  # 3 of 10 waypoints
@@ -176,12 +176,12 @@ def test_lift_off_resting_as_at_t0_costs_zero_and_only_sinking_costs(piper, fk, 
 
 
 def test_lift_off_cost_penalises_a_planted_sinking_trajectory_at_the_right_waypoint(piper, fk, grid):
-    from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+    from jfto_drake.collision import CollisionCfg, RobotSceneCollision
 
     q0, X_OG, obj_O = _resting_object_on_table(piper)
     q_down = q0 + np.array([0.0, 0.05, 0.0, 0.0, 0.0, 0.0])  # pushes the object into the table
     q = np.stack([q0, q_down, q0, q0, q0, q0, q0, q0, q0, q0, q0])  # 11 waypoints, window ceil(0.3 * 11) = 4
-    rc = RobotSceneCollision(piper, grid, obj_O, config=CollisionConfig(liftoff_fraction=0.3), fk=fk)
+    rc = RobotSceneCollision(piper, grid, obj_O, config=CollisionCfg(liftoff_fraction=0.3), fk=fk)
     pts, radii, active, off = rc.points_and_offsets_W(torch.tensor(q[None]), torch.tensor(X_OG))
     n = rc.n_spheres
     clear = grid.distance_torch(pts[0, :, n:]) - off[0, :, n:]
@@ -196,11 +196,11 @@ def test_hard_clearance_constraint_jacobian_and_drake_eval(piper, fk, grid):
     from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
     from pydrake.solvers import MathematicalProgram
 
-    from jfto_drake.collision import CollisionConfig, RobotSceneCollision, SceneClearanceConstraint
+    from jfto_drake.collision import CollisionCfg, RobotSceneCollision, SceneClearanceConstraint
 
     rng = np.random.default_rng(1)
     obj_O = rng.uniform(-0.02, 0.02, (40, 3))
-    rc = RobotSceneCollision(piper, grid, obj_O, config=CollisionConfig(liftoff_fraction=0.0), fk=fk)
+    rc = RobotSceneCollision(piper, grid, obj_O, config=CollisionCfg(liftoff_fraction=0.0), fk=fk)
     X_OG = np.eye(4)
     X_OG[:3, 3] = [0.0, 0.0, -0.03]
     con = SceneClearanceConstraint(rc, X_OG)
@@ -251,11 +251,11 @@ def test_self_collision_constraint_uses_drakes_geometry(piper):
 def test_offsets_from_given_distances_equal_the_computed_ones(piper, fk, grid):
     """``_offsets`` with the field's distances handed in (the numpy route's reuse) equals the one that
     computes them, on a resting object whose lift-off and set-down windows both have offsets."""
-    from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+    from jfto_drake.collision import CollisionCfg, RobotSceneCollision
 
     q0, X_OG, obj_O = _resting_object_on_table(piper, depth=0.004)
     q = torch.tensor(np.repeat(q0[None, None], 10, axis=1))
-    rc = RobotSceneCollision(piper, grid, obj_O, config=CollisionConfig(liftoff_fraction=0.3), fk=fk)
+    rc = RobotSceneCollision(piper, grid, obj_O, config=CollisionCfg(liftoff_fraction=0.3), fk=fk)
     pts = rc.points_and_offsets_W(q, torch.tensor(X_OG))[0]
     obj = pts[:, :, rc.n_spheres:].detach()
     d = grid.distance_torch(obj.reshape(-1, 3)).reshape(obj.shape[:3]).numpy()

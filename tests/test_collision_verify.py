@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from jfto_drake.collision import SceneCloudError, VerifyConfig, scene_verifier, verify_trajectory
+from jfto_drake.collision import SceneCloudError, SceneVerifyCfg, scene_verifier, verify_trajectory
 from jfto_drake.collision.synthetic import cylinder_surface, table_top
 
 SELF_COLLIDING_Q = np.array([0.604, 1.205, -0.008, 1.762, 0.453, 0.945])
@@ -83,13 +83,13 @@ def test_carried_object_lift_off_fingers_and_object_collisions(piper, table):
     res = verify_trajectory(piper, q, table, X_OG, obj_O, interp=5)
     assert res.collision_free, res.collisions
     strict = verify_trajectory(piper, q, table, X_OG, obj_O, interp=5,
-                               config=VerifyConfig(liftoff_fraction=0.0))
+                               config=SceneVerifyCfg(liftoff_fraction=0.0))
     assert not strict.collision_free
     assert strict.collisions[0].body_B == "carried_object" and strict.collisions[0].dense_index == 0
     # an object filling the space between the fingers is not a collision (the grasp) ...
     between = rng.uniform(-0.01, 0.01, (300, 3))
     held = verify_trajectory(piper, q[-1:].repeat(2, axis=0), table, np.eye(4), between, interp=1)
-    assert held.collision_free and held.min_object_robot_distance_m == pytest.approx(VerifyConfig().query_distance)
+    assert held.collision_free and held.min_object_robot_distance_m == pytest.approx(SceneVerifyCfg().query_distance)
     # ... but the same object held 0.25 m ahead of G (along the approach axis z_G) hits the
     # table at the low configuration while the robot itself clears it
     X_OG_low = np.eye(4)
@@ -99,7 +99,7 @@ def test_carried_object_lift_off_fingers_and_object_collisions(piper, table):
     p_W = (piper.X_WG(q_mid) @ X_GO)[:3, 3]
     assert p_W[2] < 0.0  # the object's origin would be under the table
     hit = verify_trajectory(piper, q_mid[None].repeat(2, axis=0), table, X_OG_low, between, interp=1,
-                            config=VerifyConfig(liftoff_fraction=0.0))
+                            config=SceneVerifyCfg(liftoff_fraction=0.0))
     assert not hit.collision_free and {c.body_B for c in hit.collisions} == {"carried_object"}
 
 
@@ -111,10 +111,10 @@ def test_self_collision_is_reported_with_its_bodies(piper, table):
 
 
 def test_verifier_is_cached_and_inputs_are_checked(piper, table):
-    cfg = VerifyConfig(interp=1)
+    cfg = SceneVerifyCfg(interp=1)
     v1 = scene_verifier(piper, table, None, cfg)
     assert v1.diagram is scene_verifier(piper, table.copy(), None, cfg).diagram  # built once per scene
-    v10 = scene_verifier(piper, table, None, VerifyConfig(interp=10))  # same diagram, own settings
+    v10 = scene_verifier(piper, table, None, SceneVerifyCfg(interp=10))  # same diagram, own settings
     assert v10.diagram is v1.diagram and v10.cfg.interp == 10 and v1.cfg.interp == 1
     with pytest.raises(SceneCloudError, match=r"\(T\+1, 6\)"):
         verify_trajectory(piper, np.zeros((3, 5)), table)
@@ -163,10 +163,10 @@ def test_object_resting_deep_in_the_support_lifts_off(piper, table):
     assert lift["start_depth_m"] == pytest.approx(0.015 + top, abs=1.5e-3)
     assert lift["start_distance_m"] == pytest.approx(-lift["start_depth_m"])
     assert lift["window_waypoints"] == 3  # ceil(0.1 * 21), the cost's mask
-    assert lift["tolerated_to_m"] == pytest.approx(lift["start_distance_m"] - VerifyConfig().support_tolerance)
+    assert lift["tolerated_to_m"] == pytest.approx(lift["start_distance_m"] - SceneVerifyCfg().support_tolerance)
     assert lift["n_tolerated"] >= 1 and lift["deepest_tolerated_m"] >= lift["tolerated_to_m"]
     # the old fixed 1 cm tolerance would have called the demonstrated start a collision
-    strict = verify_trajectory(piper, q, table, X_OG, obj_O, interp=5, config=VerifyConfig(liftoff_fraction=0.0))
+    strict = verify_trajectory(piper, q, table, X_OG, obj_O, interp=5, config=SceneVerifyCfg(liftoff_fraction=0.0))
     assert strict.collisions[0].body_B == "carried_object" and strict.collisions[0].dense_index == 0
     assert strict.lift_off["tolerated_to_m"] is None and strict.lift_off["window_waypoints"] == 0
 
@@ -204,7 +204,7 @@ def test_going_deeper_than_at_the_start_during_lift_off_is_caught(piper, table):
     # ground truth: the first dense configuration whose lowest object point is more than the
     # tolerance below its start height
     low = _object_low_z(piper, _dense(q, n), X_OG, obj_O)
-    k_true = int(np.argmax(low < low[0] - VerifyConfig().support_tolerance))
+    k_true = int(np.argmax(low < low[0] - SceneVerifyCfg().support_tolerance))
     assert k_true > 0 and abs(hit.dense_index - k_true) <= 2
 
 
@@ -226,10 +226,10 @@ def test_touching_the_scene_after_the_lift_off_window_is_caught(piper, table):
 
 
 def test_lift_off_window_is_the_costs_window():
-    from jfto_drake.collision import CollisionConfig
+    from jfto_drake.collision import CollisionCfg
     from jfto_drake.collision.robot_terms import liftoff_waypoints
 
-    assert VerifyConfig().liftoff_fraction == CollisionConfig().liftoff_fraction == 0.1
+    assert SceneVerifyCfg().liftoff_fraction == CollisionCfg().liftoff_fraction == 0.1
     assert [liftoff_waypoints(0.1, n) for n in (1, 10, 11, 21, 33, 64)] == [1, 1, 2, 3, 4, 7]
     assert liftoff_waypoints(0.0, 33) == 0 and liftoff_waypoints(1.0, 33) == 33
     with pytest.raises(SceneCloudError, match="liftoff_fraction"):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from jfto_drake import geometry as G
-from jfto_drake.grasp import GPGConfig, GraspCriteria, GripperDims, check_grasp, gripper_dims, sample_gpg, sample_gpg_grasps
+from jfto_drake.grasp import GPGCfg, GraspCriteria, GripperDims, check_grasp, gripper_dims, sample_gpg, sample_gpg_grasps
 from jfto_drake.grasp.check import REASONS
 from jfto_drake.grasp.cloud import mesh_points_normals, outward_normals
 from jfto_drake.grasp.gpg import dedup_grasps
@@ -150,7 +150,7 @@ def test_check_near_points_and_threads_match_the_whole_cloud(dims):
     closing region) equal a loop over the whole cloud moved into G, pose by pose, and 1 or 3
     threads, any chunk size, give the same result; a bad thread count is a clear error."""
     P, N = cylinder_cloud(n=3000)
-    X0 = sample_gpg(P, dims, GPGConfig(max_samples=100), seed=1, normals_O=N).X_OG
+    X0 = sample_gpg(P, dims, GPGCfg(max_samples=100), seed=1, normals_O=N).X_OG
     rng = np.random.default_rng(2)
     X = np.concatenate([X0, G.perturb(X0[rng.integers(0, len(X0), 300)],
                                       rng.standard_normal((300, 6)) * np.array([0.01] * 3 + [0.15] * 3)),
@@ -202,7 +202,7 @@ def test_gpg_on_a_cylinder_closed_form(dims):
 
 def test_gpg_finds_nothing_on_a_20cm_cube(dims):
     P, N = box_cloud((0.2, 0.2, 0.2), n=6000)
-    res = sample_gpg(P, dims, GPGConfig(max_samples=300), seed=0)  # 300 reference points, not one grasp
+    res = sample_gpg(P, dims, GPGCfg(max_samples=300), seed=0)  # 300 reference points, not one grasp
     assert len(res.X_OG) == 0 and res.n_candidates == 0
 
 
@@ -210,7 +210,7 @@ def test_gpg_threads_do_not_change_the_grasps(dims):
     """The batches run on threads and are collected in order: 1, 2 and 3 threads give the
     same grasps, widths and counts (bit for bit); a bad thread count is a clear error."""
     P, N = cylinder_cloud(n=3000)
-    runs = [sample_gpg(P, dims, GPGConfig(max_samples=200, threads=t), seed=3, normals_O=N) for t in (1, 2, 3)]
+    runs = [sample_gpg(P, dims, GPGCfg(max_samples=200, threads=t), seed=3, normals_O=N) for t in (1, 2, 3)]
     assert len(runs[0].X_OG) > 50
     for r in runs[1:]:
         np.testing.assert_array_equal(r.X_OG, runs[0].X_OG)
@@ -218,7 +218,7 @@ def test_gpg_threads_do_not_change_the_grasps(dims):
         assert r.n_candidates == runs[0].n_candidates
     for bad in (0, 1.5):
         with pytest.raises(ValueError, match="threads"):
-            sample_gpg(P, dims, GPGConfig(threads=bad), normals_O=N)
+            sample_gpg(P, dims, GPGCfg(threads=bad), normals_O=N)
 
 
 def test_gpg_bad_input(dims):
@@ -243,7 +243,7 @@ def test_gpg_on_ycb_meshes(ycb_dir, dims, name):
         pytest.skip(f"{path} absent")
     m = o3d.io.read_triangle_mesh(str(path))
     P, N = mesh_points_normals(np.asarray(m.vertices), np.asarray(m.triangles), 4000, seed=0)
-    res = sample_gpg(P, dims, GPGConfig(max_samples=300), seed=0, normals_O=N)
+    res = sample_gpg(P, dims, GPGCfg(max_samples=300), seed=0, normals_O=N)
     assert len(res.X_OG) >= 50
     assert check_grasp(res.X_OG, res.points_O, dims, normals_O=res.normals_O).valid.all()
 
@@ -274,7 +274,7 @@ def test_gpg_on_the_bowl_from_its_cloud_only(dims):
     assert np.sum(res.width <= 0.012) >= 10
     Pm, Nm = mesh_points_normals(*make_object("bowl"), 3000, seed=1)
     X_given = sample_gpg_grasps(Pm, dims, mu=0.5, seed=0, normals_O=Nm, max_samples=200)
-    X_ref = sample_gpg(Pm, dims, GPGConfig(max_samples=200), seed=0, normals_O=Nm).X_OG
+    X_ref = sample_gpg(Pm, dims, GPGCfg(max_samples=200), seed=0, normals_O=Nm).X_OG
     np.testing.assert_array_equal(X_given, X_ref)
     with pytest.raises(ValueError, match="normals_O shape"):
         sample_gpg_grasps(Pm, dims, normals_O=Nm[:10])

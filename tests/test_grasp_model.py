@@ -8,8 +8,8 @@ import pytest
 
 from jfto_drake import geometry as G
 from jfto_drake.errors import CheckpointError
-from jfto_drake.grasp import GraspModel, GraspModelConfig, check_grasp, gripper_dims
-from jfto_drake.grasp.encoding import EncodingConfig, encode, encode_torch
+from jfto_drake.grasp import GraspModel, GraspModelCfg, check_grasp, gripper_dims
+from jfto_drake.grasp.encoding import EncodingCfg, encode, encode_torch
 from jfto_drake.grasp.negatives import KIND_POS
 from jfto_drake.grasp.refine import ascend_feasibility
 
@@ -41,7 +41,7 @@ def fitted(dims):
     try:
         with threadpool_limits(1):
             P, N = mesh_points_normals(*make_object("toy_drill"), 5000, seed=0)
-            model = GraspModel.fit(P, seed=0, gripper=dims, config=GraspModelConfig(), holdout=0.2, normals_O=N)
+            model = GraspModel.fit(P, seed=0, gripper=dims, config=GraspModelCfg(), holdout=0.2, normals_O=N)
     finally:
         torch.set_num_threads(n_threads)
     return model
@@ -126,7 +126,7 @@ def test_gradient_ascent_returns_to_valid_grasps(fitted, dims):
 def test_mining_starts_per_round(fitted):
     """Each mining round climbs from mining_ratio x the fit set's positives before mining (the
     default, ``mining_fixed_starts``) and every climb's end is added to the training set."""
-    r, cfg = fitted.report, GraspModelConfig()
+    r, cfg = fitted.report, GraspModelCfg()
     assert cfg.mining_fixed_starts and r["n_fit_positives_before_mining"] > 0
     assert r["mining_starts"] == [int(cfg.mining_ratio * r["n_fit_positives_before_mining"])] * cfg.mining_rounds
     assert r["n_mined"] == sum(r["mining_starts"])
@@ -137,16 +137,16 @@ def test_mining_starts_grow_without_fixed_starts(dims):
     the mined ones included: the first round as with fixed starts, then never fewer; the
     fixed schedule repeats the first round's count (tiny model, a few seconds)."""
     from jfto_drake.data.objects import make_object
-    from jfto_drake.grasp import GPGConfig
+    from jfto_drake.grasp import GPGCfg
     from jfto_drake.grasp.cloud import mesh_points_normals
 
     P, N = mesh_points_normals(*make_object("cup"), 2000, seed=0)
     small = dict(hidden=(16,), epochs=2, mining_rounds=3, mining_epochs=1, mining_steps=3, mining_ratio=0.5,
-                 calibration=0.0, gpg=GPGConfig(n_samples=100, max_samples=100))
+                 calibration=0.0, gpg=GPGCfg(n_samples=100, max_samples=100))
     runs = {}
     for fixed in (True, False):
         m = GraspModel.fit(P, seed=0, gripper=dims, normals_O=N,
-                           config=GraspModelConfig(**small, mining_fixed_starts=fixed))
+                           config=GraspModelCfg(**small, mining_fixed_starts=fixed))
         runs[fixed] = m.report
     first = int(0.5 * runs[True]["n_fit_positives_before_mining"])
     assert first > 0 and runs[True]["mining_starts"] == [first] * 3
@@ -202,10 +202,10 @@ def test_rotation_vector_cut_at_pi():
     X1 = G.make_pose(G.so3_exp((np.pi - d) * axis), np.zeros(3))[None]
     X2 = G.make_pose(G.so3_exp((np.pi + d) * axis), np.zeros(3))[None]   # = angle pi - d about -axis
     for rot, expect_jump in (("rotvec", True), ("matrix", False), ("rotvec+matrix", True), ("axes", False)):
-        cfg = EncodingConfig(rotation=rot)
+        cfg = EncodingCfg(rotation=rot)
         gap = np.abs(encode(X1, cfg) - encode(X2, cfg)).max()
         assert (gap > 0.5) if expect_jump else (gap < 1e-3), (rot, gap)
-    assert GraspModelConfig().rotation == "axes"
+    assert GraspModelCfg().rotation == "axes"
 
 
 @pytest.mark.parametrize("rotation", ["matrix", "axes"])
@@ -218,7 +218,7 @@ def test_hand_written_gradient_of_each_encoding(rotation):
     from jfto_drake.grasp.mlp import make_torch_mlp, torch_mlp_weights
     from jfto_drake.grasp.negatives import finger_swapped
 
-    enc = EncodingConfig(center=(0.01, -0.02, 0.03), half_width=0.15, rotation=rotation)
+    enc = EncodingCfg(center=(0.01, -0.02, 0.03), half_width=0.15, rotation=rotation)
     torch.manual_seed(0)
     model = GraspModel(enc, (32, 32), torch_mlp_weights(make_torch_mlp(enc.dim, (32, 32))))
     rng = np.random.default_rng(4)
@@ -247,7 +247,7 @@ def test_thread_count_does_not_change_results():
     from jfto_drake.grasp.mlp import make_torch_mlp, torch_mlp_weights
     from jfto_drake.grasp.model import ROW_BLOCKS, THREAD_MIN_ROWS
 
-    enc = EncodingConfig(half_width=0.15, rotation="axes")
+    enc = EncodingCfg(half_width=0.15, rotation="axes")
     torch.manual_seed(1)
     model = GraspModel(enc, (64, 64), torch_mlp_weights(make_torch_mlp(enc.dim, (64, 64))))
     rng = np.random.default_rng(5)
@@ -270,7 +270,7 @@ def test_thread_count_does_not_change_results():
 def test_encoding_dimensions_and_paper_case():
     import torch
 
-    paper = EncodingConfig(rotation="rotvec", n_bands_pos=4, n_bands_rot=4, include_input=False)
+    paper = EncodingCfg(rotation="rotvec", n_bands_pos=4, n_bands_rot=4, include_input=False)
     assert paper.dim == 12 * 4                      # the paper's e = 12 K
     X = G.make_pose(G.random_rotations(5, np.random.default_rng(0)), np.random.default_rng(1).normal(size=(5, 3)) * 0.05)
     E = encode(X, paper)
@@ -279,7 +279,7 @@ def test_encoding_dimensions_and_paper_case():
     k = 2                                           # sin(2^k pi u_0) sits at column k
     np.testing.assert_allclose(E[:, k], np.sin(2**k * np.pi * u[:, 0]), atol=1e-12)
     np.testing.assert_allclose(E, encode_torch(torch.as_tensor(X), paper).numpy(), atol=1e-9)
-    cfg = EncodingConfig()
+    cfg = EncodingCfg()
     assert encode(X, cfg).shape == (5, cfg.dim) == (5, 2 * (3 * 5 + 9 * 3) + 12)
 
 

@@ -18,12 +18,12 @@ from jfto_drake.grasp import (
     human_pinch_to_gripper,
     pinch_from_keypoints,
 )
-from jfto_drake.grasp.encoding import EncodingConfig
+from jfto_drake.grasp.encoding import EncodingCfg
 
 
 def tiny_model(seed: int = 0) -> GraspModel:
     """A GraspModel with random weights on a small encoding (K = 1 band, hidden 4)."""
-    enc = EncodingConfig(center=(0.01, -0.02, 0.03), half_width=0.2, n_bands_pos=1, n_bands_rot=1)
+    enc = EncodingCfg(center=(0.01, -0.02, 0.03), half_width=0.2, n_bands_pos=1, n_bands_rot=1)
     rng = np.random.default_rng(seed)
     W1, b1 = rng.normal(size=(4, enc.dim)) * 0.5, rng.normal(size=4) * 0.1
     W2, b2 = rng.normal(size=(1, 4)), rng.normal(size=1) * 0.1
@@ -100,7 +100,7 @@ def test_score_gradient_finite_differences():
                         - grasp_score(model, G.perturb(X, -e), H, 0.5, 0.6, tau)) / (2 * h)
         np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6)
     # the rotvec encoding goes through torch autograd: same finite-difference check
-    enc = EncodingConfig(half_width=0.2, rotation="rotvec", n_bands_pos=2, n_bands_rot=2)
+    enc = EncodingCfg(half_width=0.2, rotation="rotvec", n_bands_pos=2, n_bands_rot=2)
     W1 = rng.normal(size=(4, enc.dim)) * 0.5
     m = GraspModel(enc, (4,), [(W1, np.zeros(4)), (rng.normal(size=(1, 4)), np.zeros(1))])
     _, g = m.feasibility_grad(X)

@@ -93,11 +93,11 @@ def _check_accuracy(r, gt):
 
 
 def test_round_trip_from_depth_and_labels(cup_recording, tmp_path):
-    from jfto_drake.perception.extract import ExtractConfig, extract_demoset
+    from jfto_drake.perception.extract import ExtractCfg, extract_demoset
     from jfto_drake.perception.recording import Recording
 
     rec = _copy(cup_recording, tmp_path / "r", drop=("pointmaps", "sam2"))
-    ds, (r,) = extract_demoset([rec], tmp_path / "out", ExtractConfig())
+    ds, (r,) = extract_demoset([rec], tmp_path / "out", ExtractCfg())
     gt = Recording.open(rec).ground_truth()
     _check_accuracy(r, gt)
     assert r.usable.all()
@@ -116,13 +116,13 @@ def test_round_trip_from_depth_and_labels(cup_recording, tmp_path):
 
 
 def test_round_trip_dust3r_point_maps_with_unknown_scale(cup_recording, tmp_path):
-    from jfto_drake.perception.extract import ExtractConfig, extract_recording
+    from jfto_drake.perception.extract import ExtractCfg, extract_recording
     from jfto_drake.perception.recording import Recording
 
     rec = _copy(cup_recording, tmp_path / "r", drop=("sam2",))
     for f in (rec / "left").glob("depth_*.png"):
         f.unlink()  # only the point maps are left: no metric depth at all
-    r = extract_recording(rec, config=ExtractConfig(use_pointmaps=True))
+    r = extract_recording(rec, config=ExtractCfg(use_pointmaps=True))
     gt = Recording.open(rec).ground_truth()
     s_true = float(gt["pointmap_scale"])
     assert s_true != pytest.approx(1.0, abs=0.05)
@@ -131,19 +131,19 @@ def test_round_trip_dust3r_point_maps_with_unknown_scale(cup_recording, tmp_path
 
 
 def test_round_trip_sam2_masks(cup_recording, tmp_path):
-    from jfto_drake.perception.extract import ExtractConfig, extract_recording
+    from jfto_drake.perception.extract import ExtractCfg, extract_recording
     from jfto_drake.perception.recording import Recording
 
     rec = _copy(cup_recording, tmp_path / "r", drop=("pointmaps",))
     for cam in ("left", "right"):
         for f in (rec / cam).glob("label_*.png"):
             f.unlink()  # SAM2 masks replace the label images
-    r = extract_recording(rec, config=ExtractConfig(mask_source="sam2"))
+    r = extract_recording(rec, config=ExtractCfg(mask_source="sam2"))
     _check_accuracy(r, Recording.open(rec).ground_truth())
 
 
 def test_occluded_frames_skipped_interpolated_and_named(cup_recording, tmp_path):
-    from jfto_drake.perception.extract import ExtractConfig, ExtractionWarning, extract_recording
+    from jfto_drake.perception.extract import ExtractCfg, ExtractionWarning, extract_recording
     from jfto_drake.perception.recording import Recording
 
     rec = _copy(cup_recording, tmp_path / "r", drop=("pointmaps",))
@@ -153,7 +153,7 @@ def test_occluded_frames_skipped_interpolated_and_named(cup_recording, tmp_path)
             if f.exists():
                 f.unlink()  # SAM2 lost the object: empty masks
     with pytest.warns(ExtractionWarning, match=r"\[6, 7, 8\]"):
-        r = extract_recording(rec, config=ExtractConfig(mask_source="sam2"))
+        r = extract_recording(rec, config=ExtractCfg(mask_source="sam2"))
     assert not r.usable[[6, 7, 8]].any() and r.usable.sum() == N_FRAMES - 3
     gt = Recording.open(rec).ground_truth()
     # filled by geodesic interpolation between frames 5 and 9 (the cup is mid-pour: exact only to first order)
@@ -167,7 +167,7 @@ def test_occluded_frames_skipped_interpolated_and_named(cup_recording, tmp_path)
 
 
 def test_too_few_usable_frames_fail_clearly(cup_recording, tmp_path):
-    from jfto_drake.perception.extract import ExtractConfig, ExtractionError, extract_recording
+    from jfto_drake.perception.extract import ExtractCfg, ExtractionError, extract_recording
 
     rec = _copy(cup_recording, tmp_path / "r", drop=("pointmaps",))
     for k in range(3, N_FRAMES):
@@ -176,14 +176,14 @@ def test_too_few_usable_frames_fail_clearly(cup_recording, tmp_path):
             if f.exists():
                 f.unlink()
     with pytest.raises(ExtractionError, match=r"only 3 of 16 frames are usable"):
-        extract_recording(rec, config=ExtractConfig(mask_source="sam2"))
+        extract_recording(rec, config=ExtractCfg(mask_source="sam2"))
 
 
 def test_planted_icp_divergence_is_detected(cup_recording, tmp_path):
     """Frame 9's object depth is scrambled: ICP cannot fit it; fitness / RMSE flag it."""
     from PIL import Image
 
-    from jfto_drake.perception.extract import ExtractConfig, ExtractionWarning, extract_recording
+    from jfto_drake.perception.extract import ExtractCfg, ExtractionWarning, extract_recording
     from jfto_drake.perception.recording import Recording
 
     rec = _copy(cup_recording, tmp_path / "r", drop=("pointmaps", "sam2"))
@@ -195,7 +195,7 @@ def test_planted_icp_divergence_is_detected(cup_recording, tmp_path):
         dep[m] += rng.integers(-300, 300, int(m.sum()))  # +-3 cm of noise on the object only
         Image.fromarray(dep.astype(np.uint16)).save(rec / cam / "depth_000009.png")
     with pytest.warns(ExtractionWarning, match=r"\[9\]"):
-        r = extract_recording(rec, config=ExtractConfig())
+        r = extract_recording(rec, config=ExtractCfg())
     assert not r.usable[9] and "diverged" in r.notes[9]
     assert r.inlier_rmse[9] > 0.0035 or r.fitness[9] < 0.75
     _check_accuracy(r, Recording.open(rec).ground_truth())
@@ -247,7 +247,7 @@ def tape_tail_recording(tmp_path_factory):
 def test_thin_features_fix_the_rotation_about_the_reel_axis(tape_tail_recording):
     """Tracking keeps the thin parts (no mask erosion): rotation error stays at the noise level
     where the eroded masks lost the hook; the error of the eroded run is about the reel axis."""
-    from jfto_drake.perception.extract import ExtractConfig, extract_recording
+    from jfto_drake.perception.extract import ExtractCfg, extract_recording
     from jfto_drake.perception.recording import Recording
 
     gt = Recording.open(tape_tail_recording).ground_truth()["X_WO"]
@@ -258,8 +258,8 @@ def test_thin_features_fix_the_rotation_about_the_reel_axis(tape_tail_recording)
         w = np.array([G.so3_log(gt[k, :3, :3].T @ r.X_WO[k, :3, :3]) for k in range(len(gt))])
         return np.rad2deg(np.linalg.norm(w, axis=1)), np.rad2deg(w)
 
-    e_new, _ = rot_err(ExtractConfig())
-    e_old, w_old = rot_err(ExtractConfig(erode_px=1))
+    e_new, _ = rot_err(ExtractCfg())
+    e_old, w_old = rot_err(ExtractCfg(erode_px=1))
     assert e_new.mean() < 0.6 and e_new.max() < 1.2, e_new
     assert e_old.mean() > e_new.mean() + 0.2, (e_old, e_new)
     # the eroded run's error is mostly about the reel axis (+y of the tape's frame O)
@@ -269,7 +269,7 @@ def test_thin_features_fix_the_rotation_about_the_reel_axis(tape_tail_recording)
 def test_free_space_margin_accepts_the_true_pose(tape_tail_recording):
     """The true pose sees through no observed surface once the mask has its 1 px margin;
     without the margin its silhouette points are counted, which favoured wrong poses."""
-    from jfto_drake.perception.extract import ExtractConfig, _frame_points
+    from jfto_drake.perception.extract import ExtractCfg, _frame_points
     from jfto_drake.perception.recording import Recording
     from jfto_drake.perception.tracking import ObjectTracker
 
@@ -277,7 +277,7 @@ def test_free_space_margin_accepts_the_true_pose(tape_tail_recording):
     gt = rec.ground_truth()["X_WO"]
     tracker = ObjectTracker(rec.object_model_O())
     for k in (0, 6, 11):
-        v1 = _frame_points(rec, k, ExtractConfig(), rec.cameras, False)[3]
-        v0 = _frame_points(rec, k, ExtractConfig(free_space_margin_px=0), rec.cameras, False)[3]
+        v1 = _frame_points(rec, k, ExtractCfg(), rec.cameras, False)[3]
+        v0 = _frame_points(rec, k, ExtractCfg(free_space_margin_px=0), rec.cameras, False)[3]
         assert tracker.free_space_violation(gt[k], v1) < 1e-3
         assert tracker.free_space_violation(gt[k], v0) > tracker.free_space_violation(gt[k], v1)

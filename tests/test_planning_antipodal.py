@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from jfto_drake.planning.grasp_geometry import GraspGeometry, GraspGeometryCfg
+from jfto_drake.grasp.grasp_geometry import GraspGeometry, GraspGeometryCfg
 
 from test_planning_grasp_on_object import _box_mesh
 
@@ -13,13 +13,13 @@ from test_planning_grasp_on_object import _box_mesh
 @pytest.fixture(scope="module")
 def box():
     """Box 3 x 3 x 10 cm (mesh points, normals), the robot's gripper, the GPG pool on it."""
-    from jfto_drake.grasp import GPGConfig, gripper_dims, sample_gpg
+    from jfto_drake.grasp import GPGCfg, gripper_dims, sample_gpg
     from jfto_drake.grasp.cloud import mesh_points_normals
     from jfto_drake.robot import Piper
 
     P, N = mesh_points_normals(*_box_mesh(0.03, 0.03, 0.10), 3000, seed=0)
     dims = gripper_dims(Piper().gripper)
-    X = np.asarray(sample_gpg(P, dims, GPGConfig(), 0, normals_O=N).X_OG)[:48]
+    X = np.asarray(sample_gpg(P, dims, GPGCfg(), 0, normals_O=N).X_OG)[:48]
     assert len(X) >= 8
     return P, N, dims, X
 
@@ -167,7 +167,7 @@ def test_flushness_passes_a_flush_box_grasp_and_fails_it_turned_15_deg(box):
     measure says closing would turn the box back by ~15 deg."""
     from jfto_drake.grasp import check_grasp
     from jfto_drake.grasp.criteria import GraspCriteria
-    from jfto_drake.planning.flushness import flushness
+    from jfto_drake.grasp.flushness import flushness
 
     P, N, dims, _ = box
     gg = GraspGeometry(P, dims, GraspGeometryCfg(), normals_O=N)
@@ -226,7 +226,7 @@ def test_flushness_smooth_bound_agrees_with_the_hard_measure(box):
     the hard measure flags (> 2 deg) most (>= 70%) of the ones the bounds reject."""
     from jfto_drake.grasp import check_grasp
     from jfto_drake.grasp.criteria import GraspCriteria
-    from jfto_drake.planning.flushness import flushness
+    from jfto_drake.grasp.flushness import flushness
 
     P, N, dims, X = box
     rng = np.random.default_rng(1)

@@ -1,4 +1,4 @@
-"""``jfto bench`` (planning/bench.py, cli/cmd_bench.py): summaries in closed form, robust and
+"""``jfto bench`` (bench/harness.py, cli/cmd_bench.py): summaries in closed form, robust and
 resumable runs, the CLI's files — with a stand-in for the planning job (no solver runs here)."""
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from jfto_drake.planning import bench as B
+from jfto_drake.bench import harness as B
 
 
 def _rep(task, method, solver, seed, dist, rot, logp, success=True, objective=None, history=None, solve_s=1.0,
@@ -274,7 +274,7 @@ def test_multimodal_study_settings_and_their_validation(tmp_path, monkeypatch):
     """The study's own configs (density, SNOPT step limit, init range and noise) and the CLI
     options that reach them."""
     from jfto_drake.errors import JftoError
-    from jfto_drake.planning.models import ModelCfg, cache_key
+    from jfto_drake.task_models import ModelCfg, cache_key
 
     q = B.multimodal_model_cfg(True)
     assert q.density == B.MULTIMODAL_QUICK_DENSITY and q.grasp == ModelCfg.quick().grasp

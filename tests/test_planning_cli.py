@@ -149,7 +149,7 @@ def test_jfto_plan_grasp_geometry_reaches_the_planner_and_bad_values_are_refused
 
 def test_jfto_plan_and_bench_pass_the_sequential_grasp_ranking_and_target(tmp_path, monkeypatch):
     from jfto_drake.cli.main import main
-    from jfto_drake.planning import bench as B
+    from jfto_drake.bench import harness as B
     from jfto_drake.planning import run as R
     from jfto_drake.planning.planner import PlannerCfg
 

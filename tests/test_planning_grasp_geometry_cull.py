@@ -13,8 +13,8 @@ import torch
 def _geometry(task: str):
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import resolve_task
-    from jfto_drake.planning.grasp_geometry import GraspGeometry, GraspGeometryCfg
-    from jfto_drake.planning.models import grasp_gripper, object_normals_O
+    from jfto_drake.grasp.grasp_geometry import GraspGeometry, GraspGeometryCfg
+    from jfto_drake.task_models import grasp_gripper, object_normals_O
     from jfto_drake.robot import Piper
 
     demos = DemoSet.load(resolve_task(task))
@@ -26,9 +26,9 @@ def _geometry(task: str):
 def _grasps(P, N, dims, seed: int) -> np.ndarray:
     """GPG grasps, the same turned and shifted (seeded, up to ~12 deg and 1 cm), and grasps 10 cm off."""
     from jfto_drake.geometry import lie as L
-    from jfto_drake.grasp import GPGConfig, sample_gpg
+    from jfto_drake.grasp import GPGCfg, sample_gpg
 
-    X = np.asarray(sample_gpg(P, dims, GPGConfig(), seed, normals_O=N).X_OG)[:12]
+    X = np.asarray(sample_gpg(P, dims, GPGCfg(), seed, normals_O=N).X_OG)[:12]
     assert len(X) >= 6
     rng = np.random.default_rng(seed)
     Xp = np.stack([x @ L.se3_exp(np.r_[rng.normal(0, 0.005, 3), rng.normal(0, 0.1, 3)]) for x in X])
@@ -71,7 +71,7 @@ def test_penetration_sees_a_planted_point_in_a_finger():
     """A point planted inside the open finger's box is active for the penetration (and counted the
     same as without culling); the padding entry never is."""
     gg, P, N, dims = _geometry("cup")
-    from jfto_drake.planning.grasp_geometry import GraspGeometry
+    from jfto_drake.grasp.grasp_geometry import GraspGeometry
 
     X = _grasps(P, N, dims, seed=2)[:1]
     lo, hi = gg.boxes[0].numpy()

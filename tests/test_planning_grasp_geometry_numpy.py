@@ -52,7 +52,7 @@ def test_numpy_values_and_jacobian_equal_torch_autograd(task):
 
 def test_numpy_legacy_antipodal_and_outward_shift_equal_torch():
     """The options the default path does not take: the legacy antipodal form, an outward patch shift."""
-    from jfto_drake.planning.grasp_geometry import GraspGeometry
+    from jfto_drake.grasp.grasp_geometry import GraspGeometry
 
     gg, P, N, dims = _geometry("cup")
     X = _grasps(P, N, dims, seed=4)

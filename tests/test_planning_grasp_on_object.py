@@ -31,13 +31,13 @@ def _box_mesh(sx: float, sy: float, sz: float):
 @pytest.fixture(scope="module")
 def box_grasp():
     """A box 3 x 3 x 10 cm with mesh normals, the robot's gripper, and one GPG grasp on it."""
-    from jfto_drake.grasp import GPGConfig, gripper_dims, sample_gpg
+    from jfto_drake.grasp import GPGCfg, gripper_dims, sample_gpg
     from jfto_drake.grasp.cloud import mesh_points_normals
     from jfto_drake.robot import Piper
 
     P, N = mesh_points_normals(*_box_mesh(0.03, 0.03, 0.10), 3000, seed=0)
     dims = gripper_dims(Piper().gripper)
-    X = sample_gpg(P, dims, GPGConfig(), 0, normals_O=N).X_OG
+    X = sample_gpg(P, dims, GPGCfg(), 0, normals_O=N).X_OG
     assert len(X) > 0
     return P, N, dims, np.asarray(X[0])
 
@@ -140,7 +140,7 @@ def test_models_use_the_mesh_normals_and_the_robot_gripper():
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import shipped_task_dir
     from jfto_drake.grasp import gripper_dims
-    from jfto_drake.planning.models import grasp_candidates_O, grasp_gripper, object_normals_O
+    from jfto_drake.task_models import grasp_candidates_O, grasp_gripper, object_normals_O
     from jfto_drake.robot import Piper
 
     piper = Piper()

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jfto_drake.planning import models as M
+from jfto_drake import task_models as M
 
 TASK = Path(__file__).resolve().parents[1] / "data" / "tasks" / "drill"
 
@@ -43,8 +43,8 @@ def stand_ins(monkeypatch):
     """FlowDensity and GraspModel.fit replaced by cheap stand-ins (a real, tiny GraspModel
     with its real save/load), counting the fits."""
     import jfto_drake.density as D
-    from jfto_drake.grasp import GraspModel, GraspModelConfig
-    from jfto_drake.grasp.encoding import EncodingConfig
+    from jfto_drake.grasp import GraspModel, GraspModelCfg
+    from jfto_drake.grasp.encoding import EncodingCfg
 
     _StandInDensity.fits = 0
     monkeypatch.setattr(D, "FlowDensity", _StandInDensity)
@@ -52,7 +52,7 @@ def stand_ins(monkeypatch):
 
     def fit(P, seed=0, gripper=None, progress=None, config=None, normals_O=None):
         grasp_fits.append(config)
-        enc = EncodingConfig(half_width=0.2, rotation="axes", n_bands_pos=1, n_bands_rot=1)
+        enc = EncodingCfg(half_width=0.2, rotation="axes", n_bands_pos=1, n_bands_rot=1)
         rng = np.random.default_rng(len(grasp_fits))
         w = [(rng.normal(size=(4, enc.dim)), np.zeros(4)), (rng.normal(size=(1, 4)), np.zeros(1))]
         return GraspModel(enc, (4,), w, {"epochs": config.epochs})

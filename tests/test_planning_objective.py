@@ -251,7 +251,7 @@ def real_cup():
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import resolve_task
     from jfto_drake.planning.fk_cache import SharedFK
-    from jfto_drake.planning.models import carry_opening, human_grasps_gripper_O
+    from jfto_drake.task_models import carry_opening, human_grasps_gripper_O
     from jfto_drake.planning.problem import PlanningContext, ProblemCfg
     from jfto_drake.robot import Piper, PiperTorchFK
 

@@ -38,7 +38,7 @@ def _shift(X, d_G):
 
 def test_grasp_geometry_matches_check_grasp_on_planted_faults(box_grasp):  # noqa: F811
     from jfto_drake.grasp import check_grasp
-    from jfto_drake.planning.grasp_geometry import GraspGeometry
+    from jfto_drake.grasp.grasp_geometry import GraspGeometry
 
     P, N, dims, X_OG = box_grasp
     gg = GraspGeometry(P, dims)
@@ -64,7 +64,7 @@ def test_grasp_geometry_matches_check_grasp_on_planted_faults(box_grasp):  # noq
 
 def test_grasp_geometry_gradient_matches_finite_differences(box_grasp):  # noqa: F811
     from jfto_drake.geometry import lie_torch as GT
-    from jfto_drake.planning.grasp_geometry import GraspGeometry
+    from jfto_drake.grasp.grasp_geometry import GraspGeometry
 
     P, N, dims, X_OG = box_grasp
     gg = GraspGeometry(P, dims)
@@ -167,7 +167,7 @@ def test_grid_field_cache_round_trip(tmp_path):
     """The grid field stored beside the models loads back identical (values and distances)."""
     from types import SimpleNamespace
 
-    from jfto_drake.planning.models import _grid_field_cached
+    from jfto_drake.task_models import _grid_field_cached
 
     xs = np.linspace(0.0, 0.3, 16)
     P = np.array([[x, y, 0.0] for x in xs for y in xs])
@@ -189,7 +189,7 @@ def test_reseat_starts_turns_a_tilted_grasp_back_within_the_bounds(box_grasp):  
     ``reseat_starts`` replaces only that start, only when the new guess reaches as far."""
     from jfto_drake.geometry import rotation_angle
     from jfto_drake.grasp import check_grasp
-    from jfto_drake.planning.grasp_geometry import GraspGeometry, GraspGeometryCfg
+    from jfto_drake.grasp.grasp_geometry import GraspGeometry, GraspGeometryCfg
     from jfto_drake.planning.starts import Start, reseat_starts
 
     P, N, dims, _ = box_grasp
@@ -293,7 +293,7 @@ def test_follow_grasps_equals_one_call_per_pair_and_the_ik_cache_reuses_solution
 
 
 def test_reseat_starts_makes_the_new_guesses_in_one_follow_many_call(box_grasp):  # noqa: F811
-    from jfto_drake.planning.grasp_geometry import GraspGeometry, GraspGeometryCfg
+    from jfto_drake.grasp.grasp_geometry import GraspGeometry, GraspGeometryCfg
     from jfto_drake.planning.starts import Start, reseat_starts
 
     P, N, dims, _ = box_grasp
@@ -327,8 +327,8 @@ def test_grasp_geometry_rank_is_stored_and_keyed(box_grasp, tmp_path, monkeypatc
     computation); other settings of the tests are another key."""
     from dataclasses import replace
 
-    from jfto_drake.planning.grasp_geometry import GraspGeometry, GraspGeometryCfg
-    from jfto_drake.planning.models import grasp_geometry_rank_cached
+    from jfto_drake.grasp.grasp_geometry import GraspGeometry, GraspGeometryCfg
+    from jfto_drake.task_models import grasp_geometry_rank_cached
 
     P, N, dims, _ = box_grasp
     gg = GraspGeometry(P, dims, GraspGeometryCfg(n_points=1000), normals_O=N)

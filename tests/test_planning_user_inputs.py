@@ -12,7 +12,7 @@ from jfto_drake.collision.windows import task_windows
 from jfto_drake.data.demoset import DemoSet, Demonstration
 from jfto_drake.data.registry import resolve_task
 from jfto_drake.grasp import grasp_width
-from jfto_drake.planning.models import carry_opening, grasp_candidates_O, grasp_gripper, human_grasps_gripper_O
+from jfto_drake.task_models import carry_opening, grasp_candidates_O, grasp_gripper, human_grasps_gripper_O
 from jfto_drake.robot import Piper
 
 from test_data_check import _table_and_box
@@ -45,7 +45,7 @@ def test_the_generators_fields_change_no_candidate_and_no_opening(tmp_path):
 
 def test_no_planning_module_reads_a_generator_field():
     """The planning path (planning, grasp, density, collision, and the CLI's plan) never names the
-    generator's fields; the benchmark's own checks (data/tasks, sim/demo_plans) may."""
+    generator's fields; the benchmark's own checks (data/tasks, bench/reference_plans) may."""
     hits = []
     for pkg in ("planning", "grasp", "density", "collision", "cli"):
         for f in (ROOT / "jfto_drake" / pkg).rglob("*.py"):

@@ -19,7 +19,7 @@ def test_simulate_command_writes_simulation_json(tmp_path, capsys):
     from jfto_drake.cli.main import main
     from jfto_drake.data.demoset import DemoSet, Demonstration
     from jfto_drake.sim.plan_io import save_plan
-    from jfto_drake.sim.selfplan import box_points_O, simple_box_plan
+    from jfto_drake.bench.selfplan import box_points_O, simple_box_plan
 
     piper = get_piper()
     plan = simple_box_plan(piper, lift_m=0.06, shift_y_m=0.04, turn_rad=0.2, n_waypoints=9)

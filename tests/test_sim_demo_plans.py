@@ -1,4 +1,4 @@
-"""Reference plans without the optimizer (``sim.demo_plans``): IK along a demonstration with its reference grasp."""
+"""Reference plans without the optimizer (``bench.reference_plans``): IK along a demonstration with its reference grasp."""
 from __future__ import annotations
 
 import numpy as np
@@ -18,7 +18,7 @@ def test_metertape_reference_plan_follows_its_demonstration(piper, tmp_path):
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.data.registry import resolve_task
     from jfto_drake.geometry import lie as G
-    from jfto_drake.sim.demo_plans import write_reference_plan_dir
+    from jfto_drake.bench.reference_plans import write_reference_plan_dir
     from jfto_drake.sim.plan_io import load_plan
 
     rep, plan = write_reference_plan_dir(piper, "metertape", tmp_path)
@@ -41,7 +41,7 @@ def test_metertape_reference_plan_follows_its_demonstration(piper, tmp_path):
 def test_gripper_penetration_sees_a_point_in_the_palm(piper):
     """Planted fault: a point at the centre of a palm box lies half its smallest edge inside it
     (closed form of a box's signed distance); points 0.5 m away are clear."""
-    from jfto_drake.sim.demo_plans import gripper_penetration, gripper_primitives_G
+    from jfto_drake.bench.reference_plans import gripper_penetration, gripper_primitives_G
 
     prims = gripper_primitives_G(piper, 0.076)
     X_WG = np.eye(4)
@@ -59,7 +59,7 @@ def test_gripper_penetration_sees_a_point_in_the_palm(piper):
 
 
 def test_no_reference_grasps_is_a_clear_error(piper):
-    from jfto_drake.sim.demo_plans import ReferencePlanError, reference_plan
+    from jfto_drake.bench.reference_plans import ReferencePlanError, reference_plan
 
     class _Meta:
         extra: dict = {}
@@ -89,7 +89,7 @@ def test_metertape_reference_plan_is_held_in_simulation(piper, tmp_path):
     from jfto_drake.data.registry import resolve_task
     from jfto_drake.geometry import lie as G
     from jfto_drake.sim.config import SimCfg
-    from jfto_drake.sim.demo_plans import write_reference_plan_dir
+    from jfto_drake.bench.reference_plans import write_reference_plan_dir
     from jfto_drake.sim.job import simulate_dir
 
     write_reference_plan_dir(piper, "metertape", tmp_path, n_waypoints=17)

@@ -1,6 +1,6 @@
 """The contact simulation holds a grasped box, and reports planted faults.
 
-A plan made without the planner (``sim.selfplan``: IK of a lift-carry-turn path with a
+A plan made without the planner (``bench.selfplan``: IK of a lift-carry-turn path with a
 45-degree top grasp of a 4 x 4 x 10 cm box) is executed: approach from the pre-grasp
 pose, close with the grip force, track the timed plan.
 """
@@ -13,7 +13,7 @@ from test_sim_standin import get_piper
 
 from jfto_drake.sim.config import SimCfg
 from jfto_drake.sim.run import simulate_plan
-from jfto_drake.sim.selfplan import box_points_O, simple_box_plan
+from jfto_drake.bench.selfplan import box_points_O, simple_box_plan
 
 
 @pytest.fixture(scope="module")

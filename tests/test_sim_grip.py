@@ -70,7 +70,7 @@ def test_soft_fixture_is_compliant_with_its_modulus():
 
     from jfto_drake.data.mesh import box
     from jfto_drake.sim.config import SimCfg
-    from jfto_drake.sim.selfplan import box_points_O
+    from jfto_drake.bench.selfplan import box_points_O
     from jfto_drake.sim.world import build_world
 
     X_WO = np.eye(4)
@@ -179,7 +179,7 @@ def test_object_mass_inertia_and_friction_reach_the_simulated_body():
     from jfto_drake.errors import JftoError
     from jfto_drake.sim.config import SimCfg
     from jfto_drake.sim.job import object_physics
-    from jfto_drake.sim.selfplan import box_points_O
+    from jfto_drake.bench.selfplan import box_points_O
     from jfto_drake.sim.world import build_world
 
     X = np.repeat(np.eye(4)[None], 3, axis=0)

@@ -70,7 +70,7 @@ def _run(args) -> int:
     from pathlib import Path
 
     from jfto_drake.cli._common import StageBars
-    from jfto_drake.planning import bench as B
+    from jfto_drake.bench import harness as B
     from jfto_drake.planning.report import _clean, git_commit, machine_info, versions
 
     given = {"tasks": args.tasks, "solver_tasks": args.solver_tasks, "methods": args.methods,

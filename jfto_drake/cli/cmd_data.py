@@ -120,11 +120,11 @@ def run_record(args) -> int:
 def run_extract(args) -> int:
     import numpy as np
 
-    from jfto_drake.perception.extract import ExtractConfig, ExtractionWarning, extract_demoset, pose_errors
+    from jfto_drake.perception.extract import ExtractCfg, ExtractionWarning, extract_demoset, pose_errors
     from jfto_drake.perception.recording import Recording
 
     _check_out(args.out)
-    cfg = ExtractConfig(mask_source=args.masks, use_pointmaps=False if args.depth else None)
+    cfg = ExtractCfg(mask_source=args.masks, use_pointmaps=False if args.depth else None)
     bar, prog = _bar("extract")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ExtractionWarning)

@@ -87,7 +87,7 @@ def _plan_and_simulate(args, task_dir) -> dict[str, Any]:
     import torch
 
     from jfto_drake.cli.cmd_plan import _scene_writer
-    from jfto_drake.planning.models import ModelCfg
+    from jfto_drake.task_models import ModelCfg
     from jfto_drake.planning.planner import PlannerCfg
     from jfto_drake.planning.run import PlanJob, run_plan_job
     from jfto_drake.sim.job import simulate_dir

@@ -59,7 +59,7 @@ def _scene_writer(path, ctx, result) -> None:
 #: typical seconds of the steps of ``jfto plan`` on this project's 2-core CPU machine, the
 #: estimate's starting point (StageBars scales the steps not yet run by how fast the run's
 #: first steps went against these): the default models' training at the middle of its
-#: documented range (density 4-12 min, grasp model 3-7 min: ``planning/models.py``);
+#: documented range (density 4-12 min, grasp model 3-7 min: ``task_models.py``);
 #: ``--quick``'s and the planning as measured on cup (``jfto plan --task cup --quick`` with an
 #: empty cache, the two cores shared with other work: density 13 s, grasp model 365 s of
 #: which about 130 s build its training set, planning 19 s for the 4 initial guesses).
@@ -70,7 +70,7 @@ TYPICAL_STEP_S = {"default": {"density": 480.0, "grasp": 300.0}, "quick": {"dens
 def expected_step_s(task: str, model_cfg, cache_dir, n_starts: int) -> list:
     """Expected seconds of each of PLAN_STEPS for this run: 0 for a model the cache holds
     (loaded, not trained), the typical time otherwise; None where the task cannot be resolved."""
-    from jfto_drake.planning.models import ModelCfg, models_to_train
+    from jfto_drake.task_models import ModelCfg, models_to_train
     from jfto_drake.data.registry import resolve_task
 
     try:
@@ -176,7 +176,7 @@ def _run(args) -> int:
 
     from jfto_drake.cli._common import PLAN_STEPS, StageBars
     from jfto_drake.errors import JftoError
-    from jfto_drake.planning.models import ModelCfg
+    from jfto_drake.task_models import ModelCfg
     from jfto_drake.planning.bspline import BsplineCfg
     from jfto_drake.planning.planner import PlannerCfg
     from jfto_drake.planning.problem import ProblemCfg

@@ -85,7 +85,7 @@ def run(args) -> int:
         cfg.time_step_s = args.time_step
     if args.reference:
         from jfto_drake.robot.piper import Piper
-        from jfto_drake.sim.demo_plans import write_reference_plan_dir
+        from jfto_drake.bench.reference_plans import write_reference_plan_dir
 
         rep, _ = write_reference_plan_dir(Piper(), args.reference, args.dir)
         info = rep["reference_plan"]

@@ -1,6 +1,6 @@
 """``jfto train density|grasp``: fit the learned models of a task.
 
-Each target lives in its own module (``train_density``, ``train_grasp``) with
+Each target lives in its own module (``cmd_train_density``, ``cmd_train_grasp``) with
 ``add_arguments(parser)`` and ``run(args) -> int``.
 """
 from __future__ import annotations
@@ -18,9 +18,9 @@ def register(sub) -> None:
     tsub = p.add_subparsers(dest="target", metavar="TARGET")
     for name, help_text in TARGETS.items():
         try:
-            module = importlib.import_module(f"jfto_drake.cli.train_{name}")
+            module = importlib.import_module(f"jfto_drake.cli.cmd_train_{name}")
         except ModuleNotFoundError as err:
-            if err.name == f"jfto_drake.cli.train_{name}":
+            if err.name == f"jfto_drake.cli.cmd_train_{name}":
                 continue
             raise
         tp = tsub.add_parser(name, help=help_text)

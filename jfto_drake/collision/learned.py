@@ -67,7 +67,7 @@ FORMAT_VERSION = 3  # 3: dense + narrow-band (or hashed) feature grid + MLP; 2: 
 
 
 @dataclass
-class LearnedFieldConfig:
+class LearnedFieldCfg:
     """Network and training settings (one place for the defaults).
 
     Attributes:
@@ -134,10 +134,10 @@ class LearnedFieldConfig:
 
 
 class LearnedFieldConfigError(JftoError, ValueError):
-    """A :class:`LearnedFieldConfig` value is out of range."""
+    """A :class:`LearnedFieldCfg` value is out of range."""
 
 
-def _check_config(cfg: LearnedFieldConfig) -> None:
+def _check_config(cfg: LearnedFieldCfg) -> None:
     if cfg.levels < 1 or cfg.features_per_level < 1 or cfg.layers < 0 or cfg.hidden < 1:
         raise LearnedFieldConfigError(f"levels, features_per_level, hidden must be >= 1 and layers >= 0, got {cfg}")
     if not (0 < cfg.finest_cell <= cfg.coarsest_cell):
@@ -157,7 +157,7 @@ def _check_config(cfg: LearnedFieldConfig) -> None:
         raise LearnedFieldConfigError(f"steps, batch must be >= 1 and lr > 0, got {cfg.steps}, {cfg.batch}, {cfg.lr}")
 
 
-def _level_kinds(cfg: LearnedFieldConfig, lo: np.ndarray, hi: np.ndarray) -> list[str]:
+def _level_kinds(cfg: LearnedFieldCfg, lo: np.ndarray, hi: np.ndarray) -> list[str]:
     """Storage of every level: dense up to ``dense_max_nodes`` nodes, else ``fine_storage``."""
     from jfto_drake.collision.learned_grid import level_dims
 
@@ -165,7 +165,7 @@ def _level_kinds(cfg: LearnedFieldConfig, lo: np.ndarray, hi: np.ndarray) -> lis
             for c in cfg.cells()]
 
 
-def _band_slots(cfg: LearnedFieldConfig, exact: ExactDistanceField, lo: np.ndarray, hi: np.ndarray) -> list:
+def _band_slots(cfg: LearnedFieldCfg, exact: ExactDistanceField, lo: np.ndarray, hi: np.ndarray) -> list:
     """Block slots of every band level (None for the others), from the scene's surface samples."""
     from jfto_drake.collision.learned_grid import band_blocks
 
@@ -176,7 +176,7 @@ def _band_slots(cfg: LearnedFieldConfig, exact: ExactDistanceField, lo: np.ndarr
             for c, k in zip(cfg.cells(), _level_kinds(cfg, lo, hi))]
 
 
-def _build_net(cfg: LearnedFieldConfig, seed: int, lo: np.ndarray, hi: np.ndarray, slots: list):  # noqa: ANN202
+def _build_net(cfg: LearnedFieldCfg, seed: int, lo: np.ndarray, hi: np.ndarray, slots: list):  # noqa: ANN202
     """The model for the workspace box [lo, hi] (m); ``slots`` from :func:`_band_slots`."""
     import torch
     from torch import nn
@@ -213,7 +213,7 @@ def _build_net(cfg: LearnedFieldConfig, seed: int, lo: np.ndarray, hi: np.ndarra
     return Net()
 
 
-def _training_pool(exact: ExactDistanceField, lo: np.ndarray, hi: np.ndarray, cfg: LearnedFieldConfig,
+def _training_pool(exact: ExactDistanceField, lo: np.ndarray, hi: np.ndarray, cfg: LearnedFieldCfg,
                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """(P, 3) samples in W (m) and their exact signed distances (P,), m."""
     n_near = cfg.pool // 2
@@ -228,7 +228,7 @@ def _training_pool(exact: ExactDistanceField, lo: np.ndarray, hi: np.ndarray, cf
 class LearnedDistanceField(DistanceField):
     """A trained network d(p_W) (m); same interface as the exact field."""
 
-    def __init__(self, net, cfg: LearnedFieldConfig, seed: int = 0) -> None:  # noqa: ANN001
+    def __init__(self, net, cfg: LearnedFieldCfg, seed: int = 0) -> None:  # noqa: ANN001
         self.net = net.double().eval()
         self.cfg = cfg
         self.seed = seed
@@ -240,7 +240,7 @@ class LearnedDistanceField(DistanceField):
         cls,
         points_W: np.ndarray,
         seed: int = 0,
-        config: LearnedFieldConfig | None = None,
+        config: LearnedFieldCfg | None = None,
         exact: ExactDistanceField | None = None,
         progress: Callable[[int, int, dict], None] | None = None,
     ) -> "LearnedDistanceField":
@@ -249,13 +249,13 @@ class LearnedDistanceField(DistanceField):
         Args:
             points_W: (M, 3) scene cloud in W, m.
             seed: seeds the network and the sampling.
-            config: :class:`LearnedFieldConfig` (defaults if None).
+            config: :class:`LearnedFieldCfg` (defaults if None).
             exact: a ready exact field of the same cloud (built if None).
             progress: ``progress(done, total, {"loss": ...})`` every 50 steps.
         """
         import torch
 
-        cfg = config or LearnedFieldConfig()
+        cfg = config or LearnedFieldCfg()
         _check_config(cfg)
         p = check_points(points_W, "scene_points_W")
         if len(p) == 0:
@@ -352,12 +352,12 @@ class LearnedDistanceField(DistanceField):
             raise CheckpointError(
                 f"{jf}: format_version {meta.get('format_version')} is not {FORMAT_VERSION}; retrain the field")
         fileio.check_config(fileio.require(meta, "config", dict, jf, CheckpointError, todo=todo),
-                            LearnedFieldConfig, jf, CheckpointError)
+                            LearnedFieldCfg, jf, CheckpointError)
         if not isinstance(meta.get("seed", 0), int) or isinstance(meta.get("seed", 0), bool):
             raise fileio.fail(CheckpointError, jf, f"is {meta['seed']!r}, expected an integer", field="seed", todo=todo)
         state = fileio.read_safetensors(wf, error=CheckpointError, framework="pt", todo=todo)
         try:
-            cfg = LearnedFieldConfig(**meta["config"])
+            cfg = LearnedFieldCfg(**meta["config"])
             lo, hi = np.asarray(meta["lo_W"], dtype=np.float64), np.asarray(meta["hi_W"], dtype=np.float64)
             if lo.shape != (3,) or hi.shape != (3,):
                 raise ValueError(f"lo_W, hi_W must be 3 numbers each, got {lo.shape}, {hi.shape}")

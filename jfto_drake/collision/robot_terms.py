@@ -47,7 +47,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 
 @dataclass
-class CollisionConfig:
+class CollisionCfg:
     """Settings of the scene-collision terms (one place for the defaults).
 
     Attributes:
@@ -93,7 +93,7 @@ class RobotSceneCollision:
         field: the scene distance field (e.g. ``GridDistanceField``).
         object_points_O: (N, 3) carried object's cloud in O, m, or None (no object).
         opening: gripper opening while carrying, m.
-        config: :class:`CollisionConfig`.
+        config: :class:`CollisionCfg`.
         fk: a ``PiperTorchFK`` of ``piper`` (made if None; float64).
         windows: the task's lift-off window and contact phases
             (:func:`jfto_drake.collision.windows.task_windows`); None: the fixed
@@ -107,7 +107,7 @@ class RobotSceneCollision:
     """
 
     def __init__(self, piper, field: "DistanceField", object_points_O: np.ndarray | None = None,
-                 opening: float = 0.0, config: CollisionConfig | None = None, fk=None,  # noqa: ANN001
+                 opening: float = 0.0, config: CollisionCfg | None = None, fk=None,  # noqa: ANN001
                  windows: CollisionWindows | None = None) -> None:
         import torch
 
@@ -116,7 +116,7 @@ class RobotSceneCollision:
 
             fk = PiperTorchFK(piper)
         self.fk, self.field, self.opening = fk, field, float(opening)
-        self.cfg = config or CollisionConfig()
+        self.cfg = config or CollisionCfg()
         check_margin(self.cfg.margin)
         spheres = piper.sphere_set
         names = list(fk.link_names)

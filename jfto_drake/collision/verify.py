@@ -33,7 +33,7 @@ verification tolerates, at every dense configuration with path coordinate ``s < 
 object-vs-scene contacts with ``d >= d_0 - support_tolerance`` when ``d_0 < min_clearance``
 (the object started in contact; a start clear of the scene tolerates nothing). Deeper
 than that in the window, or any ``d < min_clearance`` after it, is a collision.
-``liftoff_phase`` is the task's (``windows``) or ``VerifyConfig.liftoff_fraction``.
+``liftoff_phase`` is the task's (``windows``) or ``SceneVerifyCfg.liftoff_fraction``.
 Tolerated contacts are left out of ``min_clearance_m`` and reported in
 ``VerificationResult.lift_off``.
 
@@ -64,7 +64,7 @@ GRIPPER_LINKS = ("link6", "link7", "link8")
 
 
 @dataclass
-class VerifyConfig:
+class SceneVerifyCfg:
     """Settings of the verification (one place for the defaults).
 
     Attributes:
@@ -82,7 +82,7 @@ class VerifyConfig:
             (so a flat patch is a valid convex shape; conservative by this much).
         exclude_scene_links: links never checked against the scene.
         liftoff_fraction: lift-off window as a fraction of the waypoints (the cost's
-            ``CollisionConfig.liftoff_fraction``; window ``s < liftoff_waypoints(...)``),
+            ``CollisionCfg.liftoff_fraction``; window ``s < liftoff_waypoints(...)``),
             used when ``verify`` gets no ``windows``.
         support_tolerance: during lift-off, how much deeper than at dense index 0 the
             object may go into the scene, m.
@@ -201,17 +201,17 @@ class SceneVerifier:
         piper: a :class:`jfto_drake.robot.Piper`.
         scene_points_W: (M, 3) static scene cloud in W, m.
         object_points_O: (N, 3) carried object's cloud in O, m, or None.
-        config: :class:`VerifyConfig`.
+        config: :class:`SceneVerifyCfg`.
     """
 
     def __init__(self, piper, scene_points_W: np.ndarray, object_points_O: np.ndarray | None = None,
-                 config: VerifyConfig | None = None) -> None:  # noqa: ANN001
+                 config: SceneVerifyCfg | None = None) -> None:  # noqa: ANN001
         from pydrake.geometry import Box, CollisionFilterDeclaration, GeometrySet
         from pydrake.math import RigidTransform
         from pydrake.multibody.plant import CoulombFriction
         from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
-        self.cfg = cfg = config or VerifyConfig()
+        self.cfg = cfg = config or SceneVerifyCfg()
         self.piper = piper
         pts = check_points(scene_points_W, "scene_points_W")
         self.solid = HeightmapSolid.from_points(pts, cell=cfg.cell, fill_depth=cfg.fill_depth)
@@ -337,7 +337,7 @@ class SceneVerifier:
         return self._demo_depths[key][1]
 
     def verify(self, q: np.ndarray, X_OG: np.ndarray | None = None, opening: float = 0.0,
-               config: VerifyConfig | None = None, windows: CollisionWindows | None = None) -> VerificationResult:
+               config: SceneVerifyCfg | None = None, windows: CollisionWindows | None = None) -> VerificationResult:
         """Check joint trajectory q (T+1, 6) rad, interpolated ``interp`` times per segment.
 
         ``config`` overrides the check-time settings (interp, min_clearance,
@@ -373,7 +373,7 @@ class SceneVerifier:
         best_moving = None    # the worst scene pair other than the object resting on its support
         collisions: dict[tuple, Contact] = {}
         lift = {"window_waypoints": int(n_lift), "liftoff_fraction": float(frac),
-                "source": "VerifyConfig.liftoff_fraction" if windows is None else windows.source,
+                "source": "SceneVerifyCfg.liftoff_fraction" if windows is None else windows.source,
                 "support_tolerance_m": float(cfg.support_tolerance), "start_distance_m": None,
                 "start_depth_m": 0.0, "tolerated_to_m": None, "n_tolerated": 0, "deepest_tolerated_m": None}
         phase = s / max(len(q) - 1, 1)
@@ -452,13 +452,13 @@ _GEOMETRY_FIELDS = ("query_distance", "cell", "fill_depth", "object_clusters", "
 
 
 def scene_verifier(piper, scene_points_W: np.ndarray, object_points_O: np.ndarray | None = None,
-                   config: VerifyConfig | None = None) -> SceneVerifier:  # noqa: ANN001
+                   config: SceneVerifyCfg | None = None) -> SceneVerifier:  # noqa: ANN001
     """A cached :class:`SceneVerifier` (one per robot, scene cloud, object cloud and geometry settings).
 
     The returned verifier's default check-time settings are this ``config`` (a cached
     diagram is shared; a caller with other settings gets a shallow copy holding them).
     """
-    cfg = config or VerifyConfig()
+    cfg = config or SceneVerifyCfg()
     key = (id(piper), _digest(scene_points_W, object_points_O), tuple(getattr(cfg, k) for k in _GEOMETRY_FIELDS))
     if key not in _CACHE:
         if len(_CACHE) >= _CACHE_MAX:
@@ -473,7 +473,7 @@ def scene_verifier(piper, scene_points_W: np.ndarray, object_points_O: np.ndarra
 
 def verify_trajectory(piper, q: np.ndarray, scene_points_W: np.ndarray, X_OG: np.ndarray | None = None,
                       object_points_O: np.ndarray | None = None, opening: float = 0.0, interp: int = 10,
-                      config: VerifyConfig | None = None,
+                      config: SceneVerifyCfg | None = None,
                       windows: CollisionWindows | None = None) -> VerificationResult:  # noqa: ANN001
     """Check a joint trajectory against the scene and itself (see the module docstring).
 
@@ -487,9 +487,9 @@ def verify_trajectory(piper, q: np.ndarray, scene_points_W: np.ndarray, X_OG: np
         interp: checks per segment (overrides ``config.interp``).
         windows: the task's lift-off window and contact phases (see :meth:`SceneVerifier.verify`).
     """
-    cfg = config or VerifyConfig()
+    cfg = config or SceneVerifyCfg()
     if interp != cfg.interp:
-        cfg = VerifyConfig(**{**asdict(cfg), "interp": int(interp)})
+        cfg = SceneVerifyCfg(**{**asdict(cfg), "interp": int(interp)})
     if (X_OG is None) != (object_points_O is None):
         raise SceneCloudError("give both X_OG and object_points_O (a carried object) or neither")
     ver = scene_verifier(piper, scene_points_W, object_points_O, cfg)

@@ -320,7 +320,7 @@ def _contacts(demos, findings: list[Finding]) -> list[dict]:
 
 # ---------------------------------------------------------------- reach and follow
 def _grasps(demos, piper, use_gpg: bool, cache_dir, seed: int) -> tuple[np.ndarray, list[str], int | None]:
-    from jfto_drake.planning.models import (X_FLIP_Z, _gpg_grasps_cached, grasp_gripper, human_grasps_gripper_O,
+    from jfto_drake.task_models import (X_FLIP_Z, _gpg_grasps_cached, grasp_gripper, human_grasps_gripper_O,
                                             object_normals_O)
 
     X_h = human_grasps_gripper_O(demos)
@@ -413,7 +413,7 @@ def check_task(task, cheap: bool = False, n_phases: int = 17, use_gpg: bool = Tr
     n_grasps: dict = {}
     cache = None
     if cache_dir is not False:
-        from jfto_drake.planning.models import default_cache_dir
+        from jfto_drake.task_models import default_cache_dir
 
         import hashlib
 

@@ -4,6 +4,6 @@
 likelihood), ``log_prob_torch``, ``grad_log_prob``, ``sample``, ``save`` / ``load``.
 The chart, base distribution and reference measure are documented in :mod:`.chart`.
 """
-from .model import DensityInputError, FlowDensity, FlowDensityConfig
+from .model import DensityInputError, FlowDensity, FlowDensityCfg
 
-__all__ = ["FlowDensity", "FlowDensityConfig", "DensityInputError"]
+__all__ = ["FlowDensity", "FlowDensityCfg", "DensityInputError"]

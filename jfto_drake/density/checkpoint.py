@@ -51,7 +51,7 @@ def save_density(model, directory) -> None:
 
 
 def load_density(cls, directory):
-    from .model import FlowDensityConfig
+    from .model import FlowDensityCfg
 
     d = Path(directory)
     jpath, tpath = d / JSON_NAME, d / TENSORS_NAME
@@ -65,7 +65,7 @@ def load_density(cls, directory):
             f"{FORMAT!r} version {FORMAT_VERSION}. Retrain with `jfto train density`."
         )
     config = fileio.check_config(fileio.require(meta, "config", dict, jpath, CheckpointError, todo=todo),
-                                 FlowDensityConfig, jpath, CheckpointError)
+                                 FlowDensityCfg, jpath, CheckpointError)
     if not isinstance(meta.get("has_fast", False), bool):
         raise fileio.fail(CheckpointError, jpath, f"is {meta['has_fast']!r}, expected true or false",
                           field="has_fast", todo=todo)
@@ -73,7 +73,7 @@ def load_density(cls, directory):
     if not isinstance(info, dict):
         raise fileio.fail(CheckpointError, jpath, "must be a JSON object", field="info", todo=todo)
     try:
-        cfg = FlowDensityConfig(**config)
+        cfg = FlowDensityCfg(**config)
     except (TypeError, ValueError) as err:
         raise fileio.fail(CheckpointError, jpath, f"rejected ({err})", field="config", todo=todo) from None
     tensors = fileio.read_safetensors(tpath, error=CheckpointError, framework="pt", todo=todo)

@@ -35,7 +35,7 @@ class DensityInputError(JftoError, ValueError):
 
 
 @dataclass
-class FlowDensityConfig:
+class FlowDensityCfg:
     """Options of :meth:`FlowDensity.fit` (one place for the defaults)."""
 
     n_phase: int = 64  #: phase grid the demonstrations are resampled on
@@ -88,7 +88,7 @@ def _as_phase(phase: Any, n: int) -> np.ndarray:
 class FlowDensity:
     """Phase-conditioned density over object poses (see the module docstring)."""
 
-    def __init__(self, config: FlowDensityConfig, ref: C.PhaseReference, vnet: VelocityNet, fnet: ScalarNet | None):
+    def __init__(self, config: FlowDensityCfg, ref: C.PhaseReference, vnet: VelocityNet, fnet: ScalarNet | None):
         self.config = config
         self.ref = ref
         self.vnet = vnet.float().eval()
@@ -112,7 +112,7 @@ class FlowDensity:
     @classmethod
     def fit(cls, demos, seed: int = 0, progress: Callable[[int, int, dict], None] | None = None, **options) -> "FlowDensity":
         """Fit to a demonstration set (anything with ``resample(n)`` and ``phase_grid(n)``)."""
-        cfg = FlowDensityConfig(**options)
+        cfg = FlowDensityCfg(**options)
         if not hasattr(demos, "resample"):
             raise DensityInputError("demos must be a DemoSet (with .resample(n_phase)); for arrays use FlowDensity.fit_arrays")
         X = np.asarray(demos.resample(cfg.n_phase), float)
@@ -130,7 +130,7 @@ class FlowDensity:
 
     @classmethod
     def _fit_arrays(cls, X_WO, phase, seed, progress, **options) -> "FlowDensity":
-        cfg = FlowDensityConfig(**options)
+        cfg = FlowDensityCfg(**options)
         X = np.asarray(X_WO, float)
         phase = np.asarray(phase, float)
         if X.ndim != 4 or X.shape[2:] != (4, 4):

@@ -15,17 +15,17 @@ Importing this package imports numpy and scipy only; torch and open3d load on us
 """
 from .check import CheckResult, check_grasp
 from .criteria import GraspCriteria
-from .gpg import GPGConfig, GPGResult, sample_gpg, sample_gpg_grasps
+from .gpg import GPGCfg, GPGResult, sample_gpg, sample_gpg_grasps
 from .gripper import GripperDims, gripper_dims
 from .human import human_grasps_O, human_pinch_to_gripper, pinch_from_keypoints
-from .model import GraspModel, GraspModelConfig
+from .model import GraspModel, GraspModelCfg
 from .refine import ascend_feasibility
 from .score import grasp_score, grasp_score_grad, grasp_score_torch, human_distance, human_distance_torch
 from .width import grasp_width
 
 __all__ = [
-    "CheckResult", "check_grasp", "GraspCriteria", "GPGConfig", "GPGResult", "sample_gpg",
+    "CheckResult", "check_grasp", "GraspCriteria", "GPGCfg", "GPGResult", "sample_gpg",
     "sample_gpg_grasps", "GripperDims", "gripper_dims", "human_grasps_O", "human_pinch_to_gripper",
-    "pinch_from_keypoints", "GraspModel", "GraspModelConfig", "grasp_score", "grasp_score_grad",
+    "pinch_from_keypoints", "GraspModel", "GraspModelCfg", "grasp_score", "grasp_score_grad",
     "grasp_score_torch", "human_distance", "human_distance_torch", "ascend_feasibility", "grasp_width",
 ]

@@ -5,7 +5,7 @@ The pose is first turned into a vector u:
 - position: ``p_hat = (p_OG - center) / (2 * half_width)``, so the training domain (the
   object's bounding box grown by the gripper's reach) maps into [-0.5, 0.5]^3;
 - rotation, by ``rotation``:
-  - ``"matrix"`` (EncodingConfig's default): the 9 entries of R_OG divided by 2
+  - ``"matrix"`` (EncodingCfg's default): the 9 entries of R_OG divided by 2
     (continuous in the pose);
   - ``"rotvec"``: the paper's axis-angle vector phi divided by 2 pi (jumps from phi to
     about -phi as the angle crosses pi: the same rotation gets two far-apart codes);
@@ -14,7 +14,7 @@ The pose is first turned into a vector u:
     continuous, and the same code for X and the finger-swapped X Rz(pi) (y_G and x_G
     change sign, z_G does not), so the classifier is invariant to which finger is which
     (the parallel gripper's symmetry; the check accepts 95-97 % of swapped GPG grasps,
-    the rest hit the palm, whose box is off-centre by 4.7 mm in x). GraspModelConfig's
+    the rest hit the palm, whose box is off-centre by 4.7 mm in x). GraspModelCfg's
     default.
 
 Each entry u_d is mapped to ``[sin(2^k pi u_d), cos(2^k pi u_d)]`` for k = 0..K_d-1
@@ -38,7 +38,7 @@ _IU = np.array([0, 1, 2, 0, 0, 1]), np.array([0, 1, 2, 1, 2, 2])  # y_G y_G^T en
 
 
 @dataclass(frozen=True)
-class EncodingConfig:
+class EncodingCfg:
     """Encoding settings; ``center`` (3,) and ``half_width`` (m) normalise positions."""
 
     center: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -87,7 +87,7 @@ class EncodingConfig:
         return 2 * M + (self.dim_u if self.include_input else 0)
 
 
-def pose_to_u(X_OG: np.ndarray, cfg: EncodingConfig) -> np.ndarray:
+def pose_to_u(X_OG: np.ndarray, cfg: EncodingCfg) -> np.ndarray:
     """(N, 4, 4) -> u (N, D) (numpy)."""
     p = (X_OG[:, :3, 3] - np.asarray(cfg.center)) / (2 * cfg.half_width)
     parts = [p]
@@ -103,7 +103,7 @@ def pose_to_u(X_OG: np.ndarray, cfg: EncodingConfig) -> np.ndarray:
     return np.concatenate(parts, axis=1)
 
 
-def encode(X_OG: np.ndarray, cfg: EncodingConfig, A: np.ndarray | None = None) -> np.ndarray:
+def encode(X_OG: np.ndarray, cfg: EncodingCfg, A: np.ndarray | None = None) -> np.ndarray:
     """E(X_OG): (N, 4, 4) -> (N, e) (numpy)."""
     u = pose_to_u(X_OG, cfg)
     U = u @ (cfg.frequency_matrix() if A is None else A)
@@ -111,7 +111,7 @@ def encode(X_OG: np.ndarray, cfg: EncodingConfig, A: np.ndarray | None = None) -
     return np.concatenate(parts, axis=1)
 
 
-def pose_to_u_torch(X_OG, cfg: EncodingConfig):
+def pose_to_u_torch(X_OG, cfg: EncodingCfg):
     """(N, 4, 4) tensor -> u (N, D), differentiable (rotvec via lie_torch.so3_log)."""
     import torch
 
@@ -129,7 +129,7 @@ def pose_to_u_torch(X_OG, cfg: EncodingConfig):
     return torch.cat(parts, dim=1)
 
 
-def encode_torch(X_OG, cfg: EncodingConfig, A=None):
+def encode_torch(X_OG, cfg: EncodingCfg, A=None):
     """E(X_OG) for a tensor (N, 4, 4) -> (N, e), differentiable."""
     import torch
 

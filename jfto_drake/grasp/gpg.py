@@ -42,7 +42,7 @@ from .gripper import GripperDims, gripper_dims
 
 
 @dataclass(frozen=True)
-class GPGConfig:
+class GPGCfg:
     """Sampler settings (metres, radians)."""
 
     criteria: GraspCriteria = field(default_factory=GraspCriteria)
@@ -271,7 +271,7 @@ def dedup_grasps(X_OG: np.ndarray, pos_tol: float, rot_tol: float) -> np.ndarray
 def sample_gpg(
     object_points_O: np.ndarray,
     gripper=None,
-    config: GPGConfig | None = None,
+    config: GPGCfg | None = None,
     seed: int = 0,
     normals_O: np.ndarray | None = None,
 ) -> GPGResult:
@@ -285,9 +285,9 @@ def sample_gpg(
     """
     from .check import check_grasp
 
-    cfg = config or GPGConfig()
+    cfg = config or GPGCfg()
     if not (isinstance(cfg.threads, int) and cfg.threads >= 1):
-        raise ValueError(f"GPGConfig.threads must be an integer >= 1 (1: no threads), got {cfg.threads!r}")
+        raise ValueError(f"GPGCfg.threads must be an integer >= 1 (1: no threads), got {cfg.threads!r}")
     dims = gripper_dims(gripper)
     crit = cfg.criteria
     P0 = validate_points(object_points_O)
@@ -406,9 +406,9 @@ def sample_gpg_grasps(object_points_O: np.ndarray, gripper=None, mu: float = 0.5
     ``mu``: friction coefficient of the antipodal test. ``normals_O`` (N, 3): outward
     normals of the points (e.g. the mesh's, :func:`~jfto_drake.grasp.cloud.mesh_points_normals`);
     None estimates them from the cloud (:func:`~jfto_drake.grasp.cloud.outward_normals`,
-    which also handles thin shells). ``kwargs`` are :class:`GPGConfig` fields.
+    which also handles thin shells). ``kwargs`` are :class:`GPGCfg` fields.
     """
-    base = GPGConfig(**kwargs)
+    base = GPGCfg(**kwargs)
     crit = GraspCriteria(**{**base.criteria.__dict__, "mu": mu})
-    cfg = GPGConfig(**{**base.__dict__, "criteria": crit})
+    cfg = GPGCfg(**{**base.__dict__, "criteria": crit})
     return sample_gpg(object_points_O, gripper, cfg, seed, normals_O=normals_O).X_OG

@@ -45,8 +45,8 @@ from jfto_drake.errors import CheckpointError
 
 from .check import check_grasp
 from .cloud import validate_points
-from .encoding import EncodingConfig, encode, encode_torch, pose_to_u
-from .gpg import GPGConfig, sample_gpg
+from .encoding import EncodingCfg, encode, encode_torch, pose_to_u
+from .gpg import GPGCfg, sample_gpg
 from .gripper import gripper_dims
 from .mlp import make_torch_mlp, mlp_forward_backward, torch_mlp_weights
 from .refine import ascend_feasibility
@@ -80,7 +80,7 @@ def _blas_controller():
 
 
 @dataclass(frozen=True)
-class GraspModelConfig:
+class GraspModelCfg:
     """Classifier and training settings (one place for the defaults)."""
 
     # "axes": continuous and invariant to the finger swap X -> X Rz(pi) (encoding.py). From
@@ -121,10 +121,10 @@ class GraspModelConfig:
                                       # 0.96 keeps it >= 0.90 on all seven objects (bowl's hard accuracy 0.78)
     # more positives than the sampler's default (target 300): held-out recall on the cup
     # rose from 0.80 to 0.92 with ~1000 GPG grasps (benchmarks/bench_grasp.py --accuracy)
-    gpg: GPGConfig = field(default_factory=lambda: GPGConfig(target_grasps=1000, max_samples=1500))
+    gpg: GPGCfg = field(default_factory=lambda: GPGCfg(target_grasps=1000, max_samples=1500))
 
 
-def _train(net, F_np: np.ndarray, y_np: np.ndarray, epochs: int, cfg: GraspModelConfig, gen, on_epoch) -> float:
+def _train(net, F_np: np.ndarray, y_np: np.ndarray, epochs: int, cfg: GraspModelCfg, gen, on_epoch) -> float:
     """AdamW + one-cycle schedule, class-balanced BCE on features F (n, e), labels y (n,)."""
     import torch
 
@@ -196,7 +196,7 @@ def _metrics(p: np.ndarray, labels: np.ndarray, kind: np.ndarray, scale: np.ndar
 class GraspModel:
     """The trained feasibility classifier of one object (object frame O, metres)."""
 
-    def __init__(self, enc: EncodingConfig, hidden: tuple[int, ...], weights, report: dict | None = None):
+    def __init__(self, enc: EncodingCfg, hidden: tuple[int, ...], weights, report: dict | None = None):
         self.enc = enc
         self.hidden = tuple(int(h) for h in hidden)
         self.weights = [(np.asarray(W, float), np.asarray(b, float)) for W, b in weights]
@@ -214,7 +214,7 @@ class GraspModel:
         seed: int = 0,
         gripper=None,
         progress: Progress | None = None,
-        config: GraspModelConfig | None = None,
+        config: GraspModelCfg | None = None,
         holdout: float = 0.0,
         normals_O: np.ndarray | None = None,
     ) -> "GraspModel":
@@ -223,7 +223,7 @@ class GraspModel:
         reports metrics on it in ``model.report["test"]``."""
         import torch
 
-        cfg = config or GraspModelConfig()
+        cfg = config or GraspModelCfg()
         if not 0.0 <= holdout < 1.0:
             raise ValueError(f"holdout must be in [0, 1), got {holdout}")
         P = validate_points(object_points_O)
@@ -238,7 +238,7 @@ class GraspModel:
                            cfg.n_hard_per, cfg.soft_ratio, cfg.sigma_t, cfg.sigma_r, cfg.hard_scales)
         train, test = split_by_group(ds, holdout, seed) if holdout > 0 else (np.ones(len(ds.labels), bool), None)
         lo, hi = P.min(0), P.max(0)
-        enc = EncodingConfig(center=tuple((0.5 * (lo + hi)).tolist()), half_width=float(0.5 * np.max(hi - lo) + dims.reach),
+        enc = EncodingCfg(center=tuple((0.5 * (lo + hi)).tolist()), half_width=float(0.5 * np.max(hi - lo) + dims.reach),
                              rotation=cfg.rotation, n_bands_pos=cfg.n_bands_pos, n_bands_rot=cfg.n_bands_rot,
                              include_input=cfg.include_input)
         torch.manual_seed(seed)
@@ -481,7 +481,7 @@ class GraspModel:
             raise CheckpointError(f"{jf}: format {meta.get('format')!r} version {meta.get('format_version')!r}; "
                                   f"this code reads {FORMAT!r} version {FORMAT_VERSION} (retrain the grasp model)")
         enc_d = fileio.check_config(fileio.require(meta, "encoding", dict, jf, CheckpointError, todo=todo),
-                                    EncodingConfig, jf, CheckpointError, field="encoding")
+                                    EncodingCfg, jf, CheckpointError, field="encoding")
         hidden_l = fileio.require(meta, "hidden", list, jf, CheckpointError, todo=todo)
         if not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden_l):
             raise fileio.fail(CheckpointError, jf, f"must be a list of positive layer widths, got {hidden_l!r:.80}",
@@ -492,7 +492,7 @@ class GraspModel:
         try:
             if "center" in enc_d:
                 enc_d["center"] = tuple(enc_d["center"])
-            enc = EncodingConfig(**enc_d)
+            enc = EncodingCfg(**enc_d)
             hidden = tuple(int(h) for h in hidden_l)
         except (KeyError, TypeError, ValueError) as err:
             raise CheckpointError(f"{jf}: bad encoding/hidden fields: {err}") from err

@@ -4,7 +4,7 @@ For a grasp X_OG the object points are moved into G; those inside the closing re
 (x in ``pad_x``, |y| <= ``max_opening`` / 2, z in ``pad_z``: the volume the pads sweep
 when they close, :meth:`GripperDims.closing_box`) are what the pads close on, and their
 span along the closing axis y_G, ``max y - min y``, is the width the pads stop at. The
-carrying opening follows from it (``jfto_drake.planning.models.carry_opening``) instead
+carrying opening follows from it (``jfto_drake.task_models.carry_opening``) instead
 of from a width the task declares.
 """
 from __future__ import annotations

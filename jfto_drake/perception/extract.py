@@ -24,7 +24,7 @@ from jfto_drake.perception.hand import keypoints_to_grasp
 from jfto_drake.perception.masks import frame_masks
 from jfto_drake.perception.recording import Recording
 from jfto_drake.perception.scale import estimate_scale
-from jfto_drake.perception.tracking import ObjectTracker, TrackerConfig
+from jfto_drake.perception.tracking import ObjectTracker, TrackerCfg
 
 
 class ExtractionError(JftoError):
@@ -36,7 +36,7 @@ class ExtractionWarning(UserWarning):
 
 
 @dataclass
-class ExtractConfig:
+class ExtractCfg:
     min_object_points: int = 150       # fewer object points in a frame (both cameras): occluded, skipped
     min_usable_fraction: float = 0.5   # fewer usable frames: ExtractionError
     background_stride: int = 10
@@ -46,7 +46,7 @@ class ExtractConfig:
     erode_px: int = 0                  # object-mask erosion (px) against mixed edge pixels; 1 px erases thin parts
                                        # (a tape's hook, an iron's cable) and with them the rotation about the axis
     free_space_margin_px: int = 1      # mask dilation (px) for the free-space test, see ObjectTracker.free_space_violation
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    tracker: TrackerCfg = field(default_factory=TrackerCfg)
 
 
 @dataclass
@@ -96,7 +96,7 @@ def interpolate_poses(t: np.ndarray, X: np.ndarray, good: np.ndarray) -> np.ndar
     return out
 
 
-def _frame_points(rec: Recording, k: int, cfg: ExtractConfig, cams, use_pm: bool):
+def _frame_points(rec: Recording, k: int, cfg: ExtractCfg, cams, use_pm: bool):
     """Object and background points in W of frame k (both cameras), and the point-map scale."""
     obj, bg, views = [], [], []
     scale = np.nan
@@ -124,10 +124,10 @@ def _frame_points(rec: Recording, k: int, cfg: ExtractConfig, cams, use_pm: bool
     return np.concatenate(obj), np.concatenate(bg), scale, views
 
 
-def extract_recording(rec_dir, object_points_O: np.ndarray | None = None, config: ExtractConfig | None = None,
+def extract_recording(rec_dir, object_points_O: np.ndarray | None = None, config: ExtractCfg | None = None,
                       progress=None) -> ExtractResult:
     """Track the object through one recording (see the module docstring)."""
-    cfg = config or ExtractConfig()
+    cfg = config or ExtractCfg()
     t0 = time.perf_counter()
     rec = Recording.open(rec_dir)
     cams = rec.cameras
@@ -200,7 +200,7 @@ def extract_recording(rec_dir, object_points_O: np.ndarray | None = None, config
                          scales, timing)
 
 
-def extract_demoset(rec_dirs, out_dir=None, config: ExtractConfig | None = None, progress=None):
+def extract_demoset(rec_dirs, out_dir=None, config: ExtractCfg | None = None, progress=None):
     """One demonstration per recording directory -> DemoSet (saved to ``out_dir`` when given).
 
     The background clouds of all recordings are fused into ``scene_points_W``; the
@@ -220,7 +220,7 @@ def extract_demoset(rec_dirs, out_dir=None, config: ExtractConfig | None = None,
         results.append(r)
         demos.append(Demonstration(r.t - r.t[0], r.X_WO, r.X_WH, r.hand_keypoints_W,
                                    name=str(rec.meta.get("demo", f"demo_{i:03d}"))))
-    cfg = config or ExtractConfig()
+    cfg = config or ExtractCfg()
     bg = voxel_downsample(np.concatenate([r.background_W for r in results]), cfg.background_voxel_m)
     extra = {"extracted_from": [str(d) for d in rec_dirs],
              "extraction": [{"usable_frames": int(r.usable.sum()), "frames": int(len(r.t)),

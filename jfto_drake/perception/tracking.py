@@ -19,7 +19,7 @@ from jfto_drake import geometry as G
 
 
 @dataclass
-class TrackerConfig:
+class TrackerCfg:
     """ICP settings (metres)."""
 
     voxel_m: float = 0.003            # observed-cloud downsampling
@@ -52,7 +52,7 @@ class ObjectTracker:
     """Track one rigid object given its model cloud ``model_O`` (N, 3) in O."""
 
     model_O: np.ndarray
-    config: TrackerConfig = field(default_factory=TrackerConfig)
+    config: TrackerCfg = field(default_factory=TrackerCfg)
 
     def __post_init__(self) -> None:
         from jfto_drake._open3d import o3d

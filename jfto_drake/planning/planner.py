@@ -472,16 +472,16 @@ def default_path_checker(ctx: PlanningContext, interp: int = 10) -> Callable[[np
     Scene clearance, self-collision and object-vs-arm contacts along the path
     interpolated ``interp`` times per segment; the Drake diagram is built once per scene.
     """
-    from jfto_drake.collision import VerifyConfig, scene_verifier
+    from jfto_drake.collision import SceneVerifyCfg, scene_verifier
 
     verifier = scene_verifier(ctx.piper, ctx.demos.scene_points_W, ctx.demos.object_points_O,
-                              VerifyConfig(interp=interp))
+                              SceneVerifyCfg(interp=interp))
 
     windows = ctx.collision_windows() if hasattr(ctx, "collision_windows") else None
     kw = {} if windows is None else {"windows": windows}
 
     def check(q: np.ndarray, X_OG: np.ndarray) -> PathCheck:
-        from .models import grasp_carry_opening  # the opening follows from the grasp checked
+        from jfto_drake.task_models import grasp_carry_opening  # the opening follows from the grasp checked
 
         r = verifier.verify(np.asarray(q, float), X_OG=X_OG, opening=grasp_carry_opening(ctx, X_OG), **kw)
         selfc = any(c.kind == "self" for c in r.collisions)
@@ -580,9 +580,9 @@ def initial_guesses(ctx: PlanningContext, cfg: PlannerCfg, grasp_checker: Callab
 
 
 def _grasp_geometry_rank(ctx: PlanningContext, gg, X_OG: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """``gg.rank`` of the grasps ``X_OG`` (K, 4, 4) in ``order`` (:func:`~jfto_drake.planning.models.grasp_geometry_rank_cached`:
+    """``gg.rank`` of the grasps ``X_OG`` (K, 4, 4) in ``order`` (:func:`~jfto_drake.task_models.grasp_geometry_rank_cached`:
     once per grasp set in a process, and stored in the context's cache folder)."""
-    from .models import grasp_geometry_rank_cached
+    from jfto_drake.task_models import grasp_geometry_rank_cached
 
     X = np.asarray(X_OG, float)
     key = (id(gg), X.shape, hash(np.ascontiguousarray(X).tobytes()))
@@ -745,7 +745,7 @@ def _plan_pass(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | No
 
 def _carry_opening_at(ctx: PlanningContext, X_OG: np.ndarray) -> float:
     """The carrying opening of the plan: at its grasp (``models.grasp_carry_opening``)."""
-    from .models import grasp_carry_opening
+    from jfto_drake.task_models import grasp_carry_opening
 
     return grasp_carry_opening(ctx, X_OG)
 

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from .coarse_spheres import CoarseSphereCfg
-from .grasp_geometry import GraspGeometryCfg
+from jfto_drake.grasp.grasp_geometry import GraspGeometryCfg
 from .objective import JftoObjective, ObjectiveCfg
 
 
@@ -231,7 +231,7 @@ class PlanningContext:
             return self.grasp_check_fn
         gc = getattr(self, "_grasp_check", None)
         if gc is None:
-            from .models import grasp_gripper, object_normals_O
+            from jfto_drake.task_models import grasp_gripper, object_normals_O
             from .verify import geometric_grasp_checker
 
             P_O, N_O = object_normals_O(self.demos)
@@ -260,7 +260,7 @@ class PlanningContext:
             return None
         rsc = getattr(self, "_rsc", None)
         if rsc is None:
-            from jfto_drake.collision import CollisionConfig, RobotSceneCollision
+            from jfto_drake.collision import CollisionCfg, RobotSceneCollision
 
             if not hasattr(self.fk, "X_WG_and_jacobian"):  # a stand-in FK: points + collision_score
                 self._rsc = False
@@ -278,21 +278,21 @@ class PlanningContext:
                 raise ValueError(f"ProblemCfg.collision_spheres must be 'coarse' or 'fine', got "
                                  f"{self.cfg.collision_spheres!r}")
             rsc = RobotSceneCollision(piper, self.field, self.demos.object_points_O, self.opening,
-                                      CollisionConfig(margin=self.cfg.objective.collision_margin_m,
+                                      CollisionCfg(margin=self.cfg.objective.collision_margin_m,
                                                       n_object_points=self.cfg.n_object_points), fk=self.fk, **kw)
             self._rsc = rsc
         return rsc.score_torch if rsc else None
 
     def grasp_geometry(self):
-        """The smooth grasp tests (:class:`~jfto_drake.planning.grasp_geometry.GraspGeometry`) on
+        """The smooth grasp tests (:class:`~jfto_drake.grasp.grasp_geometry.GraspGeometry`) on
         the task's mesh points with the robot's gripper (built once), or None (switched off,
         or a stand-in robot without a gripper)."""
         if not self.cfg.grasp_geometry_constraint or not hasattr(self.piper, "gripper"):
             return None
         gg = getattr(self, "_grasp_geometry", None)
         if gg is None:
-            from .grasp_geometry import GraspGeometry
-            from .models import grasp_gripper, object_normals_O
+            from jfto_drake.grasp.grasp_geometry import GraspGeometry
+            from jfto_drake.task_models import grasp_gripper, object_normals_O
 
             P_O, N_O = object_normals_O(self.demos)
             gg = self._grasp_geometry = GraspGeometry(P_O, grasp_gripper(self.piper), self.cfg.grasp_geometry,

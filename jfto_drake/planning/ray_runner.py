@@ -1,7 +1,7 @@
 """The multi-start sweep on a Ray cluster (``jfto plan --ray ADDRESS``; ``pip install jfto-drake[ray]``).
 
 Each Ray actor builds its own planning context once from a picklable
-:class:`~jfto_drake.planning.models.ContextFactory` (loading the cached models) and
+:class:`~jfto_drake.task_models.ContextFactory` (loading the cached models) and
 solves the starts it is given, exactly as a local worker process would.
 """
 from __future__ import annotations

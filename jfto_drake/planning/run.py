@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
-from .models import ContextFactory, ModelCfg, load_context
+from jfto_drake.task_models import ContextFactory, ModelCfg, load_context
 from .planner import PlannerCfg, plan
 from .problem import ProblemCfg
 from .report import build_report, write_outputs

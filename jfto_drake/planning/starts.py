@@ -295,7 +295,7 @@ def reseat_starts(starts: list[Start], grasp_geometry, grasp_valid, follow, min_
     """Starts whose grasp is outside the smooth grasp bounds get the nearest grasp within them.
 
     For each start with ``grasp_geometry.satisfied(X_OG)`` False, the grasp is turned and
-    re-centred by :meth:`~jfto_drake.planning.grasp_geometry.GraspGeometry.seat_search`; when that
+    re-centred by :meth:`~jfto_drake.grasp.grasp_geometry.GraspGeometry.seat_search`; when that
     finds one that ``grasp_valid(X_OG) -> bool`` (the verification's check) accepts,
     ``follow(X_OG, demo) -> Start`` makes the guess again along the same demonstration, and it
     replaces the old start unless its reach fraction falls below ``min_reach_ratio`` times the old

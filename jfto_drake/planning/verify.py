@@ -13,7 +13,7 @@ Checks (all must pass for ``success``):
   check: it extrapolates far from its training neighbourhood (a cup plan passed with G
   0.68 m from the cup). ``grasp_to_object_m`` (distance from G's origin to the nearest
   object point) is reported beside it, and so is flushness (reported, not checked:
-  ``jfto_drake.planning.flushness``): ``grasp_seat_rotation_deg``, the rotation closing the pads
+  ``jfto_drake.grasp.flushness``): ``grasp_seat_rotation_deg``, the rotation closing the pads
   would give a free object (metertape's plan: 4.4 deg, simulated 3.9 deg), the tilt of the
   contact bands' normals and the distance between the two contacts in the pad plane.
 
@@ -86,7 +86,7 @@ def geometric_grasp_checker(object_points_O: np.ndarray, normals_O: np.ndarray |
     from jfto_drake.grasp.check import REASONS
     from jfto_drake.grasp.criteria import GraspCriteria
 
-    from .flushness import flushness
+    from jfto_drake.grasp.flushness import flushness
 
     P = np.asarray(object_points_O, float)
     tree = cKDTree(P)

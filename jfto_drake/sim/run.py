@@ -165,7 +165,7 @@ def approach_opening(piper: Any, X_WG: np.ndarray, plan_width: float, p_W: np.nd
     """The opening (m) to approach with: the gripper's full opening when the open gripper at
     X_WG, and backed off along the approach, stays within ``tol_m`` of every point of p_W
     (object and scene surface samples, (N, 3) in W), else ``plan_width``."""
-    from jfto_drake.sim.demo_plans import gripper_penetration, gripper_primitives_G
+    from jfto_drake.bench.reference_plans import gripper_penetration, gripper_primitives_G
 
     wide = 2.0 * float(piper.finger_travel)
     if plan_width >= wide - 1e-9:
@@ -220,7 +220,7 @@ def simulate_plan(piper: Any, plan: PlanData, object_points_O: np.ndarray,
 
     plan_width = open_width
     if cfg.open_wide:
-        from jfto_drake.sim.demo_plans import surface_samples_W
+        from jfto_drake.bench.reference_plans import surface_samples_W
 
         p_W = surface_samples_W(object_points_O, object_faces_O, X_WO_plan[0], fixtures_W)
         open_width = approach_opening(piper, X_WO_plan[0] @ plan.X_OG, open_width, p_W)

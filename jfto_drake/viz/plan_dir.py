@@ -42,7 +42,7 @@ def draw_plan_dir(meshcat, plan_dir: str | Path, piper: Any = None, task: str | 
         kw.update(object_mesh=demos.object_mesh, object_points_O=demos.object_points_O,
                   scene_points_W=demos.scene_points_W, X_WO_demos=[x.X_WO for x in demos])
     else:
-        from jfto_drake.sim.selfplan import box_points_O
+        from jfto_drake.bench.selfplan import box_points_O
 
         kw.update(object_points_O=box_points_O())
     if sim is not None:

@@ -10,7 +10,7 @@ def multimodality_figure(result: dict, path: str | Path) -> Path:
     """Top view (x, y) like the paper's Fig. 7: demonstrations (by mode), flow plans, distance
     plans (each coloured by the mode it ends in, grey: in none), the obstacle's box, the scene.
 
-    ``result`` is :func:`jfto_drake.planning.bench.run_multimodality`'s dict (rows that failed
+    ``result`` is :func:`jfto_drake.bench.harness.run_multimodality`'s dict (rows that failed
     to run have no path and are left out). Writes a PNG.
     """
     import matplotlib

@@ -230,7 +230,7 @@ def write_reference_plan_dir(piper, task: str, out_dir, **kwargs) -> tuple[dict,
     out.mkdir(parents=True, exist_ok=True)
     save_plan(out, plan)
     report = {"task": str(demos.metadata.name), "task_dir": str(task_dir), "method": "reference_ik",
-              "note": "IK along a demonstration with its reference grasp (sim.demo_plans); not a JFTO plan",
+              "note": "IK along a demonstration with its reference grasp (bench.reference_plans); not a JFTO plan",
               "opening": plan.opening, "reference_plan": info}
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float) + "\n", encoding="utf-8")
     return report, plan

@@ -23,12 +23,12 @@ import numpy as np
 
 from jfto_drake.errors import JftoError
 
-from .cache_dir import default_cache_dir  # noqa: F401 - part of this module's API
-from .problem import PlanningContext, ProblemCfg
+from jfto_drake.planning.cache_dir import default_cache_dir  # noqa: F401 - part of this module's API
+from jfto_drake.planning.problem import PlanningContext, ProblemCfg
 
 MODEL_CACHE_VERSION = 4  # 2: grasp model trained on mesh points and normals; 3: grasp defaults with three mining
                          # rounds and a calibrated threshold; 4: density and grasp models under separate keys
-GRASP_CACHE_VERSION = 2  # bump when GraspModelConfig's defaults or GraspModel.fit change what is trained
+GRASP_CACHE_VERSION = 2  # bump when GraspModelCfg's defaults or GraspModel.fit change what is trained
                          # (2: six mining rounds of 10 epochs from fixed starts, calibration recall 0.96)
 #: the grasp model's mining schedule in ``ModelCfg.quick()``: version 1's defaults
 QUICK_GRASP_MINING = {"mining_rounds": 3, "mining_ratio": 1.0, "mining_epochs": 20, "mining_fixed_starts": False,
@@ -54,7 +54,7 @@ class ModelCfg:
         """Small, fast models for tests and ``--quick`` runs. The grasp model keeps the cheaper mining
         schedule of GRASP_CACHE_VERSION 1 (three rounds of 20 epochs, growing starts, calibration
         recall 0.93: about 2/3 of the default's fit time; its plain ascent was under 90% on cup and
-        soldering_iron, see GraspModelConfig)."""
+        soldering_iron, see GraspModelCfg)."""
         return cls(density={"n_iters": 300, "fast_iters": 300, "fast_points": 1024, "hidden": 64},
                    grasp={"epochs": 30, **QUICK_GRASP_MINING}, field="grid")
 
@@ -188,7 +188,7 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
                   progress: Callable | None = None, retrain: bool = False) -> dict:
     """``{"density", "grasp_model", "field", "cache_dir", "trained": bool}`` for this task."""
     from jfto_drake.density import FlowDensity
-    from jfto_drake.grasp import GraspModel, GraspModelConfig
+    from jfto_drake.grasp import GraspModel, GraspModelCfg
 
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     d = root / cache_key(task_dir, cfg)
@@ -216,7 +216,7 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
             progress(0, 0, {"stage": "grasp dataset"})
         P_O, N_O = object_normals_O(demos)
         grasp_model = GraspModel.fit(P_O, seed=cfg.seed, gripper=grasp_gripper(piper), progress=progress,
-                                     config=GraspModelConfig(**cfg.grasp), normals_O=N_O)
+                                     config=GraspModelCfg(**cfg.grasp), normals_O=N_O)
         grasp_model.save(g)
         (g / "key.json").write_text(json.dumps({"task_dir": str(task_dir), **_grasp_key_parts(cfg)}, indent=2))
         trained.append("grasp")
@@ -240,7 +240,7 @@ def _gpg_grasps_cached(P_O, N_O, gripper, seed: int, cache_dir: Path | None) -> 
     ``cache_dir/gpg_<hash>.npz`` keyed by the grasp module's source and the seed (sampling
     takes ~4-9 s on this machine, loading ~1 ms). Empty when GPG finds nothing."""
     import jfto_drake.grasp as GP
-    from jfto_drake.grasp import GPGConfig, GraspCriteria, sample_gpg
+    from jfto_drake.grasp import GPGCfg, GraspCriteria, sample_gpg
 
     f = None if cache_dir is None else Path(cache_dir) / f"gpg_{source_hash(GP)}_s{seed}.npz"
     if f is not None and f.is_file():
@@ -249,8 +249,8 @@ def _gpg_grasps_cached(P_O, N_O, gripper, seed: int, cache_dir: Path | None) -> 
         except Exception:  # a damaged cache file: sample again
             pass
     try:
-        base = GPGConfig()  # the defaults of sample_gpg_grasps, with mu = 0.5 stated
-        gcfg = GPGConfig(**{**base.__dict__, "criteria": GraspCriteria(**{**base.criteria.__dict__, "mu": 0.5})})
+        base = GPGCfg()  # the defaults of sample_gpg_grasps, with mu = 0.5 stated
+        gcfg = GPGCfg(**{**base.__dict__, "criteria": GraspCriteria(**{**base.criteria.__dict__, "mu": 0.5})})
         X_gpg = np.asarray(sample_gpg(P_O, gripper, gcfg, seed, normals_O=N_O).X_OG).reshape(-1, 4, 4)
     except Exception:  # GPG finding nothing is not fatal: human grasps remain
         return np.zeros((0, 4, 4))
@@ -278,7 +278,7 @@ def grasp_candidates_O(demos, gripper, X_OG_human: np.ndarray, n_near: int = 32,
     (K,) source of each ("human", "gpg_near_human", "gpg", and
     "...+flip" for a twin).
     """
-    from .starts import rank_grasps_near_human
+    from jfto_drake.planning.starts import rank_grasps_near_human
 
     P_O, N_O = object_normals_O(demos)
     X_gpg = _gpg_grasps_cached(P_O, N_O, gripper, seed, None if cache_dir is None else Path(cache_dir))
@@ -340,13 +340,13 @@ def _per_grasp_cached(f: Path | None, n: int, compute, dtype) -> np.ndarray:
 
 
 def grasp_geometry_rank_cached(geometry, X_OG: np.ndarray, cache_dir: str | Path | None = None) -> np.ndarray:
-    """(K,) :meth:`GraspGeometry.rank <jfto_drake.planning.grasp_geometry.GraspGeometry.rank>` of every
+    """(K,) :meth:`GraspGeometry.rank <jfto_drake.grasp.grasp_geometry.GraspGeometry.rank>` of every
     candidate (0 within every bound of the smooth grasp tests, 1 all but flushness, 2 else), stored in
     ``cache_dir`` keyed by the poses, the tests' points, normals, gripper boxes, settings and grasp
     criteria (friction cone, contact tolerance and count), and the source of the modules that compute
     them (0.6-3.1 s for ~600 grasps: the planner's second pass ranks its starts by it)."""
-    import jfto_drake.planning.flushness as FL
-    import jfto_drake.planning.grasp_geometry as GGm
+    import jfto_drake.grasp.flushness as FL
+    import jfto_drake.grasp.grasp_geometry as GGm
 
     X = np.asarray(X_OG, float).reshape(-1, 4, 4)
     if len(X) == 0:
@@ -419,7 +419,7 @@ def load_context(task_dir: str | Path, model_cfg: ModelCfg, problem_cfg: Problem
                                         cache_dir=models["cache_dir"], return_sources=True)
     valid = grasp_validity_cached(cands, demos, grasp_gripper(piper), models["cache_dir"])
     opening = carry_opening(demos, piper)
-    from .fk_cache import SharedFK
+    from jfto_drake.planning.fk_cache import SharedFK
 
     # one FK pass per evaluation shared by the objective (X_WG) and the collision term (links)
     ctx = PlanningContext(demos=demos, piper=piper, fk=SharedFK(PiperTorchFK(piper), opening),

@@ -19,7 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", required=True, help="benchmark task name or demonstration-set directory")
     p.add_argument("--out", required=True, help="output directory for the checkpoint and the figure")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--epochs", type=int, default=None, help="training epochs (default: GraspModelConfig's)")
+    p.add_argument("--epochs", type=int, default=None, help="training epochs (default: GraspModelCfg's)")
     p.add_argument("--mu", type=float, default=None, help="friction coefficient of the antipodal test (default 0.5)")
     p.add_argument("--holdout", type=float, default=0.2,
                    help="share of GPG grasps (with their perturbations) and soft negatives kept out of training "
@@ -37,7 +37,7 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from jfto_drake.cli._common import limit_threads, load_task
-    from jfto_drake.grasp import GPGConfig, GraspCriteria, GraspModel, GraspModelConfig, human_distance, human_grasps_O
+    from jfto_drake.grasp import GPGCfg, GraspCriteria, GraspModel, GraspModelCfg, human_distance, human_grasps_O
     from jfto_drake.grasp.cloud import mesh_points_normals
     from jfto_drake.grasp.negatives import KIND_HARD
 
@@ -47,9 +47,9 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if not 0.0 <= args.holdout < 1.0:
         raise JftoError(f"--holdout must be in [0, 1), got {args.holdout}")
-    cfg = GraspModelConfig()
+    cfg = GraspModelCfg()
     if args.quick:
-        cfg = replace(cfg, hidden=(32, 32), epochs=10, mining_rounds=0, gpg=GPGConfig(n_samples=100, max_samples=100))
+        cfg = replace(cfg, hidden=(32, 32), epochs=10, mining_rounds=0, gpg=GPGCfg(n_samples=100, max_samples=100))
     if args.epochs is not None:
         cfg = replace(cfg, epochs=args.epochs)
     if args.mu is not None:

@@ -137,7 +137,7 @@ def _task_hash(task: str, memo: dict) -> str:
     if task not in memo:
         from jfto_drake.data.registry import resolve_task
 
-        from .models import task_content_hash
+        from jfto_drake.task_models import task_content_hash
 
         try:
             memo[task] = task_content_hash(resolve_task(task))
@@ -147,11 +147,11 @@ def _task_hash(task: str, memo: dict) -> str:
 
 
 def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None, grasp_geometry: str = "retry"):
-    from .bspline import BsplineCfg
-    from .models import ModelCfg
-    from .planner import PlannerCfg
-    from .problem import ProblemCfg
-    from .run import PlanJob
+    from jfto_drake.planning.bspline import BsplineCfg
+    from jfto_drake.task_models import ModelCfg
+    from jfto_drake.planning.planner import PlannerCfg
+    from jfto_drake.planning.problem import ProblemCfg
+    from jfto_drake.planning.run import PlanJob
 
     # Adam always runs on waypoints (it optimises the trajectory tensor itself)
     planner = PlannerCfg(n_starts=n_starts or cfg.n_starts, workers=cfg.workers,
@@ -204,7 +204,7 @@ def run_job(job, contexts: dict, runner: Callable | None = None, resume: bool = 
     failing run (``Exception``): the record has ``success`` False and ``error``.
     """
     if runner is None:
-        from .run import run_plan_job as runner
+        from jfto_drake.planning.run import run_plan_job as runner
     d = Path(job.out_dir)
     desc = job_description(job, _task_hash(job.task, {} if hashes is None else hashes))
     rp, jp = d / "report.json", d / "bench_job.json"
@@ -302,7 +302,7 @@ def run_solver_comparison(cfg: BenchCfg, out_dir, progress=None, contexts: dict 
 
 def _time_to(rep: dict, target) -> float | None:
     """Seconds into the best candidate's solve at which its cost first came within 1% of target."""
-    from .solvers import time_to_within
+    from jfto_drake.planning.solvers import time_to_within
 
     if target is None:
         return None
@@ -325,7 +325,7 @@ def _evaluations_to(rep: dict, target) -> tuple[float | None, float | None]:
     n = best[0].get("evaluations") if best else timing.get("cost_evaluations")
     if not hist or not n or target is None:
         return None, None
-    from .solvers import index_within
+    from jfto_drake.planning.solvers import index_within
 
     stride = n / len(hist)
     k = index_within(hist, target, 0.01)
@@ -424,8 +424,8 @@ MULTIMODAL_SMOOTH_WEIGHT = 1.0
 
 def multimodal_problem_cfg(cfg: "BenchCfg"):
     """The study's ``ProblemCfg``: the bench's waypoints, ``MULTIMODAL_SMOOTH_WEIGHT``."""
-    from .objective import ObjectiveCfg
-    from .problem import ProblemCfg
+    from jfto_drake.planning.objective import ObjectiveCfg
+    from jfto_drake.planning.problem import ProblemCfg
 
     return ProblemCfg(n_waypoints=cfg.n_waypoints,
                       objective=replace(ObjectiveCfg(), smooth_weight=MULTIMODAL_SMOOTH_WEIGHT))
@@ -434,7 +434,7 @@ def multimodal_problem_cfg(cfg: "BenchCfg"):
 def multimodal_model_cfg(quick: bool):
     """The study's ``ModelCfg``: ``--quick``: the quick grasp model and field with
     ``MULTIMODAL_QUICK_DENSITY``; else the default models."""
-    from .models import ModelCfg
+    from jfto_drake.task_models import ModelCfg
 
     if not quick:
         return ModelCfg()
@@ -445,9 +445,9 @@ def multimodal_model_cfg(quick: bool):
 def multimodal_planner_cfg(method: str, cfg: "BenchCfg"):
     """The study's ``PlannerCfg`` for ``method`` (joint or distance): one start, SNOPT with
     ``MULTIMODAL_MAJOR_STEP_LIMIT`` and ``MULTIMODAL_MAJOR_ITERATIONS``, the bench's parameterization."""
-    from .bspline import BsplineCfg
-    from .planner import PlannerCfg
-    from .solvers import SnoptCfg
+    from jfto_drake.planning.bspline import BsplineCfg
+    from jfto_drake.planning.planner import PlannerCfg
+    from jfto_drake.planning.solvers import SnoptCfg
 
     return PlannerCfg(method=method, n_starts=1, parameterization=cfg.parameterization,
                       bspline=BsplineCfg(n_control_points=cfg.control_points),
@@ -469,8 +469,8 @@ def both_modes_grasp(ctx, a: int, b: int, n_grasps: int = 16) -> tuple:
     """
     import torch
 
-    from .planner import PlannerCfg, initial_guesses
-    from .starts import batched_ik
+    from jfto_drake.planning.planner import PlannerCfg, initial_guesses
+    from jfto_drake.planning.starts import batched_ik
 
     D = ctx.X_WO_demos
     p = ctx.piper
@@ -516,7 +516,7 @@ def multimodal_inits(ctx, n: int, seed: int = 0, noise_rad: float = MULTIMODAL_N
     """
     if not (0.0 <= w_range[0] <= w_range[1] <= 1.0):
         raise ValueError(f"multimodal_inits: w_range must satisfy 0 <= lo <= hi <= 1, got {w_range}")
-    from .starts import Start, batched_ik, make_starts_batched
+    from jfto_drake.planning.starts import Start, batched_ik, make_starts_batched
 
     D = ctx.X_WO_demos
     mid = D.shape[1] // 2
@@ -657,8 +657,8 @@ def run_multimodality(cfg: BenchCfg, out_dir, task: str | None = None, progress=
     ``multimodal_planner_cfg``; the same for both methods). Per method: the shares of
     ``multimodal_summary`` and each plan's object path (the figure); per row also the
     start's own mode (``start_mode``, ``start_max_dev_m``)."""
-    from .models import load_context, task_content_hash
-    from .planner import PlannerCfg, plan
+    from jfto_drake.task_models import load_context, task_content_hash
+    from jfto_drake.planning.planner import PlannerCfg, plan
     from jfto_drake.data.registry import resolve_task
 
     task = task or cfg.multimodal_task
@@ -749,7 +749,7 @@ def _mode_fields(p_WO, p_WO_demos, labels, tube_m, box) -> dict:
 
 
 def _json_safe(x):
-    from .report import _clean
+    from jfto_drake.planning.report import _clean
 
     return _clean(x)
 

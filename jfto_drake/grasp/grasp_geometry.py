@@ -49,7 +49,7 @@ optimizer smooth stand-ins of the tests that failed, as constraint values for on
   to y is ``w . (y x (c_+ - c_-))``: the contacts are opposite exactly when closing applies no
   torque (the width is stationary). Bound ``<= opposite_tol_m``.
   The verification reports a hard, independent measure of the same property
-  (:func:`jfto_drake.planning.flushness.flushness`: the rotation that closing parallel pads
+  (:func:`jfto_drake.grasp.flushness.flushness`: the rotation that closing parallel pads
   needs to seat the object, by descent of the hard width).
 
 The smooth extremes over-estimate |y| by up to ``tau log n`` for n points on a flat pad
@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .flushness import rot_xz
+from jfto_drake.grasp.flushness import rot_xz
 
 
 @dataclass
