@@ -173,7 +173,7 @@ def test_jfto_plan_rejects_too_few_control_points(tmp_path, capsys):
                "--out", str(tmp_path / "o")])
     assert rc == 2
     err = capsys.readouterr().err
-    assert "n_control_points (2) must be >= order (4)" in err and "--control-points" in err
+    assert "--control-points must be an integer >= 4, got 2" in err
 
 
 def test_waypoint_constraints_compose_with_the_basis():

@@ -151,10 +151,10 @@ def test_models_use_the_mesh_normals_and_the_robot_gripper():
     P, N = object_normals_O(demos)
     assert P.shape == N.shape == (5000, 3)
     np.testing.assert_allclose(np.linalg.norm(N, axis=1), 1.0, atol=1e-9)
-    c = grasp_candidates_O(demos, g, np.zeros((0, 4, 4)), n_near=8, n_spread=8, n_near_reference=0, flipped=False)
+    c = grasp_candidates_O(demos, g, np.zeros((0, 4, 4)), n_near=8, n_spread=8, flipped=False)
     assert len(c) == 16
     # each GPG grasp followed by its twin turned half a turn about z_G (same contacts)
-    c2, src = grasp_candidates_O(demos, g, np.zeros((0, 4, 4)), n_near=8, n_spread=8, n_near_reference=0,
+    c2, src = grasp_candidates_O(demos, g, np.zeros((0, 4, 4)), n_near=8, n_spread=8,
                                  return_sources=True)
     assert len(c2) == 32 and list(src[:2]) == ["gpg_near_human", "gpg_near_human+flip"]
     np.testing.assert_allclose(c2[1], c2[0] @ np.diag([-1.0, -1.0, 1.0, 1.0]), atol=1e-12)
