@@ -1,7 +1,7 @@
 """Every notebook runs top to bottom (nbclient, JFTO_NOTEBOOK_FAST=1) with outputs stripped in git.
 
 The runs are split over two files so that ``make test``'s two workers (pytest-xdist, one file per
-worker at a time) share them: 01, 02, 05 and 06 here (05 simulates the plan 01 wrote, 02 and 06 reuse 01's
+worker at a time) share them: 01, 02, 05 and 06 here (05 simulates the plan 01 wrote, 02 reuses 01's
 cup models), 03 and 04 in ``test_notebooks_more.py`` (their own tasks, their own cache entries)."""
 from __future__ import annotations
 
