@@ -107,17 +107,7 @@ class CheckReport:
 
 def _ranges(phases: np.ndarray, mask: np.ndarray) -> str:
     """'0.25-0.50, 0.88' for the runs of True in ``mask`` over the phase grid."""
-    out, i, n = [], 0, len(mask)
-    while i < n:
-        if mask[i]:
-            j = i
-            while j + 1 < n and mask[j + 1]:
-                j += 1
-            out.append(f"{phases[i]:.2f}" if i == j else f"{phases[i]:.2f}-{phases[j]:.2f}")
-            i = j + 1
-        else:
-            i += 1
-    return ", ".join(out)
+    return ", ".join(f"{phases[i]:.2f}" if i == j else f"{phases[i]:.2f}-{phases[j]:.2f}" for i, j in _runs(mask))
 
 
 _REACH_CACHE: dict = {}

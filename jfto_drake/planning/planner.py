@@ -367,11 +367,6 @@ def waypoint_strategy(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj) 
                            tuple(q0_constraints(ctx, obj, cfg, start.q[0])), True, cfg.solver_cfg(), scale)
 
 
-def build_start_program(ctx: PlanningContext, cfg: PlannerCfg, start: Start, obj, q_init: np.ndarray):
-    """The joint or distance method's waypoint program for ``start`` (:func:`waypoint_strategy`)."""
-    return waypoint_strategy(ctx, cfg, start, obj).build(ctx, cfg, q_init)
-
-
 def _candidate(r, index: int, start: Start) -> Candidate:
     return Candidate(r.q, r.objective, r.status, r.note, r.success, r.solve_s, r.evaluations, index,
                      start.demo, r.history, r.cost_errors)
