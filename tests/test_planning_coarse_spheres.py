@@ -21,10 +21,19 @@ def test_enclosing_sphere_closed_forms():
     """Two spheres: the smallest container has radius (d + r1 + r2) / 2; one sphere: itself."""
     C = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
     c, r = enclosing_sphere(C, np.array([0.01, 0.03]))
-    assert r == pytest.approx((0.1 + 0.04) / 2, abs=2e-5)
+    assert r == pytest.approx((0.1 + 0.04) / 2, abs=1e-7)
     np.testing.assert_allclose(c, [0.06, 0.0, 0.0], atol=1e-3)  # radius flat to 2nd order off the axis
     c1, r1 = enclosing_sphere(C[:1], np.array([0.02]))
     assert r1 == pytest.approx(0.02) and np.allclose(c1, 0.0)
+    # equal spheres on a regular tetrahedron (edge a): centre at the centroid, radius a sqrt(6)/4 + r
+    a, r_eq = 0.08, 0.012
+    T = a / np.sqrt(2) * np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]) / 2 + [0.3, -0.1, 0.2]
+    ct, rt = enclosing_sphere(T, np.full(4, r_eq))
+    assert rt == pytest.approx(a * np.sqrt(6) / 4 + r_eq, abs=1e-7)
+    np.testing.assert_allclose(ct, T.mean(0), atol=1e-5)
+    # a sphere inside another: the outer one
+    co, ro = enclosing_sphere(np.array([[0.0, 0, 0], [0.01, 0, 0]]), np.array([0.05, 0.01]))
+    assert ro == pytest.approx(0.05, abs=1e-7) and np.allclose(co, 0.0, atol=1e-5)
     with pytest.raises(ValueError, match="centres"):
         enclosing_sphere(np.zeros((0, 3)), np.zeros(0))
     with pytest.raises(ValueError, match="excess_m"):

@@ -6,7 +6,7 @@ every sphere at every waypoint, so its cost grows with the sphere count. This mo
 covers each link's fine spheres with fewer, larger ones:
 
 - per link, the fine centres are split by k-means (seeded) into k clusters;
-- each cluster gets the smallest sphere (Nelder-Mead on its centre) that *contains* every
+- each cluster gets the smallest sphere (SLSQP on its centre and radius) that *contains* every
   fine sphere of the cluster: radius ``max_i |c - c_i| + r_i`` (m), so the coarse set is
   conservative (any point clear of the coarse spheres is clear of the fine ones);
 - k is the smallest number (up to ``max_per_link``) with every coarse radius at most
@@ -50,19 +50,33 @@ class CoarseSphereCfg:
 
 
 def enclosing_sphere(centers: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, float]:
-    """Smallest (approximately) sphere containing the spheres ``centers`` (k, 3), ``radii`` (k,), m.
+    """Smallest (to the solver's tolerance) sphere containing the spheres ``centers`` (k, 3), ``radii`` (k,), m.
 
-    Returns the centre (3,) and radius; the radius is ``max_i |c - c_i| + r_i`` at the returned
-    centre, so containment is exact whatever the optimizer's accuracy."""
+    Solved in epigraph form, min t subject to t >= |c - c_i| + r_i, by SLSQP with exact gradients:
+    a convex problem, so a local optimum is the global one, in about ten iterations. The returned
+    radius is ``max_i |c - c_i| + r_i`` at the returned centre, so containment is exact whatever the
+    solver's accuracy."""
     C, R = np.asarray(centers, float).reshape(-1, 3), np.asarray(radii, float).reshape(-1)
     if len(C) == 0 or len(C) != len(R):
         raise ValueError(f"enclosing_sphere needs k >= 1 centres (k, 3) and radii (k,), got {C.shape}, {R.shape}")
     f = lambda c: float(np.max(np.linalg.norm(C - c, axis=1) + R))  # noqa: E731
     c0 = C.mean(0)
-    if len(C) > 1:
-        res = minimize(f, c0, method="Nelder-Mead", options={"xatol": 1e-6, "fatol": 1e-7, "maxiter": 2000})
-        c0 = res.x if f(res.x) <= f(c0) else c0
-    return c0, f(c0)
+    if len(C) == 1:
+        return C[0].copy(), float(R[0])
+
+    def margins(x: np.ndarray) -> np.ndarray:  # t - |c - c_i| - r_i >= 0
+        return x[3] - np.linalg.norm(C - x[:3], axis=1) - R
+
+    def margins_jac(x: np.ndarray) -> np.ndarray:
+        d = x[:3] - C
+        n = np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+        return np.hstack([-d / n, np.ones((len(C), 1))])
+
+    res = minimize(lambda x: x[3], np.r_[c0, f(c0)], jac=lambda x: np.array([0.0, 0.0, 0.0, 1.0]), method="SLSQP",
+                   constraints=[{"type": "ineq", "fun": margins, "jac": margins_jac}],
+                   options={"ftol": 1e-10, "maxiter": 200})
+    c = res.x[:3] if np.all(np.isfinite(res.x)) and f(res.x[:3]) <= f(c0) else c0
+    return c, f(c)
 
 
 def _kmeans(X: np.ndarray, k: int, rng: np.random.Generator, iters: int = 30) -> np.ndarray:
