@@ -145,14 +145,16 @@ def classify_status(solver_name: str, code: int, text: str = "") -> SolveStatus:
             return SolveStatus.STALLED
         return SolveStatus.ERROR
     if solver_name == "ipopt":
-        t = text.lower()
+        # Drake's words for Ipopt::SolverReturn ("Max iteration exceeded", "Stop at tiny step") or
+        # the enum's names ("MAXITER_EXCEEDED", "STOP_AT_TINY_STEP"), one spelling for both
+        t = text.lower().replace("_", " ").replace("maxiter", "max iter").replace("cputime", "cpu time")
         if "success" in t or "acceptable" in t:
             return SolveStatus.CONVERGED
-        if "maxiter" in t or "cputime" in t or "max_iter" in t:
+        if "max iter" in t or "cpu time" in t or "wallclock" in t:
             return SolveStatus.LIMIT
         if "infeasib" in t:
             return SolveStatus.INFEASIBLE
-        if "tiny_step" in t or "step_computation" in t or "restoration" in t:
+        if "tiny step" in t or "step computation" in t or "restoration" in t:
             return SolveStatus.STALLED
         return SolveStatus.ERROR
     if solver_name == "nlopt":
