@@ -28,6 +28,7 @@ from typing import Any, Callable
 import numpy as np
 
 from jfto_drake.errors import JftoError
+from jfto_drake.threads import one_thread
 
 #: the notebooks' smoke setting (``quick="tiny"``): small enough to train in about a minute, not
 #: for judging plan quality
@@ -107,6 +108,7 @@ class Planner:
         progress: ``progress(done, total, info)`` during training and solving.
 
     The models are trained (or loaded from the cache) here, once; every :meth:`plan` reuses them.
+    Training and planning run on one torch / BLAS thread (:func:`jfto_drake.threads.one_thread`).
     """
 
     def __init__(self, task, solver: str = "snopt", method: str = "joint", seed: int = 0, quick=False,
@@ -127,7 +129,8 @@ class Planner:
         self.progress = progress
         self.constraints: list = []
         t0 = time.perf_counter()
-        self.ctx, self._load_info = load_context(self.task.dir, self.models, self.problem, self.cache, progress)
+        with one_thread():
+            self.ctx, self._load_info = load_context(self.task.dir, self.models, self.problem, self.cache, progress)
         self.load_s = time.perf_counter() - t0
         self._obstacle_ctx: dict = {}
         self._path_checker, self._starts = None, None
@@ -216,8 +219,9 @@ class Planner:
             from jfto_drake.task_models import ContextFactory
 
             factory = ContextFactory(str(self.task.dir), self.models, self.problem, self.cache)
-        result = plan(ctx, cfg, ctx_factory=factory, progress=self.progress, path_checker=self._path_checker,
-                      starts=self._starts)
+        with one_thread():
+            result = plan(ctx, cfg, ctx_factory=factory, progress=self.progress, path_checker=self._path_checker,
+                          starts=self._starts)
         report = build_report(result, self.task.name, cfg.method, cfg.solver, cfg.seed,
                               extra_timing={"load_models_s": self.load_s, "models_trained": self._load_info["trained"]})
         report["model_cache"] = self._load_info["cache_dir"]

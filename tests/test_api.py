@@ -66,3 +66,25 @@ def test_load_task_names_an_unknown_task():
 
     with pytest.raises(JftoError):
         jfto.load_task("no_such_task_here")
+
+
+def test_plan_runs_on_one_thread_and_gives_the_callers_threads_back(toy):
+    import torch
+    from threadpoolctl import threadpool_info
+
+    ctx, q_star, X_OG = toy
+    seen = []
+
+    def progress(done, total, info):  # called from inside the plan
+        seen.append((torch.get_num_threads(), max(p["num_threads"] for p in threadpool_info())))
+
+    planner = jfto.Planner.from_context(ctx, name="toy", solver="snopt", n_starts=1, progress=progress,
+                                        path_checker=floor_checker(ctx.piper), starts=_starts(q_star, X_OG, 1))
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        assert planner.plan().success
+        assert seen and all(s == (1, 1) for s in seen), seen
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
