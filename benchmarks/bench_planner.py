@@ -5,9 +5,8 @@ Measures, with the learned models already trained (cached; the first run trains 
 1. one SNOPT solve at T = 32 from a fixed initial guess: median over ``--repeats``;
 2. a full ``jfto plan`` (multi-start, verification, report) as a subprocess: median
    wall time over ``--repeats`` and its peak resident memory (ru_maxrss of the child);
-3. SNOPT vs the paper's Adam on the same start: time for each to come within 1% of
-   Adam's final objective, and the ratio; from the planner's start and from the same start
-   perturbed (``--perturb-rad``, seeded), where both solvers have to climb.
+The solver comparison (every solver judged by the verified, unpenalised objective of its
+iterates) is ``benchmarks/bench_solvers.py`` and ``jfto bench --parts solvers``.
 
     .venv/bin/python benchmarks/bench_planner.py [--task cup] [--repeats 5] [--quick]
     .venv/bin/python benchmarks/bench_planner.py --summarize out/plans/*   # per-task table
@@ -51,9 +50,6 @@ def main() -> int:
     ap.add_argument("--torch-q0", action="store_true",
                     help="the q_0 constraints and the Drake cost through torch autograd instead of numpy "
                          "(ProblemCfg.gradients='torch'), for an A/B in-process")
-    ap.add_argument("--perturb-rad", type=float, default=0.05,
-                    help="std (rad) of the seeded perturbation of the start for the second SNOPT-vs-Adam "
-                         "comparison (0: skip it)")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "bench_planner.json"))
     ap.add_argument("--summarize", nargs="+", metavar="DIR", default=None,
                     help="only print the per-task table of the report.json under each DIR "
@@ -130,31 +126,6 @@ def _main(args) -> int:
           f"CPU over {args.repeats} ({statistics.median(evals):.0f} evaluations, "
           f"{out['snopt_T32']['per_evaluation_ms']:.1f} ms wall, {out['snopt_T32']['per_evaluation_cpu_ms']:.1f} ms CPU each)")
 
-    # 3. SNOPT vs Adam on the same start. From the planner's own start SNOPT's first evaluation
-    # already beats Adam's final objective (the start is an IK solution along a demonstration and
-    # Adam trades objective for its constraint penalties), so the ratio there is one evaluation's
-    # latency against another's; the same comparison from the start perturbed (seeded, every joint
-    # of every waypoint by N(0, perturb_rad^2)) makes both climb.
-    out["snopt_vs_adam"] = _snopt_vs_adam(ctx, start, c, cfg.grasp_geometry)
-    print(f"Adam from the planner's start: final {out['snopt_vs_adam']['adam_final_objective']:.4f}; SNOPT "
-          f"reaches it within 1% at {out['snopt_vs_adam']['snopt_t_to_adam_within_1pct_s']} s -> speedup "
-          f"{out['snopt_vs_adam']['speedup']}")
-    if args.perturb_rad > 0:
-        import numpy as np
-
-        rng = np.random.default_rng(0)
-        pert = replace(start, q=start.q + rng.normal(0.0, args.perturb_rad, start.q.shape))
-        cp = solve_start(ctx, cfg, pert, 0)
-        out["snopt_vs_adam_perturbed"] = _snopt_vs_adam(ctx, pert, cp, cfg.grasp_geometry)
-        out["snopt_vs_adam_perturbed"].update({"perturb_rad": args.perturb_rad, "snopt_solve_s": cp.solve_s,
-                                               "snopt_evaluations": cp.evaluations, "snopt_status": cp.solver_status,
-                                               "start_objective": cp.history[0][1] if cp.history else None})
-        sp = out["snopt_vs_adam_perturbed"]
-        print(f"perturbed start ({args.perturb_rad} rad, objective {sp['start_objective']}): Adam final "
-              f"{sp['adam_final_objective']:.4f} within 1% at {sp['adam_t_within_1pct_s']} s; SNOPT final "
-              f"{sp['snopt_objective']:.4f}, reaches Adam's at {sp['snopt_t_to_adam_within_1pct_s']} s -> speedup "
-              f"{sp['speedup']}")
-
     # 2. full `jfto plan` in a subprocess (models cached by now)
     if not args.skip_plan:
         walls, cpus, rss, succ, loads, timings = [], [], [], [], [], []
@@ -190,33 +161,6 @@ def _main(args) -> int:
     Path(args.out).write_text(json.dumps(out, indent=2) + "\n")
     print(f"wrote {args.out}")
     return 0
-
-
-def _snopt_vs_adam(ctx, start, c, grasp_geometry: str = "always") -> dict:
-    """Adam (600 iterations) from ``start`` against the SNOPT candidate ``c`` solved from the same start:
-    each one's time to come within 1% of Adam's final objective, and the ratio."""
-    from jfto_drake.planning.adam import AdamCfg
-    from jfto_drake.planning.planner import PlannerCfg, solve_adam_batch
-
-    acfg = PlannerCfg(n_starts=1, solver="adam", adam=AdamCfg(iterations=600), grasp_geometry=grasp_geometry)
-    a = solve_adam_batch(ctx, acfg, [start])[0]
-    target = a.objective
-    t_adam, t_snopt = _time_to(a.history, target), _time_to(c.history, target)
-    out = {"adam_final_objective": target, "adam_solve_s": a.solve_s, "adam_t_within_1pct_s": t_adam,
-           "snopt_objective": c.objective, "snopt_t_to_adam_within_1pct_s": t_snopt,
-           "speedup": (t_adam / t_snopt) if (t_adam and t_snopt) else None}
-    # Adam's history holds its penalised cost (the constraints as penalties), which never comes
-    # within 1% of the pure objective when a penalty stays active: Adam's time to its own final
-    # penalised cost, and SNOPT's to Adam's pure objective, as a second ratio
-    t_own = _time_to(a.history, a.history[-1][1]) if a.history else None
-    out.update({"adam_final_penalised": a.history[-1][1] if a.history else None, "adam_t_within_1pct_own_s": t_own,
-                "speedup_vs_adam_own": (t_own / t_snopt) if (t_own and t_snopt) else None})
-    # and SNOPT's time to Adam's final penalised cost (SNOPT's iterates may still be infeasible
-    # there: indicative), against Adam's time to the same
-    t_pen = _time_to(c.history, a.history[-1][1]) if a.history else None
-    out.update({"snopt_t_to_adam_penalised_within_1pct_s": t_pen,
-                "speedup_to_adam_penalised": (t_own / t_pen) if (t_own and t_pen) else None})
-    return out
 
 
 def _first_start(ctx, cfg):
@@ -358,14 +302,6 @@ def summarize(dirs) -> str:
                     f"{fmt(m.get('grasp_to_object_m'))} | {fmt(t.get('best_solve_s'), 1)} | {fmt(t.get('solve_s'), 1)} | "
                     f"{len(r.get('candidates', []))} | {r['solver_status']} |")
     return "\n".join(rows)
-
-
-def _time_to(history, target, rel=0.01):
-    tol = rel * max(abs(target), 1e-12)
-    for t, v in history:
-        if v <= target + tol:
-            return float(t)
-    return None
 
 
 if __name__ == "__main__":

@@ -49,7 +49,7 @@ MULTIMODAL_NOISE_RAD = 0.02
 #: tasks, the solver comparison on the first, 6 multimodality inits (about 5 min at load ~6
 #: on the 2-core machine; see benchmarks/README.md)
 QUICK = dict(tasks=("drill", "cup", "metertape"), solver_tasks=("drill",), seeds=1, n_starts=1, n_waypoints=17,
-             multimodal_inits=6, quick=True)
+             multimodal_inits=6, quick=True, solver_starts=2, solver_cap_s=3.0)
 
 
 @dataclass
@@ -71,6 +71,8 @@ class BenchCfg:
         ``benchmarks/bench_planner.py``; "always": with the smooth grasp tests). With "retry" a
         solver's second pass depended on its first result, and SNOPT's and Adam's kept plans came
         from different problems (metertape).
+    solver_starts / solver_cap_s: the solver comparison's starts per problem (of one demonstration,
+        Adam's batch) and each solver's wall-time cap over them (s).
     """
 
     tasks: tuple = TABLE_TASKS
@@ -93,11 +95,15 @@ class BenchCfg:
     sequential_grasp: str = "t0"
     sequential_target: str = "all"
     solver_grasp_geometry: str = "never"
+    solver_starts: int = 4
+    solver_cap_s: float = 6.0
 
     def __post_init__(self) -> None:
         from jfto_drake.errors import JftoError
 
-        for k in ("seeds", "n_starts", "multimodal_inits", "workers"):
+        if not (np.isfinite(self.solver_cap_s) and self.solver_cap_s > 0):
+            raise JftoError(f"BenchCfg.solver_cap_s must be a positive number of seconds, got {self.solver_cap_s}")
+        for k in ("seeds", "n_starts", "multimodal_inits", "workers", "solver_starts"):
             if int(getattr(self, k)) < (0 if k == "multimodal_inits" else 1):
                 raise JftoError(f"BenchCfg.{k} must be >= 1, got {getattr(self, k)}")
         lo, hi = (float(x) for x in self.multimodal_w_range)
@@ -279,124 +285,76 @@ def table1_summary(runs: list[dict], tasks=TABLE_TASKS) -> dict:
 
 
 # -- solver comparison --------------------------------------------------------------------
+def solver_problem_description(task: str, seed: int, cfg: BenchCfg, task_hash: str) -> dict:
+    """What identifies a solver-comparison problem's record (its resume key)."""
+    from jfto_drake.task_models import ModelCfg
+    from jfto_drake.planning.problem import ProblemCfg
+
+    return {"task": task, "task_hash": task_hash, "code_hash": code_hash(), "seed": int(seed),
+            "solvers": list(cfg.solvers), "n_starts": int(cfg.solver_starts), "cap_s": float(cfg.solver_cap_s),
+            "grasp_geometry": cfg.solver_grasp_geometry, "problem": repr(ProblemCfg(n_waypoints=cfg.n_waypoints)),
+            "models": repr(ModelCfg.quick() if cfg.quick else ModelCfg())}
+
+
+def solver_context(task: str, cfg: BenchCfg, contexts: dict):
+    """The planning context of ``task`` with the bench's models and waypoints (loaded once per process)."""
+    from jfto_drake.data.registry import resolve_task
+    from jfto_drake.task_models import ModelCfg, load_context
+    from jfto_drake.planning.problem import ProblemCfg
+
+    mcfg, pcfg = (ModelCfg.quick() if cfg.quick else ModelCfg()), ProblemCfg(n_waypoints=cfg.n_waypoints)
+    task_dir = resolve_task(task)
+    key = (str(task_dir), repr(mcfg), repr(pcfg))
+    if key not in contexts:
+        contexts[key] = load_context(task_dir, mcfg, pcfg, cfg.cache_dir)
+    return contexts[key][0]
+
+
 def run_solver_comparison(cfg: BenchCfg, out_dir, progress=None, contexts: dict | None = None,
-                          runner: Callable | None = None) -> list[dict]:
-    """Every task x seed x solver with the joint method, one start (the same for all solvers)."""
+                          run_problem: Callable | None = None) -> list[dict]:
+    """Every task x seed of the solver comparison (``jfto_drake/bench/solver_comparison.py``): each
+    solver from the same ``cfg.solver_starts`` starts within ``cfg.solver_cap_s`` seconds, judged by
+    the verified unpenalised objective of its iterates -> one record per problem (a problem that
+    raises is a record with ``error``). Records live in ``out/runs/solvers/<task>-<seed>.json`` and
+    are reused when their description matches (``cfg.resume``)."""
+    from jfto_drake.bench import solver_comparison as SC
+
+    run_problem = run_problem or SC.run_problem
     contexts = {} if contexts is None else contexts
     hashes: dict = {}
     tasks = cfg.tasks if cfg.solver_tasks is None else cfg.solver_tasks
-    runs, total, k = [], len(tasks) * len(cfg.solvers) * cfg.seeds, 0
+    d = Path(out_dir) / "runs" / "solvers"
+    d.mkdir(parents=True, exist_ok=True)
+    out, total, k = [], len(tasks) * cfg.seeds, 0
     if progress:
         progress(0, total, {"stage": "solvers"})
     for task in tasks:
         for seed in range(cfg.seeds):
-            for solver in cfg.solvers:
-                d = Path(out_dir) / "runs" / "solvers" / f"{task}-joint-{solver}-{seed}"
-                job = _job(task, d, "joint", solver, seed, cfg, n_starts=1, grasp_geometry=cfg.solver_grasp_geometry)
-                runs.append(run_job(job, contexts, runner, cfg.resume, hashes))
-                k += 1
-                if progress:
-                    progress(k, total, {"stage": "solvers", "task": task, "solver": solver})
-    return runs
-
-
-def _time_to(rep: dict, target) -> float | None:
-    """Seconds into the best candidate's solve at which its cost first came within 1% of target."""
-    from jfto_drake.planning.solvers import time_to_within
-
-    if target is None:
-        return None
-    hist = [(t, v) for t, v in (rep.get("history") or []) if v is not None]
-    return time_to_within(hist, target, 0.01)
-
-
-def _evaluations_to(rep: dict, target) -> tuple[float | None, float | None]:
-    """(evaluations until the cost first came within 1% of ``target``, ms per evaluation) of a run.
-
-    The report's history is the chosen candidate's, one entry per evaluation (SNOPT: distinct cost
-    evaluations; Adam: iterations, one start in the solver comparison), thinned to at most ~2000
-    entries for long runs: the entry's index is scaled back by that candidate's evaluations over
-    ``len(history)`` (the candidate whose solve time is ``timing.best_solve_s``; a plan of two
-    passes counts both in ``timing.cost_evaluations``, the fallback).
-    """
-    hist = [(t, v) for t, v in (rep.get("history") or []) if v is not None]
-    timing = rep.get("timing") or {}
-    best = [c for c in rep.get("candidates") or [] if c.get("solve_s") == timing.get("best_solve_s")]
-    n = best[0].get("evaluations") if best else timing.get("cost_evaluations")
-    if not hist or not n or target is None:
-        return None, None
-    from jfto_drake.planning.solvers import index_within
-
-    stride = n / len(hist)
-    k = index_within(hist, target, 0.01)
-    ms = 1e3 * hist[-1][0] / n
-    return (None if k is None else (k + 1) * stride), ms
-
-
-def solver_summary(runs: list[dict]) -> dict:
-    """solver -> success rate, objective, solve time, evaluations, time to within 1% of the best
-    objective any solver reached on that (task, seed), errors; and SNOPT's speed-up to Adam's
-    final objective (``snopt_vs_adam_speedup``: Adam's time to within 1% of its own final
-    objective over SNOPT's time to within 1% of it; median over the pairs where both got there),
-    split into its two factors: how many times fewer evaluations SNOPT needs than Adam needs
-    iterations to get there (``evaluations_ratio``) and what one SNOPT evaluation costs in Adam
-    iterations (``cost_per_evaluation_ratio``, ms per evaluation over the whole run).
-
-    ``snopt_vs_adam_run_speedup`` is a second, looser reading of the same pairs: Adam's whole solve
-    (``timing.best_solve_s``: what a user waits for before Adam's answer is known) over SNOPT's time to
-    within 1% of it. Adam usually comes within 1% of its final objective long before it stops, so
-    this ratio is the larger; the target is stated on ``snopt_vs_adam_speedup``."""
-    by: dict = {}
-    for r in runs:
-        by.setdefault((r["task"], r["seed"]), []).append(r)
-    rows: dict = {}
-    speedups, snopt_missed, eval_ratios, cost_ratios, at_start, run_speedups = [], 0, [], [], 0, []
-    for (task, seed), rs in by.items():
-        objs = [r["objective"] for r in rs if r.get("objective") is not None and not r.get("error")]
-        best = min(objs) if objs else None
-        for r in rs:
-            d = rows.setdefault(r["solver"], {"success": [], "objective": [], "solve_s": [], "evaluations": [],
-                                              "t_within_1pct_s": [], "errors": 0})
-            d["success"].append(bool(r["success"]))
-            if r.get("error"):
-                d["errors"] += 1
-                continue
-            d["objective"].append(r.get("objective"))
-            d["solve_s"].append(r.get("timing", {}).get("best_solve_s"))
-            d["evaluations"].append(r.get("timing", {}).get("cost_evaluations"))
-            d["t_within_1pct_s"].append(_time_to(r, best))
-        adam = next((r for r in rs if r["solver"] == "adam" and r.get("objective") is not None), None)
-        snopt = next((r for r in rs if r["solver"] == "snopt" and r.get("objective") is not None), None)
-        if adam and snopt:
-            t_s, t_a = _time_to(snopt, adam["objective"]), _time_to(adam, adam["objective"])
-            if t_s is None:
-                snopt_missed += 1
-            elif t_a is not None and t_s > 0:
-                speedups.append(t_a / t_s)
-                t_run = (adam.get("timing") or {}).get("best_solve_s")
-                if t_run:
-                    run_speedups.append(t_run / t_s)
-                (n_s, ms_s), (n_a, ms_a) = _evaluations_to(snopt, adam["objective"]), _evaluations_to(adam, adam["objective"])
-                if n_s is not None and n_a is not None and n_s <= 1 and n_a <= 1:
-                    at_start += 1  # the start is already within 1%: the ratio compares one evaluation each
-                if n_s and n_a and ms_s and ms_a:
-                    eval_ratios.append(n_a / n_s)
-                    cost_ratios.append(ms_s / ms_a)
-    out: dict = {}
-    for s, d in rows.items():
-        out[s] = {"success_rate": float(np.mean(d["success"])), "objective": _mean_std(d["objective"]),
-                  "solve_s": _mean_std(d["solve_s"]), "evaluations": _mean_std(d["evaluations"]),
-                  "t_within_1pct_s": _mean_std(d["t_within_1pct_s"]),
-                  "reached_within_1pct": int(sum(t is not None for t in d["t_within_1pct_s"])),
-                  "n": len(d["success"]), "errors": d["errors"]}
-    out["snopt_vs_adam_speedup"] = {"median": float(np.median(speedups)) if speedups else None,
-                                    "n": len(speedups), "snopt_never_reached_adam": snopt_missed,
-                                    "start_within_1pct": at_start,
-                                    "evaluations_ratio": float(np.median(eval_ratios)) if eval_ratios else None,
-                                    "cost_per_evaluation_ratio": float(np.median(cost_ratios)) if cost_ratios else None}
-    out["snopt_vs_adam_run_speedup"] = {"median": float(np.median(run_speedups)) if run_speedups else None,
-                                        "n": len(run_speedups)}
+            desc = solver_problem_description(task, seed, cfg, _task_hash(task, hashes))
+            f = d / f"{task}-{seed}.json"
+            rec = SC.load_problem(f, desc) if cfg.resume else None
+            if rec is not None:
+                rec = dict(rec, resumed=True)
+            else:
+                try:
+                    rec = run_problem(solver_context(task, cfg, contexts), task, seed, solvers=cfg.solvers,
+                                      n_starts=cfg.solver_starts, cap_s=cfg.solver_cap_s,
+                                      grasp_geometry=cfg.solver_grasp_geometry)
+                    f.write_text(json.dumps({"desc": desc, "record": _json_safe(rec)}) + "\n")
+                except Exception as exc:  # one failed problem is recorded, not fatal (and retried on resume)
+                    rec = {"task": task, "seed": seed, "error": f"{type(exc).__name__}: {exc}"}
+            out.append(rec)
+            k += 1
+            if progress:
+                progress(k, total, {"stage": "solvers", "task": task})
     return out
+
+
+def solver_summary(problems: list[dict]) -> dict:
+    """The comparison's three views over the problems (``solver_comparison.comparison_summary``)."""
+    from jfto_drake.bench.solver_comparison import comparison_summary
+
+    return comparison_summary(problems)
 
 
 # -- multimodality --------------------------------------------------------------------------
@@ -759,14 +717,6 @@ def _f(x, fmt=".4f") -> str:
     return "nan" if x is None or not np.isfinite(x) else format(x, fmt)
 
 
-def _speedup_factors(sp: dict) -> str:
-    er, cr = sp.get("evaluations_ratio"), sp.get("cost_per_evaluation_ratio")
-    if er is None or cr is None:
-        return ""
-    return (f": it needs {er:.2f}x fewer evaluations than Adam needs iterations to get there, and one "
-            f"SNOPT evaluation costs {cr:.2f} Adam iterations (medians)")
-
-
 def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict | None, machine: dict,
                     header: dict | None = None) -> str:
     """``tables.md``: the three tables, with the paper's Table I beside ours."""
@@ -801,33 +751,10 @@ def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict 
                   f"{wins_l}/{n_l}; the joint method's position error is within 2 cm on "
                   f"{sum(within)}/{len(within)} (tasks with finished runs on both sides).", ""]
     if solvers:
-        L += ["## Solver comparison (joint method, one start)", "",
-              "| solver | success rate | final objective | solve time (s) | evaluations | "
-              "time to best within 1% (s) | reached | runs |",
-              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-        for s, d in solvers.items():
-            if s in ("snopt_vs_adam_speedup", "snopt_vs_adam_run_speedup", "figure_error"):
-                continue
-            e = d.get("errors", 0)
-            L.append(f"| {s} | {d['success_rate']:.2f} | {_f(d['objective'][0])} ± {_f(d['objective'][1])} | "
-                     f"{_f(d['solve_s'][0], '.3f')} ± {_f(d['solve_s'][1], '.3f')} | {_f(d['evaluations'][0], '.0f')} | "
-                     f"{_f(d['t_within_1pct_s'][0], '.3f')} | {d['reached_within_1pct']} | {d.get('n', '-')}"
-                     + (f" ({e} failed to run)" if e else "") + " |")
-        sp = solvers.get("snopt_vs_adam_speedup", {})
-        if sp.get("median") is None:
-            L += ["", "SNOPT did not come within 1% of Adam's final objective on any task/seed pair "
-                      f"({sp.get('snopt_never_reached_adam', 0)} pairs where it never did; no speed-up can be "
-                      "stated).", ""]
-        else:
-            L += ["", f"SNOPT reaches Adam's final objective (within 1%) {sp['median']:.2f}x sooner (median over "
-                      f"{sp['n']} task/seed pairs where both reached it; on {sp.get('snopt_never_reached_adam', 0)} "
-                      "more SNOPT never did)" + _speedup_factors(sp) + ". On "
-                      f"{sp.get('start_within_1pct', 0)} of those pairs the start was already within 1% of Adam's "
-                      "final objective (the ratio then compares one evaluation of each).", ""]
-            rs = solvers.get("snopt_vs_adam_run_speedup", {})
-            if rs.get("median") is not None:
-                L += [f"Against Adam's whole solve (until it stops and its answer is known) instead: "
-                      f"{rs['median']:.2f}x sooner (median over {rs['n']} pairs).", ""]
+        from jfto_drake.bench.solver_comparison import comparison_markdown
+
+        L += ["## Solver comparison (joint method; verified iterates, unpenalised objective)", "",
+              comparison_markdown(solvers), ""]
     if multimodal:
         n = len(multimodal["methods"]["joint"]["plans"])
         L += [f"## Multimodality ({multimodal['task']}, {n} initialisations)", "",

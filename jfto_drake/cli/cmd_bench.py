@@ -29,6 +29,11 @@ def register(sub) -> None:
     p.add_argument("--solver-grasp-geometry", choices=["never", "always"], default=None,
                    help="the solver comparison's smooth grasp tests, one pass so every solver solves the same "
                         "problem: never (default, the plan's first pass) or always")
+    p.add_argument("--solver-starts", type=int, default=None,
+                   help="solver comparison: starts per problem, of one demonstration (Adam's batch) (default 4; "
+                        "--quick 2)")
+    p.add_argument("--solver-cap-s", type=float, default=None,
+                   help="solver comparison: each solver's wall-time cap over its starts, s (default 6; --quick 3)")
     p.add_argument("--sequential-grasp", choices=["t0", "trajectory"], default=None,
                    help="how the sequential baseline ranks its grasps: t0 (default: S_G with reachability at "
                         "t = 0 only) or trajectory (the joint planner's ranking: reach along the demonstration)")
@@ -81,7 +86,8 @@ def _run(args) -> int:
              "parameterization": args.parameterization, "control_points": args.control_points,
              "workers": args.workers, "resume": False if args.no_resume else None,
              "sequential_grasp": args.sequential_grasp, "sequential_target": args.sequential_target,
-             "solver_grasp_geometry": args.solver_grasp_geometry}
+             "solver_grasp_geometry": args.solver_grasp_geometry, "solver_starts": args.solver_starts,
+             "solver_cap_s": args.solver_cap_s}
     if args.quick:
         cfg = B.BenchCfg.quick_cfg(**given)
     else:
@@ -105,16 +111,16 @@ def _run(args) -> int:
         doc["table1"] = t1
     if "solvers" in args.parts:
         t0 = time.perf_counter()
-        runs = B.run_solver_comparison(cfg, out, progress, contexts)
+        problems = B.run_solver_comparison(cfg, out, progress, contexts)
         doc["part_wall_s"]["solvers"] = time.perf_counter() - t0
-        doc["runs"] += runs
-        s = B.solver_summary(runs)
+        doc["solver_problems"] = problems
+        s = B.solver_summary(problems)
         doc["solvers"] = s
-        from jfto_drake.viz.planning_figures import solver_convergence_figure
+        from jfto_drake.viz.planning_figures import performance_profile_figure
 
         try:
-            solver_convergence_figure(runs, out / "solver_convergence.png")
-        except Exception as exc:
+            performance_profile_figure(s, out / "solver_profile.png")
+        except Exception as exc:  # the tables stand without the picture; say so
             doc["solvers"]["figure_error"] = f"{type(exc).__name__}: {exc}"
     if "multimodal" in args.parts:
         t0 = time.perf_counter()
@@ -142,7 +148,9 @@ def _run(args) -> int:
               "resumed runs": sum(bool(r.get("resumed")) for r in doc["runs"]),
               "sequential baseline's grasp ranking": cfg.sequential_grasp,
               "sequential baseline's second stage follows": cfg.sequential_target,
-              "solver comparison's smooth grasp tests": cfg.solver_grasp_geometry}
+              "solver comparison's smooth grasp tests": cfg.solver_grasp_geometry,
+              "solver comparison's starts per problem / cap per solver (s)": f"{cfg.solver_starts} / {cfg.solver_cap_s:g}",
+              "resumed solver problems": sum(bool(p.get("resumed")) for p in doc.get("solver_problems", []))}
     md = B.tables_markdown(t1, s, mm, machine, header)
     if isinstance(doc.get("multimodal"), dict) and doc["multimodal"].get("error") and mm is None:
         md += f"\n## Multimodality\n\nnot run: {doc['multimodal']['error']}\n"

@@ -23,7 +23,8 @@ from .solvers import SolveStatus
 class AdamCfg:
     """Adam settings. ``lr`` rad per step; ``velocity_penalty`` weight of the squared excess
     of |dq| over v_max dt (1/rad^2); stops when the best score improved by less than
-    ``rel_tol`` (relative) over ``patience`` iterations."""
+    ``rel_tol`` (relative) over ``patience`` iterations, or after ``time_limit_s`` seconds (None:
+    no limit; the solver comparison's time cap)."""
 
     lr: float = 0.01
     iterations: int = 400
@@ -31,6 +32,7 @@ class AdamCfg:
     rel_tol: float = 1e-5
     patience: int = 30
     device: str = "cpu"
+    time_limit_s: float | None = None
 
     name = "adam"
 
@@ -59,12 +61,6 @@ class AdamResult:
     def solver_status(self) -> str:
         return f"{self.status.value} ({self.note})" if self.note else self.status.value
 
-    def time_to_within(self, target: float, rel: float = 0.01) -> float | None:
-        """Seconds until the best batch cost first came within ``rel`` of ``target`` (None if never)."""
-        from jfto_drake.planning.solvers import time_to_within
-
-        return time_to_within(self.history, target, rel)
-
 
 def project_velocity(q: torch.Tensor, step_max: torch.Tensor) -> torch.Tensor:
     """Clip each step q_{t+1} - q_t to ``[-step_max, step_max]`` going forward from q_0; (B,T+1,n)."""
@@ -77,8 +73,12 @@ def project_velocity(q: torch.Tensor, step_max: torch.Tensor) -> torch.Tensor:
 
 def solve_adam(score_fn: Callable[[torch.Tensor], torch.Tensor], q_init: np.ndarray, q_lower: np.ndarray,
                q_upper: np.ndarray, v_max: np.ndarray | None, dt: float, cfg: AdamCfg | None = None,
-               progress: Callable | None = None) -> AdamResult:
-    """Maximise ``score_fn(q (B,T+1,n)) -> (B,)`` from ``q_init`` (B,T+1,n) or (T+1,n) with Adam."""
+               progress: Callable | None = None, record: Callable | None = None) -> AdamResult:
+    """Maximise ``score_fn(q (B,T+1,n)) -> (B,)`` from ``q_init`` (B,T+1,n) or (T+1,n) with Adam.
+
+    ``record(t_s, q)``, when given, receives the clamped start at t = 0 and every step's clamped
+    iterate (a detached copy, (B,T+1,n)) with the seconds since the solve began (the solver
+    comparison's iterate log, ``jfto_drake/bench/solver_comparison.py``)."""
     cfg = cfg or AdamCfg()
     dev = torch.device(cfg.device)
     q0 = np.asarray(q_init, float)
@@ -95,7 +95,9 @@ def solve_adam(score_fn: Callable[[torch.Tensor], torch.Tensor], q_init: np.ndar
     best = np.inf
     since_improve = 0
     t0 = time.perf_counter()
-    it = 0
+    if record is not None:
+        record(0.0, q.detach().clone())
+    it, timed_out = 0, False
     for it in range(1, cfg.iterations + 1):
         opt.zero_grad()
         s = score_fn(q)
@@ -104,15 +106,15 @@ def solve_adam(score_fn: Callable[[torch.Tensor], torch.Tensor], q_init: np.ndar
             excess = torch.relu((q[:, 1:] - q[:, :-1]).abs() - step)
             loss_b = loss_b + cfg.velocity_penalty * (excess * excess).sum(dim=(1, 2))
         # the iteration's cost is known here, before its backward pass and step: the history is stamped
-        # now, as the Drake solvers' adapter stamps an evaluation when its value is known (the bench's
-        # "time to within 1%" compares the two; stamped after the step, Adam's times
-        # carried one backward pass and step too many, ~3 of ~6.6 ms per iteration on this 2-core CPU)
+        # now, as the Drake solvers' adapter stamps an evaluation when its value is known
         cur = float(loss_b.detach().min())
         t_known = time.perf_counter() - t0
         loss_b.sum().backward()
         opt.step()
         with torch.no_grad():
             q.clamp_(lo, hi)
+        if record is not None:
+            record(time.perf_counter() - t0, q.detach().clone())
         improved = (not np.isfinite(best)) or cur < best - cfg.rel_tol * max(abs(best), 1.0)
         if improved:
             since_improve = 0
@@ -124,6 +126,9 @@ def solve_adam(score_fn: Callable[[torch.Tensor], torch.Tensor], q_init: np.ndar
             progress(it, cfg.iterations, {"best_cost": best})
         if since_improve >= cfg.patience:
             break
+        if cfg.time_limit_s is not None and time.perf_counter() - t0 >= cfg.time_limit_s:
+            timed_out = True
+            break
     with torch.no_grad():
         qf = q.detach()
         if step is not None:
@@ -133,7 +138,7 @@ def solve_adam(score_fn: Callable[[torch.Tensor], torch.Tensor], q_init: np.ndar
     k = int(np.nanargmin(final_np))
     solve_s = time.perf_counter() - t0
     # the iteration limit, or the patience test (no relative improvement for ``cfg.patience`` steps)
-    status = SolveStatus.LIMIT if it >= cfg.iterations else SolveStatus.CONVERGED
+    status = SolveStatus.LIMIT if (it >= cfg.iterations or timed_out) else SolveStatus.CONVERGED
     if not np.all(np.isfinite(qf[k].cpu().numpy())):
         status = SolveStatus.NONFINITE
     return AdamResult(q=qf[k].cpu().numpy(), objective=float(final_np[k]), iterations=it, solve_s=solve_s,

@@ -659,6 +659,32 @@ def _pass_summary(r: PlanResult, grasp_geometry: bool) -> dict:
             "candidates": len(r.candidates)}
 
 
+def plan_verifier(ctx: PlanningContext, cfg: PlannerCfg, path_checker: Callable | None = None,
+                  grasp_checker: Callable | None = None) -> Callable:
+    """``check(q (T+1, n), demo) -> Verification``: the planner's verification of a plan whose object
+    starts at demonstration ``demo``'s first pose (joint and velocity limits, the dense path check, the
+    grasp checks, the reach of the demonstrated motion, the user's constraints; ``cfg.verify``'s
+    tolerances). Non-finite joints fail without running the checks."""
+    checker = path_checker or default_path_checker(ctx)
+    gcheck = grasp_checker or ctx.grasp_checker()
+    lo, hi, vmax, _ = _limits(ctx, cfg)
+    gf = lambda X: float(np.asarray(ctx.grasp_model.feasibility(np.asarray(X)[None]))[0])  # noqa: E731
+
+    def check(q: np.ndarray, demo: int):
+        q = np.asarray(q, float)
+        if not np.all(np.isfinite(q)):
+            return verify_plan(np.full_like(q, np.nan), np.eye(4), lo, hi, vmax, ctx.dt, checker, gf, cfg.verify,
+                               gcheck)
+        X_WG = np.asarray(ctx.piper.X_WG_batch(q))
+        X_OG, X_WO = executed_object_trajectory(X_WG, ctx.X_WO_demos[demo, 0])
+        v = verify_plan(q, X_OG, lo, hi, vmax, ctx.dt, checker, gf, cfg.verify, gcheck,
+                        X_WO_exec=X_WO, X_WO_demos=ctx.X_WO_demos, phase=ctx.phase)
+        user_constraints(ctx, cfg, verification=v, plan=(q, X_OG, X_WO))
+        return v
+
+    return check
+
+
 def _plan_pass(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None,
                path_checker: Callable | None, progress: Callable | None,
                starts: list[Start] | None, grasp_checker: Callable | None) -> PlanResult:
@@ -668,23 +694,15 @@ def _plan_pass(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | No
     if starts is None:
         starts = initial_guesses(ctx, cfg, grasp_checker=grasp_checker, progress=progress)
     t_starts = time.perf_counter() - t0
-    checker = path_checker or default_path_checker(ctx)
-    gcheck = grasp_checker or ctx.grasp_checker()
-    lo, hi, vmax, _ = _limits(ctx, cfg)
-    gf = lambda X: float(np.asarray(ctx.grasp_model.feasibility(np.asarray(X)[None]))[0])  # noqa: E731
+    check_plan = plan_verifier(ctx, cfg, path_checker, grasp_checker)
 
     def verify(c: Candidate) -> bool:
         if c.status == SolveStatus.NONFINITE or not np.all(np.isfinite(c.q)):  # never the solver's plan
-            c.verification = verify_plan(np.full_like(np.asarray(c.q, float), np.nan), np.eye(4), lo, hi, vmax,
-                                         ctx.dt, checker, gf, cfg.verify, gcheck)
+            c.verification = check_plan(np.full_like(np.asarray(c.q, float), np.nan), c.demo)
             c.verification.failures = ["the solver returned non-finite joints; its initial guess is reported in "
                                        "their place and is not a plan"]
             return False
-        X_WG = np.asarray(ctx.piper.X_WG_batch(c.q))
-        X_OG, X_WO = executed_object_trajectory(X_WG, ctx.X_WO_demos[c.demo, 0])
-        c.verification = verify_plan(c.q, X_OG, lo, hi, vmax, ctx.dt, checker, gf, cfg.verify, gcheck,
-                                     X_WO_exec=X_WO, X_WO_demos=ctx.X_WO_demos, phase=ctx.phase)
-        user_constraints(ctx, cfg, verification=c.verification, plan=(c.q, X_OG, X_WO))
+        c.verification = check_plan(c.q, c.demo)
         return bool(c.verification.success)
 
     best = None

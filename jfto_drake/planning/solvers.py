@@ -16,18 +16,6 @@ from pydrake.solvers import IpoptSolver, NloptSolver, SnoptSolver, SolverOptions
 from .program import TrajectoryProgram
 
 
-def index_within(history: list, target: float, rel: float = 0.01) -> int | None:
-    """Index of the first entry of ``history`` ((t, cost) pairs) with cost <= target + rel |target|, else None."""
-    tol = rel * max(abs(target), 1e-12)
-    return next((i for i, (_, v) in enumerate(history) if v <= target + tol), None)
-
-
-def time_to_within(history: list, target: float, rel: float = 0.01) -> float | None:
-    """First time ``t`` in ``history`` ((t, cost) pairs) with cost <= target + rel |target|, else None."""
-    i = index_within(history, target, rel)
-    return None if i is None else float(history[i][0])
-
-
 @dataclass
 class SnoptCfg:
     """SNOPT settings. Tolerance 1e-4 and 50 major iterations: on the benchmark tasks SNOPT's
@@ -70,12 +58,14 @@ class SnoptCfg:
 
 @dataclass
 class IpoptCfg:
-    """IPOPT settings (limited-memory Hessian: our costs give gradients only)."""
+    """IPOPT settings (limited-memory Hessian: our costs give gradients only). ``max_cpu_time_s``:
+    IPOPT's ``max_cpu_time`` (None: its default, no limit; the solver comparison's time cap)."""
 
     tol: float = 1e-6
     acceptable_tol: float = 1e-4
     max_iter: int = 300
     print_level: int = 0
+    max_cpu_time_s: float | None = None
 
     name = "ipopt"
 
@@ -87,17 +77,21 @@ class IpoptCfg:
         o.SetOption(sid, "max_iter", int(self.max_iter))
         o.SetOption(sid, "print_level", int(self.print_level))
         o.SetOption(sid, "hessian_approximation", "limited-memory")
+        if self.max_cpu_time_s is not None:
+            o.SetOption(sid, "max_cpu_time", float(self.max_cpu_time_s))
         return o
 
 
 @dataclass
 class NloptCfg:
-    """NLopt settings; SLSQP handles the linear velocity constraints."""
+    """NLopt settings; SLSQP handles the linear velocity constraints. ``max_time_s``: NLopt's
+    ``maxtime`` (None: no limit; the solver comparison's time cap)."""
 
     algorithm: str = "LD_SLSQP"
     xtol_rel: float = 1e-6
     max_eval: int = 2000
     constraint_tol: float = 1e-6
+    max_time_s: float | None = None
 
     name = "nlopt"
 
@@ -108,6 +102,8 @@ class NloptCfg:
         o.SetOption(sid, NloptSolver.XRelativeToleranceName(), self.xtol_rel)
         o.SetOption(sid, NloptSolver.MaxEvalName(), int(self.max_eval))
         o.SetOption(sid, NloptSolver.ConstraintToleranceName(), self.constraint_tol)
+        if self.max_time_s is not None:
+            o.SetOption(sid, NloptSolver.MaxTimeName(), float(self.max_time_s))
         return o
 
 
@@ -193,10 +189,6 @@ class SolveResult:
     @property
     def solver_status(self) -> str:
         return f"{self.status.value} ({self.note})" if self.note else self.status.value
-
-    def time_to_within(self, target: float, rel: float = 0.01) -> float | None:
-        """Seconds until an evaluated cost first came within ``rel`` of ``target`` (None if never)."""
-        return time_to_within(self.history, target, rel)
 
 
 def _status(solver_name: str, result) -> tuple[SolveStatus, str]:

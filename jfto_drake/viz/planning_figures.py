@@ -69,26 +69,27 @@ def multimodality_figure(result: dict, path: str | Path) -> Path:
     return path
 
 
-def solver_convergence_figure(runs: list[dict], path: str | Path, task: str | None = None) -> Path:
-    """Cost vs time of each solver's chosen candidate (from each report's ``history``)."""
+def performance_profile_figure(summary: dict, path: str | Path) -> Path:
+    """The solver comparison's performance profile: per solver the share of problems solved within tau
+    times the fastest solver's time, tau from 1 to 16 on a log axis (``summary["profile_curve"]``)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    c = summary["profile_curve"]
     fig, ax = plt.subplots(figsize=(6, 4))
-    task = task or (runs[0]["task"] if runs else "")
-    for r in runs:
-        if r.get("task") != task or not r.get("history") or r.get("seed", 0) != 0:
-            continue
-        h = np.asarray([x for x in r["history"] if x[1] is not None and x[1] < 1e9], float)
-        if len(h) == 0:
-            continue
-        best = np.minimum.accumulate(h[:, 1])
-        ax.plot(h[:, 0], best, label=r["solver"])
-    ax.set_xlabel("time into the solve (s)")
-    ax.set_ylabel("best cost so far (-score)")
-    ax.set_title(f"solver convergence on {task}")
+    for k, v in c.items():
+        if k.startswith("rho_"):
+            ax.step(c["tau"], v, where="post", label=k[4:])
+    ax.set_xscale("log", base=2)
+    ax.set_xlim(1, 16)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("tau (times the fastest solver's time to a verified objective within "
+                  f"{100 * summary.get('solved_rel', 0.01):g}% of the best)")
+    ax.set_ylabel("share of problems solved")
+    ax.set_title(f"performance profile, {summary.get('n_problems', '?')} problems")
+    ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
     path = Path(path)
