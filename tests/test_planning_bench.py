@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from jfto_drake.bench import harness as B
+from jfto_drake.bench import solver_comparison as SC
 
 
 def _rep(task, method, solver, seed, dist, rot, logp, success=True, objective=None, history=None, solve_s=1.0,
@@ -16,6 +17,22 @@ def _rep(task, method, solver, seed, dist, rot, logp, success=True, objective=No
             "metrics": {"avg_dist_diff_m": dist, "avg_rot_diff_rad": rot, "avg_log_density": logp},
             "objective": objective, "history": history or [],
             "timing": {"best_solve_s": solve_s, "cost_evaluations": evals}}
+
+
+class FakeProblem:
+    """Stands in for solver_comparison.run_problem: a record in closed form; raises for ``fail_tasks``."""
+
+    def __init__(self, fail_tasks=()):
+        self.calls, self.kwargs, self.fail_tasks = [], [], set(fail_tasks)
+
+    def __call__(self, ctx, task, seed, **kw):
+        self.calls.append((task, seed))
+        self.kwargs.append(kw)
+        if task in self.fail_tasks:
+            raise RuntimeError(f"planted failure on {task}")
+        per = {s: {"first_verified_s": 0.1, "best_within": {str(b): -1.0 for b in (0.1, 0.3, 1.0, 3.0)},
+                   "t_solved_s": 0.2} for s in kw["solvers"]}
+        return {"task": task, "seed": seed, "f_star": -1.0, "solved_target": -0.99, "solvers": per}
 
 
 class FakeRunner:
@@ -58,39 +75,6 @@ def test_table1_summary_in_closed_form():
     md = B.tables_markdown(t, None, None, {"cpu_count": 2})
     assert "| cup | joint | 0.0200 ± 0.0100 [0.015] |" in md
     assert "[-2.7326]" in md and "on rotation error on 1/1 tasks" in md and "(1 failed to run)" in md
-
-
-def test_solver_summary_times_and_speedup():
-    # SNOPT reaches Adam's final objective (-10) within 1% at 0.2 s; Adam itself at 1.0 s -> 5x
-    runs = [_rep("cup", "joint", "snopt", 0, 0, 0, 0, objective=-10.5,
-                 history=[(0.1, -5.0), (0.2, -9.95), (0.5, -10.5)], solve_s=0.6, evals=3),
-            _rep("cup", "joint", "adam", 0, 0, 0, 0, objective=-10.0,
-                 history=[(0.5, -8.0), (1.0, -9.92), (2.0, -10.0)], solve_s=2.0, evals=6),
-            _rep("cup", "joint", "ipopt", 0, 0, 0, 0, success=False, objective=40.0, history=[(1.0, 40.0)]),
-            {"task": "cup", "method": "joint", "solver": "nlopt", "seed": 0, "success": False,
-             "error": "RuntimeError: planted", "metrics": {}, "timing": {}}]
-    s = B.solver_summary(runs)
-    assert s["snopt_vs_adam_speedup"]["median"] == pytest.approx(5.0) and s["snopt_vs_adam_speedup"]["n"] == 1
-    # its factors: SNOPT's 2nd of 3 evaluations against Adam's 2nd of 3 stored entries of 6 iterations
-    # (every other one kept: 4 iterations): 2x fewer; 500/3 ms per SNOPT evaluation, 2000/6 per Adam iteration
-    assert s["snopt_vs_adam_speedup"]["evaluations_ratio"] == pytest.approx(2.0)
-    assert s["snopt_vs_adam_speedup"]["cost_per_evaluation_ratio"] == pytest.approx(0.5)
-    # time to within 1% of the best objective any solver reached (-10.5): SNOPT at 0.5 s, Adam never
-    assert s["snopt"]["t_within_1pct_s"][0] == pytest.approx(0.5) and s["snopt"]["reached_within_1pct"] == 1
-    assert s["adam"]["reached_within_1pct"] == 0 and s["ipopt"]["success_rate"] == 0.0
-    assert s["nlopt"]["errors"] == 1 and s["nlopt"]["n"] == 1
-    md = B.tables_markdown(None, s, None, {})
-    assert "5.00x sooner" in md and "| nlopt | 0.00 |" in md
-    assert "2.00x fewer evaluations" in md and "costs 0.50 Adam iterations" in md
-    assert s["snopt_vs_adam_speedup"]["start_within_1pct"] == 0 and "On 0 of those pairs the start" in md
-    # against Adam's whole solve (2.0 s) instead of its time to within 1% (1.0 s): 10x
-    assert s["snopt_vs_adam_run_speedup"] == {"median": pytest.approx(10.0), "n": 1}
-    assert "whole solve (until it stops and its answer is known) instead: 10.00x sooner" in md
-    assert B._evaluations_to({"history": [(0.1, -1.0)], "timing": {"cost_evaluations": 1}}, -10.0) == (None, 100.0)
-    # two passes: the chosen candidate's own evaluations (10), not both passes' (30)
-    two = {"history": [(0.1, -1.0), (0.2, -10.0)], "timing": {"cost_evaluations": 30, "best_solve_s": 0.25},
-           "candidates": [{"solve_s": 0.25, "evaluations": 10}]}
-    assert B._evaluations_to(two, -10.0) == (pytest.approx(10.0), pytest.approx(20.0))
 
 
 def test_runs_survive_failures_and_resume(tmp_path, monkeypatch):
@@ -163,6 +147,9 @@ def test_cli_writes_tables_and_keeps_going(tmp_path, monkeypatch, capsys):
 
     fake = FakeRunner(fail_tasks={"saw"})
     monkeypatch.setattr(run_mod, "run_plan_job", fake)
+    problems = FakeProblem(fail_tasks={"saw"})
+    monkeypatch.setattr(SC, "run_problem", problems)
+    monkeypatch.setattr(B, "solver_context", lambda task, cfg, contexts: None)
 
     def broken_multimodality(*a, **k):
         raise RuntimeError("planted multimodality failure")
@@ -172,19 +159,24 @@ def test_cli_writes_tables_and_keeps_going(tmp_path, monkeypatch, capsys):
     assert main(["bench", "--quick", "--tasks", "cup", "saw", "--solver-tasks", "cup", "saw", "--solvers", "snopt",
                  "adam", "--out", str(out)]) == 0
     doc = json.loads((out / "bench.json").read_text())
-    assert len(doc["runs"]) == 2 * 2 + 2 * 2  # table I: 2 tasks x 2 methods; solvers: 2 tasks x 2
+    assert len(doc["runs"]) == 2 * 2  # table I: 2 tasks x 2 methods
+    assert [p["task"] for p in doc["solver_problems"]] == ["cup", "saw"] and problems.calls == [("cup", 0), ("saw", 0)]
     assert doc["table1"]["cup"]["joint"]["success_rate"] == 1.0
-    assert doc["table1"]["saw"]["joint"]["errors"] and doc["solvers"]["adam"]["errors"] == 1
+    assert doc["table1"]["saw"]["joint"]["errors"] and doc["solvers"]["errors"] == ["RuntimeError: planted failure on saw"]
+    assert doc["solvers"]["n_problems"] == 1 and doc["solvers"]["first_verified"]["snopt"]["median_s"] == 0.1
+    assert (out / "solver_profile.png").is_file() and problems.kwargs[0]["grasp_geometry"] == "never"
+    assert problems.kwargs[0]["n_starts"] == 2 and problems.kwargs[0]["cap_s"] == 3.0  # the quick values
     assert "planted multimodality failure" in doc["multimodal"]["error"]
     assert doc["git_commit"] and "loadavg_end" in doc["machine"] and doc["config"]["n_waypoints"] == 17
     md = (out / "tables.md").read_text()
     assert "## Table I" in md and "## Solver comparison" in md and "not run: RuntimeError" in md
     assert "git commit" in md and "load average" in md
     n_calls = len(fake.calls)
-    assert main(["bench", "--quick", "--tasks", "cup", "--solvers", "snopt", "--parts", "table1", "solvers",
+    assert main(["bench", "--quick", "--tasks", "cup", "--solvers", "snopt", "adam", "--parts", "table1", "solvers",
                  "--out", str(out)]) == 0
-    assert len(fake.calls) == n_calls  # all resumed
-    assert json.loads((out / "bench.json").read_text())["runs"][0]["resumed"] is True
+    assert len(fake.calls) == n_calls and len(problems.calls) == 2  # all resumed
+    doc = json.loads((out / "bench.json").read_text())
+    assert doc["runs"][0]["resumed"] is True and doc["solver_problems"][0]["resumed"] is True
     capsys.readouterr()
 
 
@@ -314,13 +306,19 @@ def test_multimodal_study_settings_and_their_validation(tmp_path, monkeypatch):
 
 
 def test_solver_comparison_solves_one_problem_for_every_solver(tmp_path):
-    """One pass (no retry) in the solver comparison; Table I keeps the planner's default."""
+    """One pass (no retry) in the solver comparison, every problem from the bench's settings; a
+    problem that raises is recorded; Table I keeps the planner's default."""
     from jfto_drake.errors import JftoError
 
-    cfg = B.BenchCfg(tasks=("cup",), solvers=("snopt", "adam"), seeds=1)
-    runner = FakeRunner()
-    B.run_solver_comparison(cfg, tmp_path, runner=runner)
-    assert [j.planner.grasp_geometry for j in runner.jobs] == ["never", "never"]
+    cfg = B.BenchCfg(tasks=("cup", "saw"), solvers=("snopt", "adam"), seeds=2, solver_starts=3, solver_cap_s=2.5)
+    fake = FakeProblem(fail_tasks={"saw"})
+    recs = B.run_solver_comparison(cfg, tmp_path, contexts={}, run_problem=fake)
+    assert fake.calls == [("cup", 0), ("cup", 1), ("saw", 0), ("saw", 1)]
+    assert {(k["grasp_geometry"], k["n_starts"], k["cap_s"], k["solvers"]) for k in fake.kwargs} == \
+        {("never", 3, 2.5, ("snopt", "adam"))}
+    assert [bool(r.get("error")) for r in recs] == [False, False, True, True]
     assert B._job("cup", tmp_path, "joint", "snopt", 0, cfg).planner.grasp_geometry == "retry"
     with pytest.raises(JftoError, match="solver_grasp_geometry"):
         B.BenchCfg(solver_grasp_geometry="retry")
+    with pytest.raises(JftoError, match="solver_cap_s"):
+        B.BenchCfg(solver_cap_s=0.0)

@@ -157,3 +157,35 @@ def test_problem_record_targets_the_best_verified_objective():
     assert rec["solvers"]["b"]["best_within"] == {"0.15": -2.0, "1.0": -9.95}
     log = SC.IterateLog("a", t, np.zeros((3, 1, 1)), np.arange(3), 0.3).until(0.25)
     assert log.t_s.tolist() == [0.1, 0.2] and log.start.tolist() == [0, 1]
+
+
+def test_run_problem_on_the_toy_task_counts_only_verified_points():
+    """SNOPT and Adam on the toy arm from the same two starts, the first of which the geometric grasp
+    check rejects: Adam's batch holds the second (verified) at t = 0, SNOPT must move off the first;
+    every view is bounded by the verified start and by the best verified objective f*."""
+    import torch
+
+    from jfto_drake.planning.planner import PlannerCfg, plan_verifier
+    from test_planning_pipeline import _starts, floor_checker, make_toy_context
+
+    ctx, q_star, X_OG_true = make_toy_context()
+    starts = _starts(q_star, X_OG_true)
+    checker = floor_checker(ctx.piper)
+    check = plan_verifier(ctx, PlannerCfg(grasp_geometry="never"), checker)
+    assert [bool(check(s.q, 0).success) for s in starts] == [False, True]
+    rec = SC.run_problem(ctx, "toy", 0, solvers=("snopt", "adam"), n_starts=2, cap_s=5.0, starts=starts,
+                         path_checker=checker)
+    obj = ctx.objective("joint", ref_demo=0)
+    with torch.no_grad():
+        J0 = -obj.score(torch.as_tensor(np.stack([s.q for s in starts]))).numpy()
+    a, s = rec["solvers"]["adam"], rec["solvers"]["snopt"]
+    assert a["first_verified_s"] == 0.0 and a["best_within"]["0.1"] <= J0[1] + 1e-9
+    assert s["first_verified_s"] is not None and s["first_verified_s"] > 0.0
+    assert rec["f_star"] == min(s["best_verified"], a["best_verified"]) and rec["f_star"] < J0[1]
+    assert rec["solved_target"] == pytest.approx(rec["f_star"] + 0.01 * max(1.0, abs(rec["f_star"])))
+    assert rec["n_starts"] == 2 and rec["demo"] == 0 and "SnoptCfg(" in rec["settings"]["snopt"]
+    assert any(d["t_solved_s"] is not None for d in (a, s))
+    for d in (a, s):
+        assert not d["verification_capped"] and d["points"] > 2
+        vals = [v for v in d["best_within"].values() if v is not None]   # budgets in increasing order
+        assert all(x >= y - 1e-12 for x, y in zip(vals, vals[1:])) and min(vals) >= rec["f_star"] - 1e-12

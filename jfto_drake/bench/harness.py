@@ -9,9 +9,10 @@ that raises becomes a failed record (``error``, ``error.json``) and the bench go
 a finished run leaves ``report.json`` beside ``bench_job.json`` (what was asked: task
 content hash, method, solver, seed and every config), and a later bench over the same
 ``out`` reuses it when ``bench_job.json`` matches exactly (``resume``; failed runs are
-retried). Table I runs live in ``out/runs/table1/``, the solver comparison in
-``out/runs/solvers/`` (they differ in the number of starts), the multimodality rows in
-``out/runs/multimodal/``.
+retried). Table I runs live in ``out/runs/table1/``, the multimodality rows in
+``out/runs/multimodal/``. The solver comparison (``solver_comparison.py``) is no plan job: one
+record per (task, seed) problem in ``out/runs/solvers/<task>-<seed>.json``, resumed the same way,
+on waypoints whatever ``parameterization`` says (Adam's only parameterization).
 """
 from __future__ import annotations
 

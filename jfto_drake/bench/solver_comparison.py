@@ -382,17 +382,20 @@ def problem_starts(ctx, cfg, n_starts: int) -> list:
 
 def run_problem(ctx, task: str, seed: int, solvers=SOLVERS, n_starts: int = 4, cap_s: float = 10.0,
                 method: str = "joint", grasp_geometry: str = "never", max_verifications: int = 200,
-                progress: Callable | None = None) -> dict:
+                progress: Callable | None = None, starts: list | None = None, path_checker: Callable | None = None,
+                grasp_checker: Callable | None = None) -> dict:
     """Every solver on one (task, seed) from the same starts -> :func:`problem_record` with
-    ``task``, ``seed``, ``n_starts``, ``demo``, ``cap_s`` and each solver's settings."""
+    ``task``, ``seed``, ``n_starts``, ``demo``, ``cap_s`` and each solver's settings. ``starts``
+    (of one demonstration) replace :func:`problem_starts`; ``path_checker`` and ``grasp_checker``
+    the verification's default checks (``plan``'s arguments)."""
     from jfto_drake.planning.planner import PlannerCfg, plan_verifier
 
     base = PlannerCfg(method=method, seed=seed, n_starts=n_starts, grasp_geometry=grasp_geometry, workers=1)
-    starts = problem_starts(ctx, base, n_starts)
+    starts = problem_starts(ctx, base, n_starts) if starts is None else list(starts)[:n_starts]
     if not starts:
         raise RuntimeError(f"{task} seed {seed}: the planner found no initial guess")
     demo = starts[0].demo
-    verifier = plan_verifier(ctx, base)
+    verifier = plan_verifier(ctx, base, path_checker, grasp_checker)
     logs, judged, settings = {}, {}, {}
     for s in solvers:
         cfg = replace(base, solver=s)

@@ -11,7 +11,7 @@ def register(sub) -> None:
     p.add_argument("--methods", nargs="+", default=None, choices=["joint", "sequential", "distance"])
     p.add_argument("--solvers", nargs="+", default=None, choices=["snopt", "ipopt", "nlopt", "adam"])
     p.add_argument("--seeds", type=int, default=None, help="seeds per task and method (default 3; --quick 1)")
-    p.add_argument("--starts", type=int, default=None, help="initial guesses per plan (default 4; --quick 1)")
+    p.add_argument("--starts", type=int, default=None, help="Table I: initial guesses per plan (default 4; --quick 1)")
     p.add_argument("--waypoints", type=int, default=None, help="T + 1 waypoints (default 33; --quick 17)")
     p.add_argument("--inits", type=int, default=None, help="multimodality initialisations (default 40; --quick 6)")
     p.add_argument("--multimodal-task", default=None, help="default metertape_multimodal")
