@@ -85,8 +85,9 @@ def performance_profile_figure(summary: dict, path: str | Path) -> Path:
     ax.set_xscale("log", base=2)
     ax.set_xlim(1, 16)
     ax.set_ylim(-0.02, 1.02)
-    ax.set_xlabel("tau (times the fastest solver's time to a verified objective within "
-                  f"{100 * summary.get('solved_rel', 0.01):g}% of the best)")
+    ax.set_xlabel("tau (times the fastest solver's time)")
+    ax.text(1.05, 0.02, f"solved: a verified objective within {100 * summary.get('solved_rel', 0.01):g}% "
+            "of the best any solver verified", fontsize=7, alpha=0.7)
     ax.set_ylabel("share of problems solved")
     ax.set_title(f"performance profile, {summary.get('n_problems', '?')} problems")
     ax.grid(alpha=0.3)
