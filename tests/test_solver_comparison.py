@@ -143,6 +143,9 @@ def test_comparison_summary_and_tables_in_closed_form():
     md = SC.comparison_markdown(out)
     assert "| snopt | 0.050 | 1/2 | - |" in md and "| adam | 1/2, 2.000 | 2/2, 1.500 | 2/2, 0.500 | 2/2, 0.050 |" in md
     assert "| adam | 0.50 | 0.50 | 1.00 | 1.00 | 1.00 |" in md and "1 problems failed to run" in md
+    assert out["cap_s"] is None and "| solver | 0.1 s | 0.3 s | 1 s | 3 s |" in md
+    capped = SC.comparison_summary([dict(p, cap_s=2.0) for p in probs[:2]], solvers=("snopt", "adam"))
+    assert capped["cap_s"] == 2.0 and "| 1 s | 3 s (past the 2 s cap) |" in SC.comparison_markdown(capped)
 
 
 def test_problem_record_targets_the_best_verified_objective():

@@ -311,7 +311,8 @@ def comparison_summary(problems: list[dict], solvers=SOLVERS, budgets=BUDGETS_S,
     n = len(probs)
     out: dict = {"n_problems": n, "errors": [p["error"] for p in problems if p.get("error")],
                  "budgets_s": list(budgets), "taus": list(taus), "solved_rel": SOLVED_REL,
-                 "time_floor_s": TIME_FLOOR_S, "first_verified": {}, "budgets": {}}
+                 "time_floor_s": TIME_FLOOR_S, "first_verified": {}, "budgets": {},
+                 "cap_s": min((float(p["cap_s"]) for p in probs if p.get("cap_s") is not None), default=None)}
     for s in solvers:
         ts = [p["solvers"].get(s, {}).get("first_verified_s") for p in probs]
         got = [t for t in ts if t is not None]
@@ -338,6 +339,11 @@ def _g(x, fmt) -> str:
     return "-" if x is None or not np.isfinite(x) else format(x, fmt)
 
 
+def _budget_head(b: float, cap_s: float | None) -> str:
+    """A budget's column head; a budget past the solvers' cap shows the cap's values and says so."""
+    return f"{b:g} s" if cap_s is None or b <= cap_s else f"{b:g} s (past the {cap_s:g} s cap)"
+
+
 def comparison_markdown(summary: dict) -> str:
     """The three views as markdown tables."""
     n = summary["n_problems"]
@@ -351,7 +357,8 @@ def comparison_markdown(summary: dict) -> str:
     L += ["", "### Best verified objective within a budget of solve time", "",
           "Per cell: problems with a verified plan by then / all, and the median gap of the best verified "
           "objective to the best any solver verified on the problem (objective units, lower is better).", "",
-          "| solver | " + " | ".join(f"{b:g} s" for b in bs) + " |", "| --- |" + " --- |" * len(bs)]
+          "| solver | " + " | ".join(_budget_head(b, summary.get("cap_s")) for b in bs) + " |",
+          "| --- |" + " --- |" * len(bs)]
     for s in sv:
         cells = [f"{d['n']}/{d['of']}, {_g(d['median_gap'], '.3f')}" for d in (summary["budgets"][s][str(b)] for b in bs)]
         L.append(f"| {s} | " + " | ".join(cells) + " |")
