@@ -1,8 +1,8 @@
-"""A benchmark task planned end to end: models trained (small, ``ModelCfg.quick()``), the joint
+"""Benchmark tasks planned end to end: models trained (small, ``ModelCfg.quick()``), the joint
 SNOPT plan verified, its metrics in range, and the plan held in the Drake simulation.
 
-One task: training the quick models of one task and planning it took 26 min (28 min with the simulation) on this
-loaded 2-core machine (most of it the grasp classifier); a second task doubles that."""
+Two tasks, a pour and a strike: each trains its quick models on a fresh cache (most of the time,
+the grasp classifier), 28-37 min per task on this 2-core machine while other work ran beside it."""
 from __future__ import annotations
 
 import json
@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-TASKS = ("cup",)
+TASKS = ("cup", "hammer")
 
 
 @pytest.mark.slow
