@@ -100,7 +100,8 @@ class Planner:
         solver: "snopt", "ipopt", "nlopt" or "adam" (Adam: the user constraints are penalties,
             then verified like every plan).
         method: "joint" (JFTO), "sequential" or "distance" (the baselines).
-        seed: the starts' order and the models' training seed.
+        seed: the starts' order and the models' training seed (it replaces a given ``ModelCfg``'s
+            ``seed``): each seed is an independent run with its own density, grasp model and field.
         quick: False (full models), True (small, fast models), "tiny" (smoke runs) or a ``ModelCfg``.
         cache: the model cache folder (default ``$JFTO_CACHE`` or ``~/.cache/jfto_drake``).
         n_starts: initial guesses; waypoints: T + 1.
@@ -119,7 +120,7 @@ class Planner:
         from jfto_drake.planning.problem import ProblemCfg
 
         self.task = load_task(task)
-        self.models = _model_cfg(quick)
+        self.models = replace(_model_cfg(quick), seed=int(seed))   # the seed trains the models too
         self.problem = problem or ProblemCfg(n_waypoints=int(waypoints))
         if problem is not None and waypoints != 33 and problem.n_waypoints != waypoints:
             self.problem = replace(problem, n_waypoints=int(waypoints))

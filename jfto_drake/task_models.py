@@ -140,7 +140,7 @@ def _grid_field_cached(demos, cache_dir: Path | None):
     return out
 
 
-def _make_field(demos, kind: str, cache_dir: Path | None = None):
+def _make_field(demos, kind: str, cache_dir: Path | None = None, seed: int = 0):
     from jfto_drake.collision.fields import ExactDistanceField
 
     if kind == "grid":
@@ -150,7 +150,7 @@ def _make_field(demos, kind: str, cache_dir: Path | None = None):
     if kind == "learned":
         from jfto_drake.collision.learned import LearnedDistanceField
 
-        return LearnedDistanceField.fit(demos.scene_points_W)
+        return LearnedDistanceField.fit(demos.scene_points_W, seed=seed)
     raise JftoError(f"unknown distance field {kind!r}; use 'grid', 'exact' or 'learned'")
 
 
@@ -220,7 +220,7 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
         grasp_model.save(g)
         (g / "key.json").write_text(json.dumps({"task_dir": str(task_dir), **_grasp_key_parts(cfg)}, indent=2))
         trained.append("grasp")
-    return {"density": density, "grasp_model": grasp_model, "field": _make_field(demos, cfg.field, d),
+    return {"density": density, "grasp_model": grasp_model, "field": _make_field(demos, cfg.field, d, cfg.seed),
             "cache_dir": d, "trained": bool(trained), "trained_models": trained}
 
 

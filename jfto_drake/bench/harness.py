@@ -168,7 +168,7 @@ def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None, gras
                          grasp_geometry=grasp_geometry)
     return PlanJob(task=task, out_dir=str(out_dir), method=method, solver=solver, seed=seed, cache_dir=cfg.cache_dir,
                    planner=planner, problem=ProblemCfg(n_waypoints=cfg.n_waypoints),
-                   models=ModelCfg.quick() if cfg.quick else ModelCfg())
+                   models=replace(ModelCfg.quick() if cfg.quick else ModelCfg(), seed=int(seed)))
 
 
 _CODE_HASH: list = []

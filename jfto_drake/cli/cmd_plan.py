@@ -16,7 +16,9 @@ def register(sub) -> None:
     p.add_argument("--task", required=True, help="benchmark task name or demonstration-set directory")
     p.add_argument("--method", choices=["joint", "sequential", "distance"], default="joint")
     p.add_argument("--solver", choices=["snopt", "ipopt", "nlopt", "adam"], default="snopt")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="an independent run: the starts' order and the training seed of the density, the grasp "
+                        "model and the field (each seed has its own models in the cache)")
     p.add_argument("--out", required=True, help="output directory (report.json, plan.npz, scene.html)")
     p.add_argument("--cache", default=None, help="model cache directory (default $JFTO_CACHE, else ~/.cache/jfto_drake)")
     p.add_argument("--starts", type=int, default=4, help="number of initial guesses (multi-start)")
@@ -77,7 +79,9 @@ def expected_step_s(task: str, model_cfg, cache_dir, n_starts: int) -> list:
         todo = models_to_train(resolve_task(task), model_cfg, cache_dir)
     except (FileNotFoundError, KeyError, OSError):
         return [None, None, None]
-    typ = TYPICAL_STEP_S["quick" if model_cfg == ModelCfg.quick() else "default"]
+    from dataclasses import replace
+
+    typ = TYPICAL_STEP_S["quick" if replace(model_cfg, seed=0) == ModelCfg.quick() else "default"]
     return [typ["density"] if "density" in todo else 0.0, typ["grasp"] if "grasp" in todo else 0.0,
             TYPICAL_STEP_S["planning_per_start"] * max(int(n_starts), 1)]
 
@@ -173,6 +177,7 @@ def run(args) -> int:
 def _run(args) -> int:
     import os
     import time
+    from dataclasses import replace
 
     from jfto_drake.cli._common import PLAN_STEPS, StageBars
     from jfto_drake.errors import JftoError
@@ -205,7 +210,7 @@ def _run(args) -> int:
                                      sequential_target=args.sequential_target,
                                      bspline=BsplineCfg(n_control_points=args.control_points), **limits),
                   problem=ProblemCfg(n_waypoints=args.waypoints),
-                  models=ModelCfg.quick() if args.quick else ModelCfg())
+                  models=replace(ModelCfg.quick() if args.quick else ModelCfg(), seed=args.seed))
     exp = expected_step_s(args.task, job.models, args.cache, args.starts)
     steps = StageBars(PLAN_STEPS, exp, t0=t0)
     steps.begin("the task's models are not in the model cache: this run trains them, later runs load them"

@@ -45,6 +45,7 @@ def run_plan_job(job: PlanJob, progress: Callable | None = None, scene_writer: C
     t0 = time.perf_counter()
     task_dir = resolve_task(job.task)
     pcfg = replace(job.planner, method=job.method, solver=job.solver, seed=job.seed)
+    job = replace(job, models=replace(job.models, seed=int(job.seed)))   # a seed is an independent run: it trains its own models
     key = (str(task_dir), repr(job.models), repr(job.problem))
     if context_cache is not None and key in context_cache:
         ctx, info = context_cache[key]
