@@ -39,7 +39,7 @@ PAPER_TABLE_I = {
 }
 TABLE_TASKS = ("hammer", "cup", "saw", "figure8", "drill", "solder", "metertape")
 METRICS = ("avg_dist_diff_m", "avg_rot_diff_rad", "avg_log_density")
-PARTS = ("table1", "solvers", "multimodal")
+PARTS = ("table1", "solvers", "multimodal", "generalisation")
 #: blend weights of the multimodality initialisations, U(lo, hi): every start outside every mode's tube
 MULTIMODAL_W_RANGE = (0.3, 0.7)
 #: joint noise (rad) added to the multimodality blends after t = 0

@@ -1,4 +1,4 @@
-"""``jfto bench``: Table I, the solver comparison, the multimodality study."""
+"""``jfto bench``: Table I, the solver comparison, the multimodality study, the generalisation suite."""
 from __future__ import annotations
 
 
@@ -21,7 +21,11 @@ def register(sub) -> None:
     p.add_argument("--inits-noise", type=float, default=None,
                    help="multimodality: joint noise (rad) added to the blends after t = 0 (default 0.02)")
     p.add_argument("--parts", nargs="+", default=["table1", "solvers", "multimodal"],
-                   choices=["table1", "solvers", "multimodal"])
+                   choices=["table1", "solvers", "multimodal", "generalisation"],
+                   help="generalisation: the suite of new tasks (jfto_drake/bench/generalisation.py), planned "
+                        "and simulated per task and seed")
+    p.add_argument("--generalisation-tasks", default=None, metavar="DIR",
+                   help="read the generalisation tasks from DIR (default: build them into OUT/tasks)")
     p.add_argument("--parameterization", choices=["waypoints", "bspline"], default=None,
                    help="the planner's decision variables (default waypoints; Adam always uses waypoints)")
     p.add_argument("--control-points", type=int, default=None, help="B-spline control points per joint (10)")
@@ -138,6 +142,14 @@ def _run(args) -> int:
                 multimodality_figure(mm, out / "multimodality.png")
             except Exception as exc:  # the numbers stand without the picture; say so
                 doc["multimodal"]["figure_error"] = f"{type(exc).__name__}: {exc}"
+    gen = None
+    if "generalisation" in args.parts:
+        from jfto_drake.bench import generalisation as GS
+
+        t0 = time.perf_counter()
+        gen = GS.run_generalisation(cfg, out, args.generalisation_tasks, progress, contexts)
+        doc["part_wall_s"]["generalisation"] = time.perf_counter() - t0
+        doc["generalisation"] = {"rows": gen, "summary": GS.generalisation_summary(gen)}
     progress.close()
     doc["machine"]["loadavg_end"] = machine_info()["loadavg"]
     (out / "bench.json").write_text(json.dumps(_clean(doc), indent=1) + "\n", encoding="utf-8")
@@ -154,6 +166,8 @@ def _run(args) -> int:
     md = B.tables_markdown(t1, s, mm, machine, header)
     if isinstance(doc.get("multimodal"), dict) and doc["multimodal"].get("error") and mm is None:
         md += f"\n## Multimodality\n\nnot run: {doc['multimodal']['error']}\n"
+    if gen is not None:
+        md += "\n\n" + GS.generalisation_markdown(gen) + "\n"
     (out / "tables.md").write_text(md + "\n", encoding="utf-8")
     print(md)
     print(f"wrote {out}/bench.json, {out}/tables.md")

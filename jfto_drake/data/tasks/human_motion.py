@@ -16,7 +16,8 @@ them into one demonstration the way a person would perform it:
 - a human arm's limits (:class:`HumanArm`): the hand stays in the shell around the
   shoulder between ``min_reach_m`` and ``reach_m`` (radial clipping), and the hand's
   rotation from its neutral orientation, in exponential coordinates about H's axes,
-  stays in the wrist box (per-axis clipping: flexion about x_H, deviation about y_H,
+  stays in the wrist box (per-axis clipping: radial/ulnar deviation about x_H, the palm's
+  normal in a pinch; flexion/extension about y_H, across the wrist from thumb to index;
   forearm roll about z_H);
 - the object never goes below the table top (its lowest point is lifted to ``floor_z``).
 
@@ -44,8 +45,8 @@ class HumanArm:
     shoulder_W: tuple = (0.75, 0.0, 0.40)
     reach_m: float = 0.65
     min_reach_m: float = 0.20
-    wrist_lo: tuple = (-1.2, -0.6, -1.6)
-    wrist_hi: tuple = (1.2, 0.6, 1.6)
+    wrist_lo: tuple = (-0.6, -1.2, -1.6)   # deviation, flexion/extension, forearm roll
+    wrist_hi: tuple = (0.6, 1.2, 1.6)
 
     def __post_init__(self) -> None:
         lo, hi = np.asarray(self.wrist_lo, float), np.asarray(self.wrist_hi, float)
@@ -300,13 +301,14 @@ def stroke(X_WO0, a_W, b_W, n: int = 2, height: float = 0.10) -> list[Keyframe]:
     return k
 
 
-def stir(X_WO0, centre_W, radius: float = 0.03, turns: float = 2.0, depth_z: float | None = None,
+def stir(X_WO0, centre_W, radius: float = 0.03, turns: float = 2.0, R_W=None,
          height: float = 0.12) -> list[Keyframe]:
-    """Lift, dip into the pot at ``centre_W`` and circle ``turns`` times of ``radius`` m, lift out."""
+    """Lift, dip in above ``centre_W`` (where O's origin circles; ``R_W``: the object's rotation
+    while stirring) and circle ``turns`` times of ``radius`` m, lift out."""
     c = np.asarray(centre_W, float)
-    z = c[2] if depth_z is None else depth_z
+    z = c[2]
     k = lift(X_WO0, height)
-    k.append(Keyframe(0.3, _up(c, 0.10), None, 0.6))
+    k.append(Keyframe(0.3, _up(c, 0.10), R_W, 0.6))
     n = max(int(round(8 * turns)), 4)
     for i in range(n + 1):
         a = 2 * np.pi * turns * i / n
