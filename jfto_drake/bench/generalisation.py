@@ -199,6 +199,10 @@ def top_grasp_W(p_W, closing_W) -> np.ndarray:
     return _frame(p_W, closing_W, [0.0, 0.0, -1.0])
 
 
+def _surface(V, F, n: int = 6000) -> np.ndarray:
+    return M.sample_surface(V, F, n, np.random.default_rng(0))
+
+
 def narrowest_slice_O(P_O: np.ndarray, z_range: tuple) -> tuple[float, np.ndarray, float]:
     """(height, closing direction in the xy plane, width): the horizontal slice of the standing
     object in ``z_range`` (fractions of its height) whose narrowest width is smallest."""
@@ -262,7 +266,7 @@ def suite_tasks(ycb_dir: Path | None = None, seed: int = 0) -> list[SuiteTask]:
     src = "ycb:YcbMustardBottle" if ycb is not None else "procedural:bottle"
     shelf = [M.box((0.18, 0.24, 0.02), (0.37, 0.17, 0.11)), M.box((0.18, 0.02, 0.10), (0.37, 0.06, 0.05)),
              M.box((0.18, 0.02, 0.10), (0.37, 0.28, 0.05))]
-    zb, ub, _ = narrowest_slice_O(V, (0.35, 0.65))
+    zb, ub, _ = narrowest_slice_O(_surface(V, F), (0.35, 0.65))
 
     def shelf_grasp(X, r, zb=zb, ub=ub):
         g = side_grasp_W(X[:3, :3] @ [0, 0, zb] + X[:3, 3], sh, 0.3)
@@ -370,7 +374,7 @@ def suite_tasks(ycb_dir: Path | None = None, seed: int = 0) -> list[SuiteTask]:
     ycb = _ycb(ycb_dir, "YcbPowerDrill")
     V, F = (_bottom_centred(ycb[0]), ycb[1]) if ycb is not None else _spray_bottle()
     src = "ycb:YcbPowerDrill" if ycb is not None else "procedural:spray_bottle"
-    zd, ud, _ = narrowest_slice_O(V, (0.3, 0.7))
+    zd, ud, _ = narrowest_slice_O(_surface(V, F), (0.3, 0.7))
     arm_far = H.HumanArm(shoulder_W=(0.32, 0.0, 0.50), reach_m=0.68)
 
     def far_grasp(X, r, zd=zd, ud=ud):
@@ -433,7 +437,8 @@ def build_suite(out_dir, seed: int = 0, ycb_dir: str | Path | None = "default", 
         from jfto_drake.errors import JftoError
 
         raise JftoError(f"unknown generalisation task(s) {sorted(unknown)}; the suite has {list(TASKS)}")
-    return [build_task(t, Path(out_dir), seed, n_demos) for t in suite_tasks(ycb, seed) if t.name in names]
+    todo = sorted((t for t in suite_tasks(ycb, seed) if t.name in names), key=lambda t: TASKS.index(t.name))
+    return [build_task(t, Path(out_dir), seed, n_demos) for t in todo]
 
 
 def suite_task_dirs(tasks_dir) -> list[Path]:
