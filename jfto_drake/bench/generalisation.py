@@ -535,11 +535,13 @@ def generalisation_markdown(rows: list[dict]) -> str:
         return "—" if x is None or not np.isfinite(x) else format(x, fmt)
 
     L = ["## Generalisation suite (joint, SNOPT; per task and seed)", "",
-         "| task | seed | verified | held in simulation | avg pos err (m) | avg rot err (rad) | log-density | time (s) | failure |",
+         "| task | seed | verified | held in simulation | avg pos err (m) | avg rot err (rad) | log-density | time (s) | "
+         "why it failed (plan: report.json; held: simulation.json) |",
          "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         held = "—" if r.get("held") is None else ("yes" if r["held"] else "no")
-        why = r["failure"] or "; ".join(map(str, r.get("sim_failures") or [])) or r.get("sim_error", "")
+        why = r["failure"] or ("" if r.get("held") else
+                               "; ".join(map(str, r.get("sim_failures") or [])) or r.get("sim_error", ""))
         L.append(f"| {r['task']} | {r['seed']} | {'yes' if r['verified'] else 'no'} | {held} | "
                  f"{f(r.get('avg_dist_diff_m'), '.4f')} | {f(r.get('avg_rot_diff_rad'), '.3f')} | "
                  f"{f(r.get('avg_log_density'), '.2f')} | {f(r.get('time_s'), '.0f')} | {why[:160]} |")
