@@ -61,6 +61,9 @@ def test_intended_windows_map_phase_to_time():
     with pytest.raises(ValueError, match="non-decreasing"):
         intended_windows([{"fixture": "x", "start": 0.0, "end": 0.5}], phase[::-1], t)
     assert intended_windows([], phase[::-1], t) == {}  # nothing to place: the phase is not needed
+    # a contact detected against the scene cloud ("scene") is allowed on the geometry built from that cloud
+    w = intended_windows([{"fixture": "scene", "start": 0.5, "end": 1.0}], phase, t, margin_s=0.1)
+    assert w["scene"] == w["scene_fixture"] == [(pytest.approx(3.9), float("inf"))]
 
 
 def test_soft_fixture_is_compliant_with_its_modulus():

@@ -103,7 +103,7 @@ def _contact_pairs(world, plant_ctx, t: float, table: dict, windows: dict | None
             return "support", None
         if gid in world.fixture_geometries:
             name = inspector.GetName(gid)
-            return ("scene_fixture" if name.startswith("scene_") else name.rsplit("_", 1)[0]), None
+            return (SCENE_CLOUD_FIXTURE if name.startswith("scene_") else name.rsplit("_", 1)[0]), None
         b = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
         return b.name(), b.index()
 
@@ -138,6 +138,10 @@ def _contact_pairs(world, plant_ctx, t: float, table: dict, windows: dict | None
         classify(s.id_M(), s.id_N(), float(np.linalg.norm(info.F_Ac_W().translational())))
 
 
+#: the contact name of the geometry the simulation builds from a task's scene cloud (``name_of_geometry``)
+SCENE_CLOUD_FIXTURE = "scene_fixture"
+
+
 def intended_windows(contact_phases: list, phase_wp: np.ndarray, t_wp: np.ndarray,
                      margin_s: float | None = None) -> dict[str, list[tuple[float, float]]]:
     """{fixture: [(t0, t1) s]}: each intended contact ``{"fixture", "start", "end"}`` (in
@@ -156,7 +160,10 @@ def intended_windows(contact_phases: list, phase_wp: np.ndarray, t_wp: np.ndarra
     out: dict = {}
     for c in contact_phases:
         t1 = np.inf if float(c["end"]) >= 1.0 else float(np.interp(c["end"], phase_wp, t_wp)) + margin
-        out.setdefault(c["fixture"], []).append((float(np.interp(c["start"], phase_wp, t_wp)) - margin, t1))
+        win = (float(np.interp(c["start"], phase_wp, t_wp)) - margin, t1)
+        out.setdefault(c["fixture"], []).append(win)
+        if c["fixture"] == "scene":   # detected in the demonstrations against the scene cloud, whose
+            out.setdefault(SCENE_CLOUD_FIXTURE, []).append(win)   # geometry the world names this way
     return out
 
 
