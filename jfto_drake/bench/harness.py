@@ -39,7 +39,7 @@ PAPER_TABLE_I = {
 }
 TABLE_TASKS = ("hammer", "cup", "saw", "figure8", "drill", "solder", "metertape")
 METRICS = ("avg_dist_diff_m", "avg_rot_diff_rad", "avg_log_density")
-PARTS = ("table1", "solvers", "multimodal")
+PARTS = ("table1", "solvers", "multimodal", "generalisation")
 #: blend weights of the multimodality initialisations, U(lo, hi): every start outside every mode's tube
 MULTIMODAL_W_RANGE = (0.3, 0.7)
 #: joint noise (rad) added to the multimodality blends after t = 0
@@ -168,7 +168,7 @@ def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None, gras
                          grasp_geometry=grasp_geometry)
     return PlanJob(task=task, out_dir=str(out_dir), method=method, solver=solver, seed=seed, cache_dir=cfg.cache_dir,
                    planner=planner, problem=ProblemCfg(n_waypoints=cfg.n_waypoints),
-                   models=ModelCfg.quick() if cfg.quick else ModelCfg())
+                   models=replace(ModelCfg.quick() if cfg.quick else ModelCfg(), seed=int(seed)))
 
 
 _CODE_HASH: list = []
