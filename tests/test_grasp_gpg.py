@@ -278,3 +278,28 @@ def test_gpg_on_the_bowl_from_its_cloud_only(dims):
     np.testing.assert_array_equal(X_given, X_ref)
     with pytest.raises(ValueError, match="normals_O shape"):
         sample_gpg_grasps(Pm, dims, normals_O=Nm[:10])
+
+
+@pytest.mark.parametrize("n_points", [3000, 600])
+def test_check_skipping_the_inside_test_keeps_every_label(dims, n_points):
+    """``every_test=False`` (the training labels' check) runs the inside-the-solid test only
+    for grasps that pass the five others; on seeded GPG grasps, their Sigma_small
+    perturbations and random poses it gives the same valid and reason as the full check,
+    the same first five columns of ``failed``, and the same sixth where the others pass."""
+    P, N = cylinder_cloud(n=n_points, seed=3)
+    X0 = sample_gpg(P, dims, GPGCfg(max_samples=100), seed=4, normals_O=N).X_OG
+    rng = np.random.default_rng(5)
+    X = np.concatenate([X0, G.perturb(X0[rng.integers(0, len(X0), 1500)],
+                                      rng.standard_normal((1500, 6)) * np.array([0.01] * 3 + [0.15] * 3)),
+                        G.make_pose(G.random_rotations(500, rng), rng.uniform(-0.1, 0.1, (500, 3)))])
+    full = check_grasp(X, P, dims, normals_O=N)
+    lazy = check_grasp(X, P, dims, normals_O=N, every_test=False)
+    np.testing.assert_array_equal(lazy.valid, full.valid)
+    np.testing.assert_array_equal(lazy.reason, full.reason)
+    np.testing.assert_array_equal(lazy.failed[:, :5], full.failed[:, :5])
+    rest = ~full.failed[:, :5].any(1)
+    np.testing.assert_array_equal(lazy.failed[rest, 5], full.failed[rest, 5])
+    assert not lazy.failed[~rest, 5].any()
+    counts = full.counts()
+    assert 0.05 * len(X) < counts["valid"] < 0.9 * len(X)
+    assert counts["finger_or_palm_hits_cloud"] > 100 and full.failed[:, 5].sum() > 100   # the inside test runs

@@ -58,12 +58,17 @@ def check_grasp(
     inside_k: int = 6,
     chunk: int = 256,
     threads: int | None = None,
+    every_test: bool = True,
 ) -> CheckResult:
     """Test grasps X_OG (N, 4, 4) (or one (4, 4)) on the cloud (M, 3) in the object frame.
 
     ``normals_O`` (M, 3) outward unit normals (estimated with open3d when None).
     ``threads``: chunks of ``chunk`` grasps tested at once (None: min(2, cores)); every
     grasp is tested on its own, so the result does not depend on it.
+    ``every_test`` False runs the inside-the-solid test (the probes' nearest-neighbour
+    queries, most of the cost) only for grasps that pass the five others: ``valid`` and
+    ``reason`` are the same (that test is the last, so it decides only there), while
+    ``failed``'s last column is False where it was skipped. The training labels use it.
     """
     crit = criteria or GraspCriteria()
     d = gripper_dims(gripper)
@@ -115,21 +120,24 @@ def check_grasp(
             good = patch & (sign * Ny >= crit.cos_cone)
             ng = good.sum(-1)
             antip &= (ng >= crit.min_contact_points) & (2 * ng >= patch.sum(-1))
-        # probes of the open gripper, into O, against the tangent planes of the cloud
-        probes_O = probes @ R.transpose(0, 2, 1) + p[:, None]
-        q = probes_O.reshape(-1, 1, 3)
-        _, nn = tree.query(q[:, 0], k=inside_k)
-        signed = np.einsum("qkj,qkj->qk", q - P[nn], N[nn])                 # (K*Q, k)
-        inside = np.all(signed < -inside_tol, axis=1).reshape(len(Xc), -1).any(-1)
-        r = np.zeros(len(Xc), dtype=int)
         tests = [
             hits.any(-1),
             cnt < crit.min_points,
             ~((width >= crit.min_width) & (width <= d.max_opening - 2 * crit.clearance)),
             ~(np.abs(0.5 * (ymax + ymin)) <= crit.center_tol),
             ~antip,
-            inside,
         ]
+        todo = np.arange(len(Xc)) if every_test else np.flatnonzero(~np.any(tests, axis=0))
+        # probes of the open gripper, into O, against the tangent planes of the cloud
+        inside = np.zeros(len(Xc), dtype=bool)
+        if len(todo):
+            probes_O = probes @ R[todo].transpose(0, 2, 1) + p[todo, None]
+            q = probes_O.reshape(-1, 1, 3)
+            _, nn = tree.query(q[:, 0], k=inside_k)
+            signed = np.einsum("qkj,qkj->qk", q - P[nn], N[nn])                 # (K*Q, k)
+            inside[todo] = np.all(signed < -inside_tol, axis=1).reshape(len(todo), -1).any(-1)
+        tests.append(inside)
+        r = np.zeros(len(Xc), dtype=int)
         for k in range(len(tests) - 1, -1, -1):  # first failed test wins
             r[tests[k]] = k + 1
         return r, np.stack(tests, axis=1)

@@ -394,7 +394,7 @@ def sample_gpg(
     w_all = kept_w
     n_cand = len(X_all)
     if n_cand:
-        valid = check_grasp(X_all, P, dims, criteria=crit, normals_O=N).valid
+        valid = check_grasp(X_all, P, dims, criteria=crit, normals_O=N, every_test=False).valid
         X_all, w_all = X_all[valid], w_all[valid]
     return GPGResult(X_all, w_all, P, N, n_cand, n_cand - len(X_all))
 

@@ -95,13 +95,14 @@ def build_dataset(
     if K == 0:
         raise ValueError("no positive grasps: GPG found none on this object (too wide for the gripper?)")
     sw = finger_swapped(X_pos)
-    sw_ok = check_grasp(sw, points_O, dims, criteria=criteria, normals_O=normals_O).valid
+    sw_ok = check_grasp(sw, points_O, dims, criteria=criteria, normals_O=normals_O, every_test=False).valid
     P_all = np.concatenate([X_pos, sw[sw_ok]])
     g_all = np.concatenate([np.arange(K), np.arange(K)[sw_ok]])
     H, parent = hard_negatives(P_all, n_hard_per, sigma_t, sigma_r, rng, hard_scales)
     S = soft_negatives(points_O, dims.reach, int(soft_ratio * len(P_all)), rng)
     neg = np.concatenate([H, S])
-    neg_label = check_grasp(neg, points_O, dims, criteria=criteria, normals_O=normals_O).valid.astype(float)
+    neg_label = check_grasp(neg, points_O, dims, criteria=criteria, normals_O=normals_O,
+                            every_test=False).valid.astype(float)
     X = np.concatenate([P_all, neg])
     labels = np.concatenate([np.ones(len(P_all)), neg_label])
     kind = np.concatenate([np.full(len(P_all), KIND_POS), np.full(len(H), KIND_HARD), np.full(len(S), KIND_SOFT)])
