@@ -184,12 +184,104 @@ def human_grasps_gripper_O(demos) -> np.ndarray:
     return np.asarray(human_grasps_O(demos)).reshape(-1, 4, 4)
 
 
-def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: str | Path | None = None,
-                  progress: Callable | None = None, retrain: bool = False) -> dict:
-    """``{"density", "grasp_model", "field", "cache_dir", "trained": bool}`` for this task."""
-    from jfto_drake.density import FlowDensity
-    from jfto_drake.grasp import GraspModel, GraspModelCfg
+def _fit_grasp(g: Path, P_O, N_O, gripper, cfg: ModelCfg, task_dir: str, progress: Callable | None = None):
+    """Fit the grasp model and store it in the cache folder ``g`` (with its ``key.json``).
+    ``cfg.grasp["gpg"]``, when given, is a dict of ``GPGCfg`` fields (so the key stays JSON)."""
+    from jfto_drake.grasp import GPGCfg, GraspModel, GraspModelCfg
 
+    opts = dict(cfg.grasp)
+    if isinstance(opts.get("gpg"), dict):
+        base = GraspModelCfg().gpg
+        opts["gpg"] = GPGCfg(**{**base.__dict__, **opts["gpg"]})
+    model = GraspModel.fit(P_O, seed=cfg.seed, gripper=gripper, progress=progress,
+                           config=GraspModelCfg(**opts), normals_O=N_O)
+    model.save(g)
+    (g / "key.json").write_text(json.dumps({"task_dir": str(task_dir), **_grasp_key_parts(cfg)}, indent=2))
+    return model
+
+
+def _grasp_worker(queue, g, P_O, N_O, gripper, cfg, task_dir) -> None:
+    """A process's grasp fit (:func:`_fit_grasp`) on one torch and one BLAS thread, as the
+    ``jfto`` commands run; its progress calls, then ``("done", None)`` or ``("error", text)``,
+    go to ``queue``."""
+    try:
+        import torch
+        from threadpoolctl import threadpool_limits
+
+        torch.set_num_threads(1)
+        with threadpool_limits(1):
+            _fit_grasp(Path(g), P_O, N_O, gripper, cfg, task_dir,
+                       progress=lambda done, total, info: queue.put(("progress", (done, total, dict(info)))))
+        queue.put(("done", None))
+    except BaseException as exc:  # the parent raises it with the child's traceback
+        import traceback
+
+        queue.put(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+
+
+class _GraspFitProcess:
+    """The grasp model fitted in a spawned process while this one fits the density: on two
+    cores the first plan waits for the slower of the two fits, not their sum. Its progress
+    is replayed by :meth:`wait` (the density's bars come first); the model is read back
+    from the cache folder it was saved to, so the result equals an in-process fit."""
+
+    def __init__(self, g: Path, P_O, N_O, gripper, cfg: ModelCfg, task_dir: str) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")   # no forked torch or Drake state
+        self.g = g
+        self.queue = ctx.Queue()
+        self.proc = ctx.Process(target=_grasp_worker, args=(self.queue, str(g), P_O, N_O, gripper, cfg, task_dir),
+                                daemon=True, name="jfto-grasp-fit")
+        self.proc.start()
+
+    def wait(self, progress: Callable | None = None):
+        import queue as Q
+
+        from jfto_drake.grasp import GraspModel
+
+        try:
+            while True:
+                try:
+                    kind, payload = self.queue.get(timeout=1.0)
+                except Q.Empty:
+                    if not self.proc.is_alive():
+                        raise JftoError(f"the grasp model's training process ended (exit code {self.proc.exitcode}) "
+                                        "without a model; run `jfto train grasp` to see its error") from None
+                    continue
+                if kind == "progress":
+                    if progress is not None:
+                        progress(*payload)
+                elif kind == "error":
+                    raise JftoError(f"training the grasp model failed: {payload}")
+                else:
+                    break
+        finally:
+            self.proc.join(timeout=30)
+            if self.proc.is_alive():
+                self.proc.terminate()
+        return GraspModel.load(self.g)
+
+
+def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: str | Path | None = None,
+                  progress: Callable | None = None, retrain: bool = False, parallel: bool | None = None,
+                  while_waiting: Callable[[Path], None] | None = None) -> dict:
+    """``{"density", "grasp_model", "field", "cache_dir", "trained": bool, "stages_s"}`` for this task.
+
+    When both models are to be trained and ``parallel`` (None: on a machine of two or more
+    cores), the grasp model trains in a second process beside the density
+    (:class:`_GraspFitProcess`), and ``while_waiting(cache folder)`` (work that needs neither
+    model, e.g. the grasp candidates) runs here once the density is done, before waiting for it.
+    ``stages_s``: wall seconds of what this call did (density, grasp model, the wait for the
+    grasp process, ``while_waiting``, distance field).
+    """
+    import time
+
+    from jfto_drake.density import FlowDensity
+    from jfto_drake.grasp import GraspModel
+
+    clock = time.perf_counter
+    stages: dict[str, float] = {}
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     d = root / cache_key(task_dir, cfg)
     g = d / grasp_cache_key(cfg)
@@ -200,28 +292,48 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
             density = FlowDensity.load(d / "density")
         except FileNotFoundError:
             pass
-    if density is None:
-        density = FlowDensity.fit(demos, seed=cfg.seed, progress=progress, **cfg.density)
-        d.mkdir(parents=True, exist_ok=True)
-        density.save(d / "density")
-        (d / "key.json").write_text(json.dumps({"task_dir": str(task_dir), **_density_key_parts(cfg)}, indent=2))
-        trained.append("density")
     if not retrain and (g / "key.json").is_file():
         try:
             grasp_model = GraspModel.load(g)
         except FileNotFoundError:
             pass
+    if parallel is None:
+        parallel = (os.cpu_count() or 1) >= 2
+    child = None
+    if grasp_model is None and density is None and parallel:
+        t = clock()
+        g.mkdir(parents=True, exist_ok=True)
+        child = _GraspFitProcess(g, *object_normals_O(demos), grasp_gripper(piper), cfg, str(task_dir))
+        stages["grasp_process_start"] = clock() - t
+    if density is None:
+        t = clock()
+        density = FlowDensity.fit(demos, seed=cfg.seed, progress=progress, **cfg.density)
+        d.mkdir(parents=True, exist_ok=True)
+        density.save(d / "density")
+        (d / "key.json").write_text(json.dumps({"task_dir": str(task_dir), **_density_key_parts(cfg)}, indent=2))
+        trained.append("density")
+        stages["density"] = clock() - t
     if grasp_model is None:
+        t = clock()
         if progress is not None:   # its training set (grasps, negatives) takes a while before the first epoch
             progress(0, 0, {"stage": "grasp dataset"})
-        P_O, N_O = object_normals_O(demos)
-        grasp_model = GraspModel.fit(P_O, seed=cfg.seed, gripper=grasp_gripper(piper), progress=progress,
-                                     config=GraspModelCfg(**cfg.grasp), normals_O=N_O)
-        grasp_model.save(g)
-        (g / "key.json").write_text(json.dumps({"task_dir": str(task_dir), **_grasp_key_parts(cfg)}, indent=2))
+        if child is not None:
+            if while_waiting is not None:
+                while_waiting(d)
+                stages["while_waiting"] = clock() - t
+            grasp_model = child.wait(progress)
+            stages["grasp_wait_after_density"] = clock() - t
+        else:
+            g.mkdir(parents=True, exist_ok=True)
+            grasp_model = _fit_grasp(g, *object_normals_O(demos), grasp_gripper(piper), cfg, str(task_dir), progress)
+            stages["grasp"] = clock() - t
         trained.append("grasp")
-    return {"density": density, "grasp_model": grasp_model, "field": _make_field(demos, cfg.field, d),
-            "cache_dir": d, "trained": bool(trained), "trained_models": trained}
+        stages["grasp_fit_stages"] = dict(grasp_model.report.get("stages_s") or {})
+    t = clock()
+    field = _make_field(demos, cfg.field, d)
+    stages["field"] = clock() - t
+    return {"density": density, "grasp_model": grasp_model, "field": field,
+            "cache_dir": d, "trained": bool(trained), "trained_models": trained, "stages_s": stages}
 
 
 def models_to_train(task_dir: str | Path, cfg: ModelCfg, cache_dir: str | Path | None = None) -> list[str]:
@@ -318,7 +430,7 @@ def grasp_validity_cached(X_OG: np.ndarray, demos, gripper, cache_dir: str | Pat
 
     def compute():
         P_O, N_O = object_normals_O(demos)
-        return check_grasp(X, P_O, gripper, normals_O=N_O).valid
+        return check_grasp(X, P_O, gripper, normals_O=N_O, every_test=False).valid
 
     return _per_grasp_cached(f, len(X), compute, bool)
 
@@ -405,19 +517,43 @@ class ContextFactory:
 def load_context(task_dir: str | Path, model_cfg: ModelCfg, problem_cfg: ProblemCfg,
                  cache_dir: str | Path | None = None, progress: Callable | None = None,
                  piper=None) -> tuple[PlanningContext, dict]:
-    """Load demos, robot and models (training and caching them if needed) -> (context, info)."""
+    """Load demos, robot and models (training and caching them if needed) -> (context, info).
+
+    ``info["stages_s"]``: wall seconds of the models' load or training (:func:`load_or_train`'s),
+    the grasp candidates (GPG), their validity check and the rest of the context."""
+    import time
+
     from jfto_drake.data.demoset import DemoSet
     from jfto_drake.robot import Piper, PiperTorchFK
 
+    clock = time.perf_counter
+    t = clock()
     demos = DemoSet.load(task_dir)
     piper = piper or Piper()
-    models = load_or_train(task_dir, demos, piper, model_cfg, cache_dir, progress)
+    stages = {"demos_robot": clock() - t}
+    X_h = human_grasps_gripper_O(demos)
+    got: dict = {}
+
+    def candidates(d: Path) -> None:
+        """The grasp candidates (GPG) and their validity, stored in the cache folder ``d``."""
+        t = clock()
+        cands, sources = grasp_candidates_O(demos, grasp_gripper(piper), X_h, seed=model_cfg.seed,
+                                            cache_dir=d, return_sources=True)
+        t1 = clock()
+        got.update(cands=cands, sources=sources, grasp_candidates=t1 - t,
+                   valid=grasp_validity_cached(cands, demos, grasp_gripper(piper), d), candidate_validity=clock() - t1)
+
+    t = clock()
+    # a grasp model trained in a second process: the candidates are made here meanwhile
+    models = load_or_train(task_dir, demos, piper, model_cfg, cache_dir, progress, while_waiting=candidates)
+    stages.update(models.get("stages_s", {}), models_total=clock() - t)
     if progress is not None:   # the models are ready: planning starts (grasp candidates first)
         progress(0, 0, {"stage": "grasp candidates"})
-    X_h = human_grasps_gripper_O(demos)
-    cands, sources = grasp_candidates_O(demos, grasp_gripper(piper), X_h, seed=model_cfg.seed,
-                                        cache_dir=models["cache_dir"], return_sources=True)
-    valid = grasp_validity_cached(cands, demos, grasp_gripper(piper), models["cache_dir"])
+    if not got:
+        candidates(models["cache_dir"])
+    cands, sources, valid = got["cands"], got["sources"], got["valid"]
+    stages["grasp_candidates"], stages["candidate_validity"] = got["grasp_candidates"], got["candidate_validity"]
+    t = clock()
     opening = carry_opening(demos, piper)
     from jfto_drake.planning.fk_cache import SharedFK
 
@@ -428,4 +564,5 @@ def load_context(task_dir: str | Path, model_cfg: ModelCfg, problem_cfg: Problem
                           cfg=problem_cfg, X_OG_candidates=cands, opening=opening,
                           X_OG_candidate_sources=sources, X_OG_candidate_valid=valid,
                           cache_dir=models["cache_dir"])
-    return ctx, {"cache_dir": str(models["cache_dir"]), "trained": models["trained"]}
+    stages["context"] = clock() - t
+    return ctx, {"cache_dir": str(models["cache_dir"]), "trained": models["trained"], "stages_s": stages}

@@ -69,24 +69,65 @@ def test_grasp_option_retrains_only_the_grasp_model(stand_ins, tmp_path):
     demos, piper = DemoSet.load(TASK), Piper()
     a = M.ModelCfg(density={"n_iters": 5}, grasp={"epochs": 3}, field="exact")
     b = M.ModelCfg(density={"n_iters": 5}, grasp={"epochs": 4}, field="exact")
-    r1 = M.load_or_train(TASK, demos, piper, a, tmp_path)
+    r1 = M.load_or_train(TASK, demos, piper, a, tmp_path, parallel=False)
     assert r1["trained_models"] == ["density", "grasp"] and r1["trained"] is True
-    r2 = M.load_or_train(TASK, demos, piper, a, tmp_path)           # same options: everything loads
+    r2 = M.load_or_train(TASK, demos, piper, a, tmp_path, parallel=False)           # same options: everything loads
     assert r2["trained_models"] == [] and r2["trained"] is False
     assert r2["grasp_model"].report == {"epochs": 3}
     np.testing.assert_array_equal(r2["grasp_model"].weights[0][0], r1["grasp_model"].weights[0][0])
-    r3 = M.load_or_train(TASK, demos, piper, b, tmp_path)           # a grasp option: the grasp model only
+    r3 = M.load_or_train(TASK, demos, piper, b, tmp_path, parallel=False)           # a grasp option: the grasp model only
     assert r3["trained_models"] == ["grasp"] and r3["grasp_model"].report == {"epochs": 4}
     assert r3["cache_dir"] == r1["cache_dir"] and M.cache_key(TASK, a) == M.cache_key(TASK, b)
     assert M.grasp_cache_key(a) != M.grasp_cache_key(b)
     assert _StandInDensity.fits == 1 and [c.epochs for c in stand_ins] == [3, 4]
     # a density option: a new folder, the density (and that folder's grasp model) train
     c = M.ModelCfg(density={"n_iters": 6}, grasp={"epochs": 3}, field="exact")
-    r4 = M.load_or_train(TASK, demos, piper, c, tmp_path)
+    r4 = M.load_or_train(TASK, demos, piper, c, tmp_path, parallel=False)
     assert r4["trained_models"] == ["density", "grasp"] and r4["cache_dir"] != r1["cache_dir"]
     # retrain=True trains both again; the key files say what each key was made of
-    r5 = M.load_or_train(TASK, demos, piper, a, tmp_path, retrain=True)
+    r5 = M.load_or_train(TASK, demos, piper, a, tmp_path, retrain=True, parallel=False)
     assert r5["trained_models"] == ["density", "grasp"]
     d = r1["cache_dir"]
     assert json.loads((d / "key.json").read_text())["density"] == {"n_iters": 5}
     assert json.loads((d / M.grasp_cache_key(a) / "key.json").read_text())["grasp"] == {"epochs": 3}
+
+
+def test_grasp_fit_in_a_second_process_equals_the_fit_here(tmp_path):
+    """The grasp model trained in a spawned process beside the density (``_GraspFitProcess``,
+    one torch and one BLAS thread as the jfto commands run) has the same weights, bit for bit,
+    as the same fit in this process; its progress comes back; a failing fit raises its error."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    from jfto_drake.grasp import GraspModel, gripper_dims
+    from jfto_drake.robot import Piper
+
+    rng = np.random.default_rng(0)
+    th, z = rng.uniform(0, 2 * np.pi, 1500), rng.uniform(-0.05, 0.05, 1500)
+    P = np.stack([0.025 * np.cos(th), 0.025 * np.sin(th), z], 1)       # a cylinder's side, 5 cm across
+    N = np.stack([np.cos(th), np.sin(th), 0 * th], 1)
+    dims = gripper_dims(Piper().gripper)
+    cfg = M.ModelCfg(grasp={"epochs": 2, "mining_rounds": 1, "mining_epochs": 1, "n_hard_per": 1,
+                            "soft_ratio": 1.0, "hidden": [16, 16],
+                            "gpg": {"target_grasps": 60, "max_samples": 200}})
+    here = tmp_path / "here"
+    here.mkdir()
+    n_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with threadpool_limits(1):
+            a = M._fit_grasp(here, P, N, dims, cfg, "cylinder")
+    finally:
+        torch.set_num_threads(n_threads)
+    there = tmp_path / "there"
+    there.mkdir()
+    calls = []
+    b = M._GraspFitProcess(there, P, N, dims, cfg, "cylinder").wait(lambda *c: calls.append(c))
+    assert isinstance(b, GraspModel) and (there / "key.json").is_file()
+    for (Wa, ba), (Wb, bb) in zip(a.weights, b.weights):
+        np.testing.assert_array_equal(Wa, Wb)
+        np.testing.assert_array_equal(ba, bb)
+    assert [c[:2] for c in calls] == [(1, 3), (2, 3), (3, 3)]
+    bad = M.ModelCfg(grasp={"epochs": 2, "no_such_option": 1})
+    with pytest.raises(M.JftoError, match="no_such_option"):
+        M._GraspFitProcess(tmp_path / "bad", P, N, dims, bad, "cylinder").wait()

@@ -124,6 +124,22 @@ class GraspModelCfg:
     gpg: GPGCfg = field(default_factory=lambda: GPGCfg(target_grasps=1000, max_samples=1500))
 
 
+class _StageClock:
+    """Wall seconds of a fit's stages, summed by name (``lap(name)``: the time since the last lap)."""
+
+    def __init__(self) -> None:
+        import time
+
+        self._now = time.perf_counter
+        self._t = self._now()
+        self.laps: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        t = self._now()
+        self.laps[name] = self.laps.get(name, 0.0) + (t - self._t)
+        self._t = t
+
+
 def _train(net, F_np: np.ndarray, y_np: np.ndarray, epochs: int, cfg: GraspModelCfg, gen, on_epoch) -> float:
     """AdamW + one-cycle schedule, class-balanced BCE on features F (n, e), labels y (n,)."""
     import torch
@@ -228,14 +244,17 @@ class GraspModel:
             raise ValueError(f"holdout must be in [0, 1), got {holdout}")
         P = validate_points(object_points_O)
         dims = gripper_dims(gripper)
+        clock = _StageClock()
         gres = sample_gpg(P, dims, cfg.gpg, seed=seed, normals_O=normals_O)
         if len(gres.X_OG) == 0:
             raise ValueError(
                 "GPG found no valid grasp on this object: it is too wide for the gripper "
                 f"(max opening {dims.max_opening} m) or the cloud is too sparse"
             )
+        clock.lap("gpg")
         ds = build_dataset(gres.X_OG, gres.points_O, gres.normals_O, dims, cfg.gpg.criteria, seed,
                            cfg.n_hard_per, cfg.soft_ratio, cfg.sigma_t, cfg.sigma_r, cfg.hard_scales)
+        clock.lap("labels")
         train, test = split_by_group(ds, holdout, seed) if holdout > 0 else (np.ones(len(ds.labels), bool), None)
         lo, hi = P.min(0), P.max(0)
         enc = EncodingCfg(center=tuple((0.5 * (lo + hi)).tolist()), half_width=float(0.5 * np.max(hi - lo) + dims.reach),
@@ -260,6 +279,7 @@ class GraspModel:
                 progress(done[0], total_epochs, {"loss": loss})
 
         loss = _train(net, encode(X_tr, enc), y_tr, cfg.epochs, cfg, gen, report_epoch)
+        clock.lap("epochs")
         n_mined = 0
         rng = np.random.default_rng(seed + 2)
         n_pos0 = int((y_tr > 0.5).sum())
@@ -278,11 +298,15 @@ class GraspModel:
                 sig = np.array([cfg.sigma_t] * 3 + [cfg.sigma_r] * 3)
                 parts.append(G.perturb(pos[rng.integers(0, len(pos), n_pert)], rng.standard_normal((n_pert, 6)) * sig))
             X_m = ascend_feasibility(model, np.concatenate(parts), steps=cfg.mining_steps)
-            y_m = check_grasp(X_m, gres.points_O, dims, criteria=cfg.gpg.criteria, normals_O=gres.normals_O).valid
+            clock.lap("mining_ascent")
+            y_m = check_grasp(X_m, gres.points_O, dims, criteria=cfg.gpg.criteria, normals_O=gres.normals_O,
+                                 every_test=False).valid
             X_tr, y_tr = np.concatenate([X_tr, X_m]), np.concatenate([y_tr, y_m.astype(float)])
             kind_tr = np.concatenate([kind_tr, np.full(len(X_m), KIND_HARD)])
             n_mined += len(X_m)
+            clock.lap("mining_labels")
             loss = _train(net, encode(X_tr, enc), y_tr, cfg.mining_epochs, cfg, gen, report_epoch)
+            clock.lap("mining_epochs")
         tot = loss
         report = {
             "seed": seed,
@@ -304,10 +328,12 @@ class GraspModel:
                                                         cfg.calibration_recall)
             W, b = weights[-1]
             weights[-1] = (W, b - report["calibration"]["threshold"])
+        clock.lap("calibration")
         model = cls(enc, cfg.hidden, weights, report)
         if test is not None:
             p_test = model.feasibility(ds.X_OG[test])
             model.report["test"] = _metrics(p_test, ds.labels[test], ds.kind[test], ds.scale[test])
+        model.report["stages_s"] = clock.laps
         model.training_data = (gres, ds, train, test)
         return model
 

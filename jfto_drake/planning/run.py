@@ -48,7 +48,7 @@ def run_plan_job(job: PlanJob, progress: Callable | None = None, scene_writer: C
     key = (str(task_dir), repr(job.models), repr(job.problem))
     if context_cache is not None and key in context_cache:
         ctx, info = context_cache[key]
-        info = dict(info, trained=False)
+        info = dict(info, trained=False, stages_s=None)   # loaded before, by another job
     else:
         ctx, info = load_context(task_dir, job.models, job.problem, job.cache_dir, progress)
         if context_cache is not None:
@@ -59,7 +59,8 @@ def run_plan_job(job: PlanJob, progress: Callable | None = None, scene_writer: C
     result = plan(ctx, pcfg, ctx_factory=factory, progress=progress)
     name = job.task if not Path(job.task).is_dir() else Path(job.task).name
     report = build_report(result, name, job.method, job.solver, job.seed,
-                          extra_timing={"load_models_s": t_load, "models_trained": info["trained"]})
+                          extra_timing={"load_models_s": t_load, "models_trained": info["trained"],
+                                        "load_stages_s": info.get("stages_s")})
     report["model_cache"] = info["cache_dir"]
     report["task_dir"] = str(Path(task_dir).resolve())
     windows = ctx.collision_windows() if hasattr(ctx, "collision_windows") else None
