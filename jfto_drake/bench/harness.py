@@ -39,7 +39,7 @@ PAPER_TABLE_I = {
 }
 TABLE_TASKS = ("hammer", "cup", "saw", "figure8", "drill", "solder", "metertape")
 METRICS = ("avg_dist_diff_m", "avg_rot_diff_rad", "avg_log_density")
-PARTS = ("table1", "solvers", "multimodal")
+PARTS = ("table1", "solvers", "multimodal", "first_plan")   # first_plan: jfto_drake.bench.first_plan
 #: blend weights of the multimodality initialisations, U(lo, hi): every start outside every mode's tube
 MULTIMODAL_W_RANGE = (0.3, 0.7)
 #: joint noise (rad) added to the multimodality blends after t = 0
@@ -770,3 +770,13 @@ def tables_markdown(table1: dict | None, solvers: dict | None, multimodal: dict 
                      f"{d.get('n', n)}/{n} | {d.get('started_in_mode', '-')} |")
         L.append("")
     return "\n".join(L)
+
+
+def run_first_plan_part(tasks, out_dir, baselines=(), simulate: bool = False, quick: bool = False) -> dict:
+    """The first-plan benchmark (:func:`jfto_drake.bench.first_plan.run_first_plan`) into ``out_dir``:
+    each task's first ``jfto plan`` on an empty model cache, with this code and each baseline."""
+    from jfto_drake.bench.first_plan import markdown, run_first_plan
+
+    doc = run_first_plan(tasks, out_dir, baselines, simulate, ["--quick"] if quick else [])
+    (Path(out_dir) / "first_plan.md").write_text(markdown(doc) + "\n", encoding="utf-8")
+    return doc

@@ -21,7 +21,11 @@ def register(sub) -> None:
     p.add_argument("--inits-noise", type=float, default=None,
                    help="multimodality: joint noise (rad) added to the blends after t = 0 (default 0.02)")
     p.add_argument("--parts", nargs="+", default=["table1", "solvers", "multimodal"],
-                   choices=["table1", "solvers", "multimodal"])
+                   choices=["table1", "solvers", "multimodal", "first_plan"],
+                   help="first_plan (not run by default): each task's first `jfto plan` on an empty model cache, "
+                        "timed by stage, with its peak memory (OUT/first_plan/report.json)")
+    p.add_argument("--first-plan-baseline", action="append", default=[], metavar="COMMIT",
+                   help="first_plan: also run this commit (or source folder) beside this code (repeatable)")
     p.add_argument("--parameterization", choices=["waypoints", "bspline"], default=None,
                    help="the planner's decision variables (default waypoints; Adam always uses waypoints)")
     p.add_argument("--control-points", type=int, default=None, help="B-spline control points per joint (10)")
@@ -138,6 +142,12 @@ def _run(args) -> int:
                 multimodality_figure(mm, out / "multimodality.png")
             except Exception as exc:  # the numbers stand without the picture; say so
                 doc["multimodal"]["figure_error"] = f"{type(exc).__name__}: {exc}"
+    if "first_plan" in args.parts:
+        t0 = time.perf_counter()
+        fp = B.run_first_plan_part(list(args.tasks or ["cup", "hammer"]), out / "first_plan",
+                                   args.first_plan_baseline, quick=args.quick)
+        doc["part_wall_s"]["first_plan"] = time.perf_counter() - t0
+        doc["first_plan"] = fp.get("summary")
     progress.close()
     doc["machine"]["loadavg_end"] = machine_info()["loadavg"]
     (out / "bench.json").write_text(json.dumps(_clean(doc), indent=1) + "\n", encoding="utf-8")
