@@ -56,7 +56,7 @@ def check_grasp(
     normals_O: np.ndarray | None = None,
     inside_tol: float = 0.002,
     inside_k: int = 6,
-    chunk: int = 256,
+    chunk: int = 64,
     threads: int | None = None,
     every_test: bool = True,
 ) -> CheckResult:
@@ -64,7 +64,9 @@ def check_grasp(
 
     ``normals_O`` (M, 3) outward unit normals (estimated with open3d when None).
     ``threads``: chunks of ``chunk`` grasps tested at once (None: min(2, cores)); every
-    grasp is tested on its own, so the result does not depend on it.
+    grasp is tested on its own, so the result does not depend on it. A chunk's arrays hold
+    its grasps x the cloud points in reach (a cup's whole cloud): 64 grasps of a 3300-point
+    cloud take ~30 MB a thread, 256 ~110 MB, at the same speed.
     ``every_test`` False runs the inside-the-solid test (the probes' nearest-neighbour
     queries, most of the cost) only for grasps that pass the five others: ``valid`` and
     ``reason`` are the same (that test is the last, so it decides only there), while
