@@ -84,3 +84,24 @@ def test_a_plan_without_report_says_where_its_log_is(tmp_path):
     row = FP.run_one(src, "cup", tmp_path / "plans" / "cup", tmp_path / "cache" / "cup")
     assert row["returncode"] == 3 and "no report.json" in row["error"] and row["log"] in row["error"]
     json.dumps(row)
+
+
+def test_jfto_bench_takes_the_first_plan_part(tmp_path, monkeypatch):
+    """``jfto bench --parts first_plan`` runs only the first-plan benchmark, on --tasks, with the
+    baselines given, and writes its summary into bench.json."""
+    from jfto_drake.bench import harness as B
+    from jfto_drake.cli.main import main
+
+    seen = {}
+
+    def fake(tasks, out_dir, baselines=(), simulate=False, quick=False):
+        seen.update(tasks=tasks, out_dir=out_dir, baselines=baselines, quick=quick)
+        return {"summary": {"this": {"median_wall_s": 80.0}}}
+
+    monkeypatch.setattr(B, "run_first_plan_part", fake)
+    for name in ("run_table1", "run_solver_comparison", "run_multimodality"):
+        monkeypatch.setattr(B, name, lambda *a, **k: pytest.fail("only first_plan should run"))
+    assert main(["bench", "--parts", "first_plan", "--tasks", "cup", "drill", "--first-plan-baseline", "main",
+                 "--out", str(tmp_path)]) == 0
+    assert seen == {"tasks": ["cup", "drill"], "out_dir": tmp_path / "first_plan", "baselines": ["main"], "quick": False}
+    assert json.loads((tmp_path / "bench.json").read_text())["first_plan"] == {"this": {"median_wall_s": 80.0}}
