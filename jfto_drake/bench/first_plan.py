@@ -209,8 +209,9 @@ def run_first_plan(tasks, out, baselines=(), simulate_plans: bool = False, extra
         for name, src in order:
             tag = name.replace("/", "_")
             say(f"first plan: {task} with {name} ({src}), load {os.getloadavg()[0]:.2f}")
+            load0 = os.getloadavg()
             row = run_one(src, task, out / "plans" / tag / task, out / "cache" / tag / task, extra_args, nice)
-            row.update(code=name, load_avg_before=os.getloadavg())
+            row.update(code=name, load_avg_start=load0, load_avg_end=os.getloadavg())
             if simulate_plans and row.get("verified"):
                 row.update(simulate(out / "plans" / tag / task))
             say(f"  {task} [{name}]: {row['wall_s']:.1f} s, verified {row.get('verified')}, "
