@@ -41,7 +41,8 @@ def test_two_seeds_train_different_density_weights_and_a_seed_reproduces(tmp_pat
     dirs = {}
     for name, seed, root in (("a0", 0, tmp_path / "a"), ("a1", 1, tmp_path / "a"), ("b0", 0, tmp_path / "b")):
         with pytest.raises(_Stop):
-            M.load_or_train(TASK, demos, piper, M.ModelCfg(density=dict(SMALL), field="exact", seed=seed), root)
+            M.load_or_train(TASK, demos, piper, M.ModelCfg(density=dict(SMALL), field="exact", seed=seed), root,
+                            parallel=False)   # the stand-in fit stays in this process
         dirs[name] = root / M.cache_key(TASK, M.ModelCfg(density=dict(SMALL), field="exact", seed=seed))
     assert seeds_seen == [0, 1, 0]
     assert dirs["a0"].name != dirs["a1"].name and dirs["a0"].name == dirs["b0"].name
