@@ -11,7 +11,12 @@ The planning API (``jfto_drake.api``)::
     planner = jfto.Planner(task, solver="snopt", seed=0, quick=True)
     planner.constrain(jfto.ObjectUpright(until_phase=0.4, tol_rad=0.15))
     plan = planner.plan()              # plan.success, plan.metrics, plan.report, plan.q, plan.X_OG
-    plan.show(); plan.save("out/cup"); sim = plan.simulate()
+    plan.show(); plan.save("out/cup"); sim = plan.simulate(jfto.SimCfg(grip_force_N=10.0))
+
+Your own task (``data/README.md``): ``jfto.read_mesh(file, scale)`` and ``jfto.mesh_points(mesh)``
+for the object, ``jfto.Demonstration(t, X_WO)`` per demonstration, ``jfto.DemoSet(demos,
+points, scene, object_mesh=mesh, metadata=jfto.TaskMetadata(name=...)).save(dir)``, then
+``task = jfto.load_task(dir)`` and ``task.check(figure="check.png")`` (``jfto data check``).
 
 User constraints (``jfto_drake.constraints``): ``ObjectOrientationCone``, ``ObjectUpright``,
 ``ObjectInBox``, ``ObjectOutsideBox``, ``GripperInBox``, ``GripperOutsideBox``, ``PoseAtPhase``,
@@ -25,6 +30,10 @@ __version__ = "0.1.0"
 _LAZY = {
     "DemoSet": ("jfto_drake.data.demoset", "DemoSet"),
     "Demonstration": ("jfto_drake.data.demoset", "Demonstration"),
+    "TaskMetadata": ("jfto_drake.data.demoset", "TaskMetadata"),
+    "read_mesh": ("jfto_drake.data.mesh_file", "read_mesh"),
+    "mesh_points": ("jfto_drake.data.mesh_file", "mesh_points"),
+    "SimCfg": ("jfto_drake.sim.config", "SimCfg"),
     "FlowDensity": ("jfto_drake.density", "FlowDensity"),
     "load_task": ("jfto_drake.api", "load_task"),
     "Task": ("jfto_drake.api", "Task"),

@@ -48,6 +48,23 @@ class Task:
     def __str__(self) -> str:
         return f"Task({self.name!r}, {len(self.demos)} demonstrations, {self.dir})"
 
+    def check(self, cheap: bool = False, figure: str | Path | None = None, **kwargs):
+        """``jfto data check`` on this task: units, frames, the arm's reach over the object path,
+        which phases no grasp can follow and why, detected contacts, the object's size against
+        the gripper. Returns the :class:`~jfto_drake.data.check.CheckReport` (``.plannable``,
+        ``.lines()``, ``.findings``, ``.failing_phases()``, ``.to_dict()``: the ``--json`` report);
+        ``figure`` (a .png path) also writes the check's figure there (its path: the report's
+        ``figure_path``). ``cheap=True`` is the
+        geometric part ``jfto plan`` runs first (about a second); ``kwargs`` go to
+        :func:`~jfto_drake.data.check.check_task`."""
+        from jfto_drake.data.check import check_task, write_check_figure
+
+        rep = check_task(self.demos, cheap=cheap, **kwargs)
+        rep.task = self.name if self.dir is None else str(self.dir)
+        if figure is not None:
+            rep.figure_path = write_check_figure(rep, self.demos, figure)
+        return rep
+
 
 def load_task(name_or_dir, generate_into: str | Path | None = None) -> Task:
     """The benchmark task ``name_or_dir`` (``jfto tasks`` lists them) or a folder in the
@@ -227,6 +244,9 @@ class Planner:
                               extra_timing={"load_models_s": self.load_s, "models_trained": self._load_info["trained"]})
         report["model_cache"] = self._load_info["cache_dir"]
         report["task_dir"] = None if self.task.dir is None else str(Path(self.task.dir).resolve())
+        windows = ctx.collision_windows() if hasattr(ctx, "collision_windows") else None
+        if windows is not None:  # the lift-off window and the contact phases, and where each came from
+            report["collision_windows"] = windows.to_dict()
         if self.constraints:
             report["user_constraints_mode"] = (
                 "penalties in Adam's score, then checked by the verification" if cfg.solver == "adam"
@@ -298,26 +318,42 @@ class Plan:
 
     def save(self, out_dir: str | Path, html: bool = False) -> Path:
         """Write the plan folder ``jfto plan`` writes (``report.json``, ``plan.npz``, and with ``html``
-        a self-contained ``scene.html``); returns it."""
+        a self-contained ``scene.html``); returns it. A scene that cannot be drawn does not stop the
+        save: report.json's ``scene_html_error`` says why."""
         from jfto_drake.planning.report import write_outputs
 
         d = Path(out_dir)
         write_outputs(d, self.report, self.result)
         if html:
             try:
-                from jfto_drake.viz import static_plan_html
-
-                static_plan_html(d / "scene.html", self.ctx.piper, self.q, self.t_s, **self._scene_kwargs())
+                self.write_html(d / "scene.html")
             except Exception as exc:  # noqa: BLE001 - the plan stands without its picture; say so
                 self.report["scene_html_error"] = f"{type(exc).__name__}: {exc}"
                 (d / "report.json").write_text(json.dumps(self.report, indent=2) + "\n", encoding="utf-8")
         self.dir = d
         return d
 
-    def _scene_kwargs(self) -> dict:
+    def _scene_kwargs(self, simulation: dict | None = None) -> dict:
+        """The scene around the plan for the viewers; with ``simulation`` (what :meth:`simulate`
+        returned) the simulated object and arm at the plan's waypoint times too."""
         demos = self.ctx.demos
-        return dict(X_OG=self.X_OG, object_mesh=demos.object_mesh, object_points_O=demos.object_points_O,
-                    scene_points_W=demos.scene_points_W, X_WO_demos=[d.X_WO for d in demos], opening=self.ctx.opening)
+        kw = dict(X_OG=self.X_OG, object_mesh=demos.object_mesh, object_points_O=demos.object_points_O,
+                  scene_points_W=demos.scene_points_W, X_WO_demos=[d.X_WO for d in demos], opening=self.ctx.opening)
+        if simulation is not None:
+            X_wp = np.asarray(simulation["object_trajectory"]["X_WO"])
+            t_wp = np.asarray(simulation["object_trajectory"]["t"])
+            rec = simulation["recording"]
+            rows = np.clip(np.searchsorted(np.asarray(rec["t"]), t_wp), 0, len(rec["q"]) - 1)
+            kw.update(X_WO_sim=X_wp, t_sim=t_wp, q_sim=np.asarray(rec["q"])[rows])
+        return kw
+
+    def write_html(self, path: str | Path, simulation: dict | None = None) -> Path:
+        """A self-contained HTML page of the plan (the ``scene.html`` of :meth:`save`), with the
+        simulated execution when ``simulation`` (what :meth:`simulate` returned) is given; returns
+        the path."""
+        from jfto_drake.viz import static_plan_html
+
+        return Path(static_plan_html(Path(path), self.ctx.piper, self.q, self.t_s, **self._scene_kwargs(simulation)))
 
     def show(self, meshcat=None, simulation: dict | None = None):
         """Draw the plan (robot animation, object, scene, demonstrations, the user's obstacles in red)
@@ -329,23 +365,19 @@ class Plan:
         from jfto_drake.viz.static import draw_plan
 
         meshcat = meshcat or new_meshcat()
-        kw = self._scene_kwargs()
-        if simulation is not None:
-            X_wp = np.asarray(simulation["object_trajectory"]["X_WO"])
-            t_wp = np.asarray(simulation["object_trajectory"]["t"])
-            rec = simulation["recording"]
-            rows = np.clip(np.searchsorted(np.asarray(rec["t"]), t_wp), 0, len(rec["q"]) - 1)
-            kw.update(X_WO_sim=X_wp, t_sim=t_wp, q_sim=np.asarray(rec["q"])[rows])
-        draw_plan(meshcat, self.ctx.piper, self.q, self.t_s, **kw)
+        draw_plan(meshcat, self.ctx.piper, self.q, self.t_s, **self._scene_kwargs(simulation))
         for k, o in enumerate(obstacles_of(self.constraints)):
             add_point_cloud(meshcat, f"/user_obstacles/{k}", o.surface_points(), rgba=(0.9, 0.1, 0.1, 1.0))
         return meshcat
 
-    def simulate(self, cfg=None, out_dir: str | Path | None = None) -> dict:
+    def simulate(self, cfg=None, out_dir: str | Path | None = None, mass_kg: float | None = None) -> dict:
         """Run the Drake simulation of the plan (``jfto simulate``): returns simulation.json's fields
-        (``held``, ``slip_m``, ``metrics``, ...). The plan is saved first (to ``out_dir``, its
-        :meth:`save` folder, or a temporary one). The user's extra obstacles are not simulated
-        (the scene is the task's)."""
+        (``held``, ``slip_m``, ``slip_rad``, ``tracking``, ``unexpected_contacts``,
+        ``failure_reasons``, ``holding_margin``, ``metrics``, ...). ``cfg``: a
+        :class:`~jfto_drake.sim.config.SimCfg` (``jfto.SimCfg``: grip force, record rate, ...);
+        ``mass_kg`` overrides the task's object mass (``jfto simulate --mass``). The plan is saved
+        first (to ``out_dir``, its :meth:`save` folder, or a temporary one) and simulation.json
+        is written there. The user's extra obstacles are not simulated (the scene is the task's)."""
         from jfto_drake.sim.job import simulate_dir
 
         if self.task.dir is None:
@@ -354,7 +386,7 @@ class Plan:
         if out_dir is not None or self.dir is None:
             self.save(out_dir if out_dir is not None else tempfile.mkdtemp(prefix="jfto_plan_"))
         out, _, _ = simulate_dir(self.dir, task=str(self.task.dir), cfg=cfg, piper=self.ctx.piper,
-                                 density=self.ctx.density)
+                                 density=self.ctx.density, mass_kg=mass_kg)
         return out
 
     def tilt_rad(self, axis_O=None, direction_W=(0.0, 0.0, 1.0)) -> np.ndarray:
