@@ -144,18 +144,16 @@ def test_cli_check_and_plan_stop_with_exit_status_3(cup, tmp_path):
 
 
 def test_plan_exit_status_follows_success(cup, tmp_path, monkeypatch):
-    import jfto_drake.planning.run as R
+    from _fake_planner import fake_planner
     from jfto_drake.cli.main import main
 
-    def fake(job, progress=None, scene_writer=None):
-        return {"task": "cup", "method": "joint", "solver": "snopt", "seed": 0, "success": fake.success,
-                "solver_status": "x", "verification": {"failures": []}, "metrics": {},
-                "timing": {"total_s": 1.0, "solve_s": 1.0, "cost_evaluations": 1}}
-
-    monkeypatch.setattr(R, "run_plan_job", fake)
     for success, code in ((True, 0), (False, 1)):
-        fake.success = success
+        fake_planner(monkeypatch, report={
+            "task": "cup", "method": "joint", "solver": "snopt", "seed": 0, "success": success,
+            "solver_status": "x", "verification": {"failures": []}, "metrics": {},
+            "timing": {"total_s": 1.0, "solve_s": 1.0, "cost_evaluations": 1}})
         assert main(["plan", "--task", "cup", "--out", str(tmp_path), "--no-html"]) == code
+        assert json.loads((tmp_path / "report.json").read_text())["success"] is success
 
 
 def test_reach_table_runs_on_a_set_without_reference_grasps(cup, tmp_path, capsys):

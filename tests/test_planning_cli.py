@@ -86,16 +86,16 @@ def test_jfto_plan_bad_task_is_a_clear_error(tmp_path, capsys):
 def test_jfto_plan_iterations_sets_the_solver_limits_and_rejects_zero(tmp_path, capsys, monkeypatch):
     """``--iterations N`` reaches SNOPT's major and IPOPT's iteration limits; 0 is a clear error
     before anything is trained or written."""
+    from _fake_planner import fake_planner
     from jfto_drake.cli.main import main
-    from jfto_drake.planning import run as R
 
     seen = {}
 
-    def fake_run(job, progress=None, scene_writer=None):
-        seen["snopt"], seen["ipopt"] = job.planner.snopt.major_iterations_limit, job.planner.ipopt.max_iter
+    def fake_init(task, kw):
+        seen["snopt"], seen["ipopt"] = kw["planner_cfg"].snopt.major_iterations_limit, kw["planner_cfg"].ipopt.max_iter
         raise FileNotFoundError("stop here")
 
-    monkeypatch.setattr(R, "run_plan_job", fake_run)
+    fake_planner(monkeypatch, fake_init)
     assert main(["plan", "--task", "cup", "--out", str(tmp_path / "o"), "--iterations", "0"]) == 2
     assert "--iterations must be a positive number" in capsys.readouterr().err
     assert main(["plan", "--task", "cup", "--out", str(tmp_path / "o"), "--iterations", "300"]) == 2
@@ -108,8 +108,8 @@ def test_jfto_plan_iterations_sets_the_solver_limits_and_rejects_zero(tmp_path, 
 def test_jfto_plan_summary_prints_missing_metrics_as_na(tmp_path, capsys, monkeypatch):
     """A failed plan whose report lacks some metrics (None in report.json: no verified clearance,
     no grasp distance) prints them as n/a instead of raising from the summary's formatting."""
+    from _fake_planner import fake_planner
     from jfto_drake.cli.main import main
-    from jfto_drake.planning import run as R
 
     rep = {"task": "drill", "method": "joint", "solver": "nlopt", "seed": 0, "success": False,
            "solver_status": "nlopt status 0; non-finite solution: the initial guess is returned",
@@ -118,7 +118,7 @@ def test_jfto_plan_summary_prints_missing_metrics_as_na(tmp_path, capsys, monkey
            "metrics": {"avg_dist_diff_m": 0.0004, "avg_rot_diff_rad": 0.0064, "avg_log_density": 20.9,
                        "grasp_feasibility": 0.0, "grasp_to_object_m": None, "min_clearance_m": None},
            "timing": {"total_s": 1.0, "solve_s": 0.5, "cost_evaluations": 3}}
-    monkeypatch.setattr(R, "run_plan_job", lambda job, progress=None, scene_writer=None: rep)
+    fake_planner(monkeypatch, report=rep)
     from jfto_drake.cli.cmd_plan import EXIT_NO_PLAN
 
     assert main(["plan", "--task", "drill", "--out", str(tmp_path / "o"), "--no-html"]) == EXIT_NO_PLAN == 1
@@ -128,16 +128,16 @@ def test_jfto_plan_summary_prints_missing_metrics_as_na(tmp_path, capsys, monkey
 
 
 def test_jfto_plan_grasp_geometry_reaches_the_planner_and_bad_values_are_refused(tmp_path, capsys, monkeypatch):
+    from _fake_planner import fake_planner
     from jfto_drake.cli.main import main
-    from jfto_drake.planning import run as R
 
     seen = []
 
-    def fake_run(job, progress=None, scene_writer=None):
-        seen.append(job.planner.grasp_geometry)
+    def fake_init(task, kw):
+        seen.append(kw["planner_cfg"].grasp_geometry)
         raise FileNotFoundError("stop here")
 
-    monkeypatch.setattr(R, "run_plan_job", fake_run)
+    fake_planner(monkeypatch, fake_init)
     for mode in ("never", "always"):
         assert main(["plan", "--task", "cup", "--out", str(tmp_path / "o"), "--grasp-geometry", mode]) == 2
     assert main(["plan", "--task", "cup", "--out", str(tmp_path / "o")]) == 2
@@ -148,18 +148,19 @@ def test_jfto_plan_grasp_geometry_reaches_the_planner_and_bad_values_are_refused
 
 
 def test_jfto_plan_and_bench_pass_the_sequential_grasp_ranking_and_target(tmp_path, monkeypatch):
+    from _fake_planner import fake_planner
     from jfto_drake.cli.main import main
     from jfto_drake.bench import harness as B
-    from jfto_drake.planning import run as R
     from jfto_drake.planning.planner import PlannerCfg
 
     seen = []
 
-    def fake_run(job, progress=None, scene_writer=None):
-        seen.append((job.planner.sequential_grasp, job.planner.sequential_target))
+    def fake_init(task, kw):
+        assert kw["method"] == "sequential"
+        seen.append((kw["planner_cfg"].sequential_grasp, kw["planner_cfg"].sequential_target))
         raise FileNotFoundError("stop here")
 
-    monkeypatch.setattr(R, "run_plan_job", fake_run)
+    fake_planner(monkeypatch, fake_init)
     args = ["plan", "--task", "cup", "--method", "sequential", "--out", str(tmp_path / "o")]
     assert main(args + ["--sequential-grasp", "trajectory"]) == 2
     assert main(args) == 2

@@ -82,23 +82,27 @@ def _load_task(name: str) -> dict[str, Any]:
 def _plan_and_simulate(args, task_dir) -> dict[str, Any]:
     """Plan ``task_dir`` with SNOPT and simulate it; returns {report, simulation, paths}."""
     import os
+    import time
     from pathlib import Path
 
     import torch
 
-    from jfto_drake.cli.cmd_plan import _scene_writer
+    from jfto_drake import api
     from jfto_drake.task_models import ModelCfg
     from jfto_drake.planning.planner import PlannerCfg
-    from jfto_drake.planning.run import PlanJob, run_plan_job
     from jfto_drake.sim.job import simulate_dir
     from jfto_drake.viz.plots import plot_object_errors
 
     torch.set_num_threads(1)
     out = Path(args.out)
-    job = PlanJob(task=str(task_dir), out_dir=str(out), solver="snopt", seed=args.seed,
-                  planner=PlannerCfg(n_starts=2, workers=min(2, os.cpu_count() or 1)),
-                  models=ModelCfg() if args.full else ModelCfg.quick())
-    report = run_plan_job(job, scene_writer=_scene_writer)
+    t0 = time.perf_counter()
+    planner = api.Planner(str(task_dir), solver="snopt", seed=args.seed, n_starts=2,
+                          quick=ModelCfg() if args.full else ModelCfg.quick(),
+                          planner_cfg=PlannerCfg(workers=min(2, os.cpu_count() or 1)))
+    plan = planner.plan()
+    plan.report["timing"]["total_s"] = time.perf_counter() - t0   # loading the models and planning
+    plan.save(out, html=True)
+    report = plan.report
     sim, res, demos = simulate_dir(out, str(task_dir))
     png = plot_object_errors(out / "simulation_errors.png", np.asarray(sim["phase"]),
                              np.asarray(demos.resample(len(res.waypoint_rows))),

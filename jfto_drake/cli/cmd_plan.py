@@ -49,15 +49,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _scene_writer(path, ctx, result) -> None:
-    from jfto_drake.viz import static_plan_html
-
-    static_plan_html(path, ctx.piper, result.q, result.t_s, X_OG=result.X_OG,
-                     object_mesh=ctx.demos.object_mesh, object_points_O=ctx.demos.object_points_O,
-                     scene_points_W=ctx.demos.scene_points_W, X_WO_demos=[d.X_WO for d in ctx.demos],
-                     opening=ctx.opening)
-
-
 #: typical seconds of the steps of ``jfto plan`` on this project's 2-core CPU machine, the
 #: estimate's starting point (StageBars scales the steps not yet run by how fast the run's
 #: first steps went against these): the default models' training at the middle of its
@@ -175,17 +166,15 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    import os
     import time
     from dataclasses import replace
 
+    from jfto_drake import api
     from jfto_drake.cli._common import PLAN_STEPS, StageBars
     from jfto_drake.errors import JftoError
     from jfto_drake.task_models import ModelCfg
     from jfto_drake.planning.bspline import BsplineCfg
     from jfto_drake.planning.planner import PlannerCfg
-    from jfto_drake.planning.problem import ProblemCfg
-    from jfto_drake.planning.run import PlanJob, run_plan_job
 
     from jfto_drake.cli.cmd_data import precheck
 
@@ -202,24 +191,29 @@ def _run(args) -> int:
         from jfto_drake.planning.solvers import IpoptCfg, SnoptCfg
 
         limits = {"snopt": SnoptCfg(major_iterations_limit=args.iterations), "ipopt": IpoptCfg(max_iter=args.iterations)}
-    job = PlanJob(task=args.task, out_dir=args.out, method=args.method, solver=args.solver, seed=args.seed,
-                  cache_dir=args.cache,
-                  planner=PlannerCfg(n_starts=args.starts, workers=workers, ray_address=args.ray,
-                                     parameterization=args.parameterization, grasp_geometry=args.grasp_geometry,
-                                     sequential_grasp=args.sequential_grasp,
-                                     sequential_target=args.sequential_target,
-                                     bspline=BsplineCfg(n_control_points=args.control_points), **limits),
-                  problem=ProblemCfg(n_waypoints=args.waypoints),
-                  models=replace(ModelCfg.quick() if args.quick else ModelCfg(), seed=args.seed))
-    exp = expected_step_s(args.task, job.models, args.cache, args.starts)
+    cfg = PlannerCfg(workers=workers, ray_address=args.ray, parameterization=args.parameterization,
+                     grasp_geometry=args.grasp_geometry, sequential_grasp=args.sequential_grasp,
+                     sequential_target=args.sequential_target,
+                     bspline=BsplineCfg(n_control_points=args.control_points), **limits)
+    # the seed trains the models too (Planner does the same replace): the estimate looks up that cache entry
+    models = replace(ModelCfg.quick() if args.quick else ModelCfg(), seed=args.seed)
+    exp = expected_step_s(args.task, models, args.cache, args.starts)
     steps = StageBars(PLAN_STEPS, exp, t0=t0)
     steps.begin("the task's models are not in the model cache: this run trains them, later runs load them"
                 if any(exp[:2]) else None)
     try:
         with steps as progress:
-            rep = run_plan_job(job, progress=progress, scene_writer=None if args.no_html else _scene_writer)
+            t_job = time.perf_counter()
+            planner = api.Planner(args.task, solver=args.solver, method=args.method, seed=args.seed, quick=models,
+                                  cache=args.cache, n_starts=args.starts, waypoints=args.waypoints,
+                                  planner_cfg=cfg, progress=progress)
+            plan = planner.plan()
+            # the job's total: loading (or training) the models and planning
+            plan.report["timing"]["total_s"] = time.perf_counter() - t_job
+            plan.save(args.out, html=not args.no_html)
     except FileNotFoundError as exc:
         raise JftoError(str(exc)) from exc
+    rep = plan.report
     for line in summary_lines(rep):
         print(line)
     print(f"  wrote {args.out}/report.json, plan.npz" + ("" if args.no_html else ", scene.html"))
