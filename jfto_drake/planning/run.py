@@ -1,4 +1,5 @@
-"""One whole planning job (what ``jfto plan`` does), callable from the CLI and the bench.
+"""One whole planning job, for the bench (``jfto plan`` and the notebooks go through
+``jfto_drake.api``: ``Planner.plan`` and ``Plan.save`` write the same report.json and plan.npz).
 
 ``run_plan_job`` loads or trains the models, plans, verifies and writes
 ``report.json`` and ``plan.npz`` into ``out_dir``. The Meshcat page is written by a
