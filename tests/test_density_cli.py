@@ -31,6 +31,9 @@ def test_train_density_cli_writes_checkpoint_and_figures(tmp_path):
     X = np.asarray(demos.resample(m.config.n_phase)).reshape(-1, 4, 4)
     s = np.tile(demos.phase_grid(m.config.n_phase), len(demos))
     assert m.log_prob(X, s, exact=True).mean() == pytest.approx(summary["mean_log_prob_demos_exact"], abs=1e-9)
+    # the smoothing chosen from the demonstrations: in the summary and the checkpoint alike
+    assert summary["smoothing"] == m.smoothing and m.smoothing["mode"] == "chosen"
+    assert all(v > 0 for v in m.smoothing["std_t_m"] + m.smoothing["std_r_rad"])
 
 
 def test_train_density_cli_unknown_task_is_a_clear_error(tmp_path):

@@ -2,7 +2,7 @@
 
 Writes ``DIR/density.safetensors`` + ``DIR/density.json`` (load with
 ``FlowDensity.load(DIR)``), ``DIR/train_density.json`` (timings, losses, fast-vs-exact
-agreement on the demonstrations) and the PNG figures ``density_samples.png`` and
+agreement on the demonstrations, the smoothing chosen from the data) and the PNG figures ``density_samples.png`` and
 ``density_slices.png``.
 """
 from __future__ import annotations
@@ -65,6 +65,7 @@ def run(args) -> int:
         "mean_abs_fast_minus_exact_demos": float(np.abs(lf - le).mean()),
         "final_flow_loss": density.info.get("flow_losses", [float("nan")])[-1],
         "distill_loss": density.info.get("distill_loss"),
+        "smoothing": density.smoothing,
     }
     (out / "train_density.json").write_text(json.dumps(summary, indent=2))
     if not args.no_figures:

@@ -1,11 +1,11 @@
 """Checkpoints of a :class:`FlowDensity`: safetensors tensors + a JSON config.
 
 ``density.json`` holds ``{"format": "jfto-flow-density", "format_version": 1, "config":
-{...}, "shapes": {...}}``; ``density.safetensors`` the velocity net (``vnet.*``), the
-fast net (``fnet.*``, optional) and the phase reference (``ref.*``). Nothing is
-unpickled. A missing file, another format version, a malformed JSON or safetensors file,
-wrongly typed settings, non-finite weights, or tensors whose shapes do not match
-the config raise :class:`jfto_drake.errors.CheckpointError`.
+{...}, "shapes": {...}, "smoothing": {...}}`` (the training kernel, ``FlowDensity.smoothing``);
+``density.safetensors`` the velocity net (``vnet.*``), the fast net (``fnet.*``, optional)
+and the phase reference (``ref.*``), whose grid sets ``n_phase``. Nothing is unpickled. A
+missing file, another format version, a malformed JSON or safetensors file, wrongly typed
+settings, non-finite weights, or tensors whose shapes do not match the config raise :class:`jfto_drake.errors.CheckpointError`.
 """
 from __future__ import annotations
 
@@ -46,6 +46,7 @@ def save_density(model, directory) -> None:
         "has_fast": model.fnet is not None,
         "shapes": {k: list(v.shape) for k, v in tensors.items()},
         "info": {k: v for k, v in model.info.items() if isinstance(v, (int, float, str))},
+        "smoothing": getattr(model, "smoothing", {}),
     }
     (d / JSON_NAME).write_text(json.dumps(meta, indent=2))
 
@@ -109,16 +110,21 @@ def load_density(cls, directory):
         ref = PhaseReference(*(tensors[f"ref.{k}"].numpy() for k in ("R_ref", "p_ref", "sigma_t", "sigma_r")))
     except (KeyError, ValueError, TypeError, IndexError) as err:
         raise CheckpointError(f"{tpath}: phase reference missing or malformed ({err})") from err
-    if ref.n != cfg.n_phase:
-        raise CheckpointError(f"{tpath}: phase reference has {ref.n} grid points, config says n_phase={cfg.n_phase}")
+    # the reference carries its own grid: a density fitted to arrays of any frame count has it
+    # (checkpoints whose config kept the default n_phase next to another grid read the same)
+    cfg.n_phase = ref.n
     R = ref.R_ref
     if np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max() > 1e-4 or np.abs(np.linalg.det(R) - 1.0).max() > 1e-4:
         raise fileio.fail(CheckpointError, tpath, "holds matrices that are not rotations", field="ref.R_ref", todo=todo)
     for k in ("sigma_t", "sigma_r"):
         if not np.all(getattr(ref, k) > 0):
             raise fileio.fail(CheckpointError, tpath, "must hold positive scales", field=f"ref.{k}", todo=todo)
+    smoothing = meta.get("smoothing", {})
+    if not isinstance(smoothing, dict):
+        raise fileio.fail(CheckpointError, jpath, "must be a JSON object", field="smoothing", todo=todo)
     model = cls(cfg, ref, vnet, fnet)
     model.info.update(info)
+    model.smoothing = smoothing
     return model
 
 

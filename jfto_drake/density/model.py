@@ -25,6 +25,7 @@ import torch
 from jfto_drake.errors import JftoError
 
 from . import chart as C
+from . import smoothing as SM
 from .fast import calibrate_guard, distillation_points, exact_targets, fit_scalar_net
 from .flow import exact_log_prob_z, integrate_forward, train_flow_matching
 from .networks import ScalarNet, VelocityNet, phase_features, phase_features_np, scalar_net_np
@@ -38,10 +39,17 @@ class DensityInputError(JftoError, ValueError):
 class FlowDensityCfg:
     """Options of :meth:`FlowDensity.fit` (one place for the defaults)."""
 
-    n_phase: int = 64  #: phase grid the demonstrations are resampled on
-    bandwidth_t: float = 0.01  #: kernel noise added to demonstrations [m] (also the scale floor)
-    bandwidth_r: float = 0.05  #: kernel noise in rotation [rad]
-    interpolate_phase: bool = True  #: train at continuous phases (demos interpolated on the grid)
+    n_phase: int = 64  #: phase grid the demonstrations are resampled on (fit_arrays: the arrays' frame count)
+    #: kernel noise added to demonstrations, isotropic [m]; None: chosen from the data (:mod:`.smoothing`)
+    bandwidth_t: float | None = None
+    bandwidth_r: float | None = None  #: the same in rotation [rad]
+    #: tracking noise of the demonstrations [m] / [rad], the smallest chosen kernel; None: the
+    #: data set's declaration (``extra.tracking_noise``) or ``smoothing_floor_frac`` of the spread
+    tracking_noise_t: float | None = None
+    tracking_noise_r: float | None = None
+    smoothing_floor_frac: float = 0.05  #: kernel floor as a fraction of each chart dimension's spread
+    smoothing_window: float = 0.05  #: phase half-width of the frames pooled when choosing the kernel
+    interpolate_phase: bool = True  #: train at continuous phases (each draw takes a neighbouring grid frame)
     hidden: int = 128  #: velocity MLP width
     n_layers: int = 3  #: velocity MLP hidden layers
     n_freq: int = 4  #: phase Fourier frequencies
@@ -63,6 +71,81 @@ class FlowDensityCfg:
     fast_over_penalty: float = 4.0
     fast_grad_weight: float = 0.2
     fast_guard_margin: float = 2.5  #: far-field guard starts this far [chart units] beyond the farthest demonstration
+
+
+_CHART_FLOOR_T = 1e-3  #: floor of the chart's translation scale [m] (normalisation only)
+_CHART_FLOOR_R = 1e-2  #: floor of the chart's rotation scale [rad]
+_ABS_FLOOR_T = 1e-4  #: smallest chosen kernel in translation [m]
+_ABS_FLOOR_R = 1e-3  #: smallest chosen kernel in rotation [rad]
+
+
+def _smoothing_floor(cfg: FlowDensityConfig, ref: C.PhaseReference, Z: np.ndarray) -> np.ndarray:
+    """Smallest kernel standard deviation per chart dimension (6,): the declared tracking
+    noise, else ``smoothing_floor_frac`` of the data's spread, and never below 0.1 mm / 1 mrad."""
+    st, sr = float(np.median(ref.sigma_t)), float(np.median(ref.sigma_r))
+    spread = np.sqrt(np.diag(SM.pooled_covariance(Z)))
+    floor = np.maximum(cfg.smoothing_floor_frac * spread, np.r_[[_ABS_FLOOR_T / st] * 3, [_ABS_FLOOR_R / sr] * 3])
+    if cfg.tracking_noise_t is not None:
+        floor[:3] = np.maximum(floor[:3], cfg.tracking_noise_t / st)
+    if cfg.tracking_noise_r is not None:
+        floor[3:] = np.maximum(floor[3:], cfg.tracking_noise_r / sr)
+    return floor
+
+
+def _declared_tracking_noise(cfg: FlowDensityConfig, demos) -> None:
+    """Fill ``cfg.tracking_noise_t/_r`` (where not given) from the data set's optional
+    ``extra.tracking_noise = {"position_m": .., "rotation_rad": ..}``."""
+    extra = getattr(getattr(demos, "metadata", None), "extra", None) or {}
+    tn = extra.get("tracking_noise")
+    if tn is None:
+        return
+    if not isinstance(tn, dict) or not set(tn) <= {"position_m", "rotation_rad"}:
+        raise DensityInputError('extra.tracking_noise must be {"position_m": float, "rotation_rad": float} (either key optional)')
+    for key, attr in (("position_m", "tracking_noise_t"), ("rotation_rad", "tracking_noise_r")):
+        if key in tn and getattr(cfg, attr) is None:
+            v = tn[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise DensityInputError(f"extra.tracking_noise.{key} must be a finite number >= 0, got {v!r}")
+            setattr(cfg, attr, float(v))
+
+
+class _TrainingDraws:
+    """Training draws of the flow: ``z = m_i + A (Z_di - m_i + L_i e)``, e ~ N(0, I), at phase s.
+
+    ``Z`` (n_demos, T, 6) demonstration chart coordinates on the grid ``phase`` (T,), ``L``
+    (T, 6, 6) the kernel's Cholesky factor per grid point, ``A`` (6, 6) the variance correction
+    and ``m`` (T, 6) the per-phase mean (:mod:`.smoothing`). With ``interpolate``, s is uniform
+    on [0, 1] and the draw takes one of its two neighbouring grid frames, chosen with the linear
+    interpolation weights: the draws at s are a mixture of the two frames' laws and keep their
+    spread (a weighted average of two independent frames would have (1-a)^2 + a^2 of it, half
+    at mid-interval). Without, s is a grid phase.
+    """
+
+    def __init__(self, Z, phase, L, A, m, interpolate: bool):
+        self.Z = torch.as_tensor(Z, dtype=torch.float32)
+        self.phase = torch.as_tensor(phase, dtype=torch.float32)
+        self.L = torch.as_tensor(np.ascontiguousarray(L), dtype=torch.float32)
+        self.A = torch.as_tensor(np.asarray(A), dtype=torch.float32)
+        self.m = torch.as_tensor(np.asarray(m), dtype=torch.float32)
+        self.interpolate = interpolate
+        AL = self.A @ self.L
+        #: (T, 6) standard deviation of the blob around each frame, per chart dimension
+        self.blob_std = torch.sqrt((AL * AL).sum(-1))
+
+    def __call__(self, n: int, g: torch.Generator):
+        n_demos, T = self.Z.shape[:2]
+        d = torch.randint(0, n_demos, (n,), generator=g)
+        if self.interpolate:
+            s = torch.rand(n, generator=g)
+            u = s * (T - 1)
+            i0 = torch.clamp(u.floor().long(), max=T - 2)
+            i = i0 + (torch.rand(n, generator=g) < (u - i0)).long()
+        else:
+            i = torch.randint(0, T, (n,), generator=g)
+            s = self.phase[i]
+        e = (self.L[i] @ torch.randn(n, 6, 1, generator=g))[:, :, 0]
+        z = self.m[i] + (self.Z[d, i] - self.m[i] + e) @ self.A.T
+        return z, s
 
 
 def _as_poses(X_WO: Any, name: str = "X_WO") -> np.ndarray:
@@ -94,6 +177,10 @@ class FlowDensity:
         self.vnet = vnet.float().eval()
         self.fnet = fnet.eval() if fnet is not None else None
         self.info: dict = {}
+        #: the training kernel (see :mod:`.smoothing`): ``mode`` ("chosen" or "fixed"), standard
+        #: deviations ``std_t_m`` / ``std_r_rad`` per axis, and for "chosen" the chart-unit
+        #: covariance, multipliers, floor and leave-one-demonstration-out score; {} when unknown
+        self.smoothing: dict = {}
         self._refresh()
 
     def _refresh(self) -> None:
@@ -115,6 +202,7 @@ class FlowDensity:
         cfg = FlowDensityCfg(**options)
         if not hasattr(demos, "resample"):
             raise DensityInputError("demos must be a DemoSet (with .resample(n_phase)); for arrays use FlowDensity.fit_arrays")
+        _declared_tracking_noise(cfg, demos)
         X = np.asarray(demos.resample(cfg.n_phase), float)
         phase = np.asarray(demos.phase_grid(cfg.n_phase), float) if hasattr(demos, "phase_grid") else np.linspace(0, 1, cfg.n_phase)
         return cls.fit_arrays(X, phase, seed=seed, progress=progress, **asdict(cfg))
@@ -142,30 +230,38 @@ class FlowDensity:
             raise DensityInputError(f"phase must be linspace(0, 1, {T}) (resample the demonstrations first)")
         if not np.all(np.isfinite(X)):
             raise DensityInputError("X_WO contains NaN or inf")
+        if (cfg.bandwidth_t is None) != (cfg.bandwidth_r is None):
+            raise DensityInputError("give both bandwidth_t and bandwidth_r (fixed smoothing) or neither (chosen from the data)")
+        cfg.n_phase = T  # the grid of the reference (and of the checkpoint)
         gen = torch.Generator().manual_seed(seed)
         torch.manual_seed(seed)
-        ref = C.PhaseReference.from_grid(X, cfg.bandwidth_t, cfg.bandwidth_r)
+        fixed = cfg.bandwidth_t is not None
+        if fixed:
+            ref = C.PhaseReference.from_grid(X, cfg.bandwidth_t, cfg.bandwidth_r)
+        else:
+            ref = C.PhaseReference.from_grid(X, _CHART_FLOOR_T, _CHART_FLOOR_R)
         s_flat = np.tile(phase, n_demos)
         z_np, _ = C.chart_np(ref, X.reshape(-1, 4, 4), s_flat)
-        Zg = torch.as_tensor(z_np.reshape(n_demos, T, 6), dtype=torch.float32)
-        bw = np.stack([cfg.bandwidth_t / ref.sigma_t] * 3 + [cfg.bandwidth_r / ref.sigma_r] * 3, -1)  # (T, 6)
-        BWg = torch.as_tensor(bw, dtype=torch.float32)
+        Z = z_np.reshape(n_demos, T, 6)
+        if fixed:
+            bw = np.stack([cfg.bandwidth_t / ref.sigma_t] * 3 + [cfg.bandwidth_r / ref.sigma_r] * 3, -1)  # (T, 6)
+            L_np, A_np, m_np = bw[:, :, None] * np.eye(6), np.eye(6), np.zeros((T, 6))
+            smoothing = {"mode": "fixed", "std_t_m": [cfg.bandwidth_t] * 3, "std_r_rad": [cfg.bandwidth_r] * 3}
+        else:
+            floor = _smoothing_floor(cfg, ref, Z)
+            window = max(1, int(round(cfg.smoothing_window * (T - 1))))
+            sel = SM.choose_kernel(Z, floor, window=window, seed=seed)
+            L_np, A_np, m_np = np.broadcast_to(np.linalg.cholesky(sel["K"]), (T, 6, 6)), sel["A"], sel["m"]
+            smoothing = {"mode": "chosen", **SM.describe(sel["K"], sel["A"], ref.sigma_t, ref.sigma_r),
+                         "kernel_chart": sel["K"].tolist(), "correction": sel["A"].tolist(),
+                         "multipliers": sel["multipliers"].tolist(), "floor_chart": floor.tolist(),
+                         "no_spread_dims": [int(k) for k in np.flatnonzero(sel["flat"])],
+                         "loo_log_lik": sel["loo_log_lik"], "window_frames": window}
+        draws = _TrainingDraws(Z, phase, L_np, A_np, m_np, cfg.interpolate_phase)
         total = cfg.n_iters + (cfg.fast_iters if cfg.fast else 0)
 
         def sample_batch(n: int, g: torch.Generator):
-            d = torch.randint(0, n_demos, (n,), generator=g)
-            if cfg.interpolate_phase:
-                s = torch.rand(n, generator=g)
-                u = s * (T - 1)
-                i0 = torch.clamp(u.floor().long(), max=T - 2)
-                a = (u - i0)[:, None]
-                z = (1 - a) * Zg[d, i0] + a * Zg[d, i0 + 1]
-                b = (1 - a) * BWg[i0] + a * BWg[i0 + 1]
-            else:
-                i0 = torch.randint(0, T, (n,), generator=g)
-                s = torch.as_tensor(phase, dtype=torch.float32)[i0]
-                z, b = Zg[d, i0], BWg[i0]
-            z = z + b * torch.randn(z.shape, generator=g)
+            z, s = draws(n, g)
             return z, phase_features(s, cfg.n_freq)
 
         vnet = VelocityNet(cfg.hidden, cfg.n_layers, cfg.n_freq)
@@ -174,9 +270,10 @@ class FlowDensity:
             sigma_min=cfg.sigma_min, generator=gen, progress=progress, progress_total=total,
         )
         model = cls(cfg, ref, vnet, None)
+        model.smoothing = smoothing
         model.info["flow_losses"] = losses
         if cfg.fast:
-            model._distil(Zg.double().reshape(-1, 6), torch.as_tensor(s_flat), BWg.double().repeat(n_demos, 1), gen, progress, total)
+            model._distil(torch.as_tensor(Z.reshape(-1, 6)), torch.as_tensor(s_flat), draws.blob_std.double().repeat(n_demos, 1), gen, progress, total)
         return model
 
     def _distil(self, z_sup, s_sup, bw_z, gen, progress, total) -> None:

@@ -1,0 +1,254 @@
+"""The flow density at its default settings on analytic laws (``tests/_density_laws.py``), and
+the pieces that set its width: the smoothing chosen by leave-one-demonstration-out likelihood,
+the variance-corrected training draws, the phase interpolation, and checkpoints of any frame
+count. The fits at default settings are slow (~40 s each); the rest runs in seconds.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+from scipy.stats import spearmanr
+
+from jfto_drake import geometry as G
+from jfto_drake.density import DensityInputError, FlowDensity, FlowDensityConfig
+from jfto_drake.density import chart as C
+from jfto_drake.density import model as M
+from jfto_drake.density import smoothing as SM
+
+import _density_laws as DL
+
+TINY = dict(hidden=16, n_layers=2, n_iters=40, batch_size=64, fast_hidden=8, fast_points=256, fast_iters=30,
+            fast_steps=2, exact_steps=2, sample_steps=2)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _one_torch_thread():
+    """Small batched ops: one thread is faster than two on a shared 2-core machine."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _chart_coords(X: np.ndarray, ph: np.ndarray):
+    """Reference and chart coordinates (n_demos, T, 6) of demonstrations, as the fit builds them."""
+    ref = C.PhaseReference.from_grid(X, M._CHART_FLOOR_T, M._CHART_FLOOR_R)
+    z, _ = C.chart_np(ref, X.reshape(-1, 4, 4), np.tile(ph, X.shape[0]))
+    return ref, z.reshape(X.shape[0], len(ph), 6)
+
+
+# ---------------------------------------------------------------- the laws themselves
+def test_law_density_normalised_against_uniform_haar():
+    """Law (d)'s closed form integrates to 1: translation drawn from its exact marginal, rotation
+    uniform on SO(3) (Haar of mass 1, density 1), so the mean weight is the rotation law's mass."""
+    law = DL.LAWS["d"]
+    rng = np.random.default_rng(0)
+    n = 200_000
+    s = rng.random(n)
+    u = rng.normal(size=(n, 3)) * law.std()[:3]
+    R_M, p_M = DL.mean_pose(s)
+    R = Rotation.random(n, random_state=1).as_matrix()
+    X = G.make_pose(R, p_M + np.einsum("nij,nj->ni", R_M, u))
+    log_u = -0.5 * ((u / law.std()[:3]) ** 2).sum(1) - np.log(law.std()[:3]).sum() - 1.5 * np.log(2 * np.pi)
+    w = np.exp(DL.log_density(law, X, s) - log_u)
+    mass, se = w.mean(), w.std() / np.sqrt(n)
+    assert abs(mass - 1.0) < max(4 * se, 0.02), (mass, se)
+
+
+# ---------------------------------------------------------------- smoothing choice
+@pytest.mark.parametrize("key", ["a", "c"])
+def test_chosen_smoothing_beats_the_fixed_floor_held_out(key):
+    """On held-out demonstrations the chosen kernel scores higher than the former fixed
+    1 cm / 0.05 rad kernel, and no common multiplier of the scan scores higher."""
+    X, ph = DL.demos(DL.LAWS[key], np.random.default_rng(0), n_demos=60)
+    ref, Z = _chart_coords(X, ph)
+    floor = M._smoothing_floor(FlowDensityConfig(), ref, Z)
+    sel = SM.choose_kernel(Z, floor, window=1, max_eval=300, max_pool=900)
+    _, Y = SM.deviations(Z)
+    score = SM._LooScore(Y, 1, 300, 900, 0)
+    st, sr = np.median(ref.sigma_t), np.median(ref.sigma_r)
+    K_old = np.diag(np.r_[[0.01 / st] * 3, [0.05 / sr] * 3] ** 2)
+    old = score(K_old, np.eye(6))
+    assert sel["loo_log_lik"] > old + 0.1, (sel["loo_log_lik"], old)
+    assert sel["loo_log_lik"] >= max(v for _, v in sel["loo_log_lik_grid"]) - 1e-9
+    np.testing.assert_allclose(sel["A"] @ (sel["S"] + sel["K"]) @ sel["A"].T, sel["S"], atol=1e-9)
+
+
+def test_chosen_smoothing_resolves_two_modes():
+    """Law (c): modes 5 cm apart along x (8 mm wide): the blob around each demonstration frame
+    is narrower along x than the modes' half distance, and the x multiplier is the smallest
+    translation multiplier (the other axes have no structure finer than their spread)."""
+    law = DL.LAWS["c"]
+    X, ph = DL.demos(law, np.random.default_rng(0), n_demos=60)
+    ref, Z = _chart_coords(X, ph)
+    sel = SM.choose_kernel(Z, M._smoothing_floor(FlowDensityConfig(), ref, Z), window=1, max_eval=300, max_pool=900)
+    d = SM.describe(sel["K"], sel["A"], ref.sigma_t, ref.sigma_r)
+    assert d["std_t_m"][0] < 0.0125, d["std_t_m"]
+    assert sel["multipliers"][0] < min(sel["multipliers"][1:3]), sel["multipliers"]
+
+
+def test_floor_from_declared_tracking_noise():
+    """A declared tracking noise of 8 mm is the smallest blob: law (a)'s 5 mm axis has no spread
+    above it (its kernel is the floor, uncorrected); the other translation axes stay >= 8 mm."""
+    X, ph = DL.demos(DL.LAWS["a"], np.random.default_rng(0), n_demos=60)
+    ref, Z = _chart_coords(X, ph)
+    floor = M._smoothing_floor(FlowDensityConfig(tracking_noise_t=0.008), ref, Z)
+    sel = SM.choose_kernel(Z, floor, window=1, max_eval=300, max_pool=900)
+    d = SM.describe(sel["K"], sel["A"], ref.sigma_t, ref.sigma_r)
+    assert sel["flat"].tolist() == [True, False, False, False, False, False]
+    assert d["std_t_m_range"][0] >= 0.008 * 0.999 * ref.sigma_t.min() / np.median(ref.sigma_t)
+    np.testing.assert_allclose(d["std_t_m"][0], 0.008, rtol=1e-6)
+    assert min(d["std_t_m"][1:]) >= 0.008 * 0.999
+
+
+def test_declared_tracking_noise_read_and_checked():
+    class Meta:
+        extra = {"tracking_noise": {"position_m": 0.002, "rotation_rad": 0.01}}
+
+    class Demos:
+        metadata = Meta()
+
+    cfg = FlowDensityConfig()
+    M._declared_tracking_noise(cfg, Demos())
+    assert (cfg.tracking_noise_t, cfg.tracking_noise_r) == (0.002, 0.01)
+    Meta.extra = {"tracking_noise": {"position_m": -1.0}}
+    with pytest.raises(DensityInputError, match="position_m"):
+        M._declared_tracking_noise(FlowDensityConfig(), Demos())
+    Meta.extra = {"tracking_noise": {"pos": 0.1}}
+    with pytest.raises(DensityInputError, match="tracking_noise must be"):
+        M._declared_tracking_noise(FlowDensityConfig(), Demos())
+    with pytest.raises(DensityInputError, match="both bandwidth_t and bandwidth_r"):
+        FlowDensity.fit_arrays(*DL.demos(DL.LAWS["a"], np.random.default_rng(0), 3, 4), bandwidth_t=0.01, **TINY)
+
+
+# ---------------------------------------------------------------- training draws
+def _draws(Z, L, A, m, interpolate, n=200_000, seed=0):
+    T = Z.shape[1]
+    d = M._TrainingDraws(Z, np.linspace(0, 1, T), L, A, m, interpolate)
+    z, s = d(n, torch.Generator().manual_seed(seed))
+    return z.double().numpy(), s.double().numpy()
+
+
+def test_phase_interpolation_keeps_the_spread_of_independent_frames():
+    """Frames drawn independently, N(0, 1) per coordinate: the draws at continuous phases keep
+    variance 1 (averaging two neighbouring frames with weights (1-a, a), the former scheme, gives
+    E[(1-a)^2 + a^2] = 2/3, computed here too so the check can tell them apart)."""
+    rng = np.random.default_rng(0)
+    n_demos, T = 50, 9
+    Z = rng.normal(size=(n_demos, T, 6))
+    Z = (Z - Z.mean(0)) / Z.std(0, ddof=0)  # exactly mean 0, variance 1 per frame
+    zero = np.zeros((T, 6, 6))
+    z, s = _draws(Z, zero, np.eye(6), np.zeros((T, 6)), True)
+    np.testing.assert_allclose(z.var(0), 1.0, atol=0.02)
+    mid = np.abs((s * (T - 1)) % 1 - 0.5) < 0.1  # the middle of grid intervals
+    np.testing.assert_allclose(z[mid].var(0), 1.0, atol=0.04)
+    a = rng.random(200_000)
+    i0 = rng.integers(0, T - 1, 200_000)
+    d = rng.integers(0, n_demos, 200_000)
+    avg = (1 - a)[:, None] * Z[d, i0] + a[:, None] * Z[d, i0 + 1]
+    assert avg.var(0).max() < 0.72
+    # the frame drawn at phase s is a neighbour of s, with the interpolation weights
+    Zc = np.broadcast_to(np.arange(T, dtype=float)[None, :, None], (n_demos, T, 6)).copy()
+    zc, sc = _draws(Zc, zero, np.eye(6), np.zeros((T, 6)), True, n=100_000)
+    u = sc * (T - 1)
+    assert np.all((zc[:, 0] == np.floor(u)) | (zc[:, 0] == np.floor(u) + 1))
+    bins = np.digitize(u, np.linspace(0, T - 1, 33))
+    for b in np.unique(bins)[1:-1]:
+        assert abs(zc[bins == b, 0].mean() - u[bins == b].mean()) < 0.05
+
+
+def test_variance_corrected_draws_keep_the_covariance():
+    """Correlated Gaussian frames smoothed with K = c^2 S: the uncorrected draws have covariance
+    S + K, the corrected ones S (``A (S + K) A^T = S``)."""
+    rng = np.random.default_rng(1)
+    n_demos, T = 200, 5
+    Lc = np.tril(rng.normal(size=(6, 6))) + 3 * np.eye(6)
+    Z = rng.normal(size=(n_demos, T, 6)) @ Lc.T
+    S = SM.pooled_covariance(Z)
+    K = 0.5 ** 2 * S
+    A = SM.correction(S, K, np.zeros(6, bool))
+    m, _ = SM.deviations(Z)
+    L = np.broadcast_to(np.linalg.cholesky(K), (T, 6, 6))
+    zc, _ = _draws(Z, L, A, m, False)
+    zu, _ = _draws(Z, L, np.eye(6), np.zeros((T, 6)), False)
+    sd = np.sqrt(np.diag(S))
+    assert np.abs(np.cov(zc.T) - S).max() / sd.max() ** 2 < 0.03
+    np.testing.assert_allclose(np.diag(np.cov(zu.T)) / np.diag(S), 1.25, rtol=0.03)
+
+
+# ---------------------------------------------------------------- checkpoints
+def test_checkpoint_reload_with_60_frames(tmp_path):
+    """fit_arrays with 60 frames (the config's default n_phase is 64) saves a checkpoint that
+    loads and evaluates identically, smoothing record included."""
+    X, ph = DL.demos(DL.LAWS["a"], np.random.default_rng(0), n_demos=6, T=60)
+    m = FlowDensity.fit_arrays(X, ph, seed=0, **TINY)
+    assert m.config.n_phase == 60 and m.ref.n == 60
+    m.save(tmp_path)
+    m2 = FlowDensity.load(tmp_path)
+    assert m2.config.n_phase == 60
+    assert m2.smoothing == m.smoothing and m.smoothing["mode"] == "chosen"
+    assert len(m2.smoothing["std_t_m"]) == 3 and len(m2.smoothing["std_r_rad"]) == 3
+    Xs, s = X.reshape(-1, 4, 4), np.tile(ph, X.shape[0])
+    np.testing.assert_allclose(m2.log_prob(Xs, s), m.log_prob(Xs, s), atol=1e-10)
+    np.testing.assert_allclose(m2.log_prob(Xs[:20], s[:20], exact=True), m.log_prob(Xs[:20], s[:20], exact=True), atol=1e-10)
+
+
+# ---------------------------------------------------------------- the laws at default settings
+def _held_out(law, seed=1, n=1000):
+    rng = np.random.default_rng(seed)
+    s = rng.random(n)
+    Xh = DL.sample(law, rng, s)
+    Xp = G.perturb(Xh, rng.normal(size=(n, 6)) * law.std())
+    return rng, s, Xh, Xp
+
+
+@pytest.fixture(scope="module", params=sorted(DL.LAWS))
+def fitted(request):
+    law = DL.LAWS[request.param]
+    X, ph = DL.demos(law, np.random.default_rng(0))
+    return law, FlowDensity.fit_arrays(X, ph, seed=0)
+
+
+@pytest.mark.slow
+def test_laws_at_default_settings(fitted):
+    """Held-out mean log p within 0.3 nats of the truth and Spearman >= 0.9 (held-out plus
+    perturbed poses), both paths; law (b)'s conditional log-ratio within 30%; samples' mean and
+    covariance within 10% (worst entry, in the law's standard deviations); at 3 cm / 0.3 rad
+    from held-out poses the fast path exceeds the exact one by > 1 nat on <= 0.5% of poses."""
+    law, m = fitted
+    rng, s, Xh, Xp = _held_out(law)
+    lt, ltp = DL.log_density(law, Xh, s), DL.log_density(law, Xp, s)
+    msg = [law.name]
+    for exact in (True, False):
+        le, lep = m.log_prob(Xh, s, exact=exact), m.log_prob(Xp, s, exact=exact)
+        gap = le.mean() - lt.mean()
+        rho = spearmanr(np.r_[lt, ltp], np.r_[le, lep]).correlation
+        msg.append(f"exact={exact}: gap {gap:+.3f} spearman {rho:.3f}")
+        assert abs(gap) <= 0.3 and rho >= 0.9, msg
+    if hasattr(law, "B"):
+        v1, v2 = DL.conditional_pairs(law)
+        ph = np.repeat(np.linspace(0.05, 0.95, 5), len(v1))
+        X1, X2 = DL.to_poses(np.tile(v1, (5, 1)), ph), DL.to_poses(np.tile(v2, (5, 1)), ph)
+        true = (DL.log_density(law, X1, ph) - DL.log_density(law, X2, ph)).mean()
+        for exact in (True, False):
+            ratio = (m.log_prob(X1, ph, exact=exact) - m.log_prob(X2, ph, exact=exact)).mean() / true
+            msg.append(f"conditional log-ratio exact={exact}: {ratio:.3f} of {true:.2f}")
+            assert abs(ratio - 1) <= 0.3, msg
+    phs = np.linspace(0.05, 0.95, 5)
+    V = np.concatenate([DL.to_local(m.sample(p, 800, seed=int(100 * p)), np.full(800, p)) for p in phs])
+    sd = law.std()
+    mean_err = np.max(np.abs(V.mean(0) - law.mean()) / sd)
+    cov_err = np.max(np.abs(np.cov(V.T) - law.cov()) / np.outer(sd, sd))
+    msg.append(f"samples: mean {mean_err:.3f} cov {cov_err:.3f}")
+    assert mean_err <= 0.1 and cov_err <= 0.1, msg
+    n = 1000
+    a, b = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    a *= (0.03 / np.linalg.norm(a, axis=1))[:, None]
+    b *= (0.3 / np.linalg.norm(b, axis=1))[:, None]
+    Xf = G.make_pose(Xh[:n, :3, :3] @ G.so3_exp(b), Xh[:n, :3, 3] + a)
+    over = ((m.log_prob(Xf, s[:n]) - m.log_prob(Xf, s[:n], exact=True)) > 1.0).mean()
+    msg.append(f"fast > exact + 1 at 3 cm / 0.3 rad: {over:.4f}")
+    print("\n" + "; ".join(msg))
+    assert over <= 0.005, msg
