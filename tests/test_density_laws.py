@@ -5,6 +5,8 @@ count. The fits at default settings are slow (~40 s each); the rest runs in seco
 """
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -16,6 +18,7 @@ from jfto_drake.density import DensityInputError, FlowDensity, FlowDensityConfig
 from jfto_drake.density import chart as C
 from jfto_drake.density import model as M
 from jfto_drake.density import smoothing as SM
+from jfto_drake.errors import CheckpointError
 
 import _density_laws as DL
 
@@ -193,6 +196,12 @@ def test_checkpoint_reload_with_60_frames(tmp_path):
     Xs, s = X.reshape(-1, 4, 4), np.tile(ph, X.shape[0])
     np.testing.assert_allclose(m2.log_prob(Xs, s), m.log_prob(Xs, s), atol=1e-10)
     np.testing.assert_allclose(m2.log_prob(Xs[:20], s[:20], exact=True), m.log_prob(Xs[:20], s[:20], exact=True), atol=1e-10)
+    # a smoothing record that is not a JSON object is refused, naming the file and the field
+    meta = json.loads((tmp_path / "density.json").read_text())
+    meta["smoothing"] = [0.01, 0.05]
+    (tmp_path / "density.json").write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match=r"density\.json.*smoothing"):
+        FlowDensity.load(tmp_path)
 
 
 # ---------------------------------------------------------------- the laws at default settings
