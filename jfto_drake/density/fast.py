@@ -4,17 +4,20 @@ The exact likelihood needs ``4 n_steps`` Jacobian-carrying network passes; an
 optimizer calls it hundreds of times. After the flow is trained we evaluate the exact
 chart log-density ``log q_1(z | s)`` and its gradient at a few thousand points and fit
 ``f(z, s) = -|z|^2 / 2 + MLP(z, s)`` (:class:`.networks.ScalarNet`) to both
-(Sobolev / gradient-matching regression). Points come from three shells:
+(Sobolev / gradient-matching regression). Points come from four shells:
 
 * *support*: demonstrations at random phases plus noise of about one kernel bandwidth;
 * *middle*: the demonstrations plus unit chart noise, and the base N(0, I);
 * *far*: demonstrations displaced by 2 to ``far_radius`` chart units in translation
   and/or rotation (10 to 20 cm and 30 to 60 degrees away is inside this range for
-  centimetre-scale demonstration spread).
+  centimetre-scale demonstration spread);
+* *near*: demonstrations displaced by 0.5 to ``near_radius`` chart units, the distances
+  (a few centimetres, a few tenths of a radian) at which the exact density falls off
+  fastest and a net fitted only to the other shells overshoots it.
 
 Errors are weighted by ``1 / (1 + |y - y_max| / 10)^2`` so the far field (values of
--100 and below) does not swamp the support, and over-estimates on the far shell are
-penalised ``over_penalty`` times more than under-estimates, so the fast density errs
+-100 and below) does not swamp the support, and over-estimates on the far and near
+shells are penalised ``over_penalty`` times more than under-estimates, so the fast density errs
 low away from the data.
 """
 from __future__ import annotations
@@ -29,17 +32,35 @@ from .networks import ScalarNet, VelocityNet
 Tensor = torch.Tensor
 
 
+def _displaced(z_support: Tensor, k: Tensor, lo: float, hi: float, gen: torch.Generator) -> Tensor:
+    """Support points ``z_support[k]`` moved by ``lo`` to ``hi`` chart units in a random
+    direction, in translation, rotation or both (a third each)."""
+    dtype, n = z_support.dtype, k.shape[0]
+    d = torch.randn(n, 6, generator=gen, dtype=dtype)
+    d_t = d[:, :3] / d[:, :3].norm(dim=-1, keepdim=True)
+    d_r = d[:, 3:] / d[:, 3:].norm(dim=-1, keepdim=True)
+    a = lo + (hi - lo) * torch.rand(n, 2, generator=gen, dtype=dtype)
+    mode = torch.randint(0, 3, (n,), generator=gen)  # translation only, rotation only, both
+    a[mode == 0, 1] = 0.0
+    a[mode == 1, 0] = 0.0
+    return z_support[k] + torch.cat([a[:, :1] * d_t, a[:, 1:] * d_r], -1)
+
+
 def distillation_points(
-    z_support: Tensor, s_support: Tensor, bw_z: Tensor, n_points: int, far_radius: float, gen: torch.Generator
+    z_support: Tensor, s_support: Tensor, bw_z: Tensor, n_points: int, far_radius: float, gen: torch.Generator,
+    near_radius: float = 6.0, near_frac: float = 0.0,
 ) -> tuple[Tensor, Tensor, Tensor]:
-    """Chart points (n,6), phases (n,), shell id (n,) (0 support, 1 middle, 2 far).
+    """Chart points (n,6), phases (n,), shell id (n,) (0 support, 1 middle, 2 far, 3 near).
 
     ``z_support`` (M,6) demonstration chart coordinates at phases ``s_support`` (M,);
-    ``bw_z`` (M,6) the kernel bandwidth in chart units at those points.
+    ``bw_z`` (M,6) the kernel bandwidth in chart units at those points. The near shell
+    (``near_frac`` of the points) is the support moved 0.5 to ``near_radius`` chart units.
     """
     dtype = z_support.dtype
     n_sup, n_mid = n_points // 2, n_points // 4
-    n_far = n_points - n_sup - n_mid
+    n_near = int(round(near_frac * n_points))
+    n_mid -= n_near
+    n_far = n_points - n_sup - n_mid - n_near
     M = z_support.shape[0]
 
     def pick(n):
@@ -52,17 +73,12 @@ def distillation_points(
     z_mid = z_support[j] + torch.randn(n_mid, 6, generator=gen, dtype=dtype)
     z_mid[: n_mid // 2] = torch.randn(n_mid // 2, 6, generator=gen, dtype=dtype) * 1.5
     k = pick(n_far)
-    d = torch.randn(n_far, 6, generator=gen, dtype=dtype)
-    d_t = d[:, :3] / d[:, :3].norm(dim=-1, keepdim=True)
-    d_r = d[:, 3:] / d[:, 3:].norm(dim=-1, keepdim=True)
-    a = 2.0 + (far_radius - 2.0) * torch.rand(n_far, 2, generator=gen, dtype=dtype)
-    mode = torch.randint(0, 3, (n_far,), generator=gen)  # translation only, rotation only, both
-    a[mode == 0, 1] = 0.0
-    a[mode == 1, 0] = 0.0
-    z_far = z_support[k] + torch.cat([a[:, :1] * d_t, a[:, 1:] * d_r], -1)
-    z = torch.cat([z_sup, z_mid, z_far])
-    s = torch.cat([s_support[i], s_support[j], s_support[k]])
-    shell = torch.cat([torch.zeros(n_sup), torch.ones(n_mid), torch.full((n_far,), 2.0)]).long()
+    z_far = _displaced(z_support, k, 2.0, far_radius, gen)
+    q = pick(n_near)
+    z_near = _displaced(z_support, q, 0.5, near_radius, gen)
+    z = torch.cat([z_sup, z_mid, z_far, z_near])
+    s = torch.cat([s_support[i], s_support[j], s_support[k], s_support[q]])
+    shell = torch.cat([torch.zeros(n_sup), torch.ones(n_mid), torch.full((n_far,), 2.0), torch.full((n_near,), 3.0)]).long()
     return z, s, shell
 
 
@@ -98,10 +114,13 @@ def fit_scalar_net(
     progress_offset: int = 0,
     progress_total: int | None = None,
 ) -> float:
-    """Gradient-matching regression of ``fnet`` onto (y, g); returns the final loss."""
+    """Gradient-matching regression of ``fnet`` onto (y, g); returns the final loss.
+
+    On the far and near shells (``shell`` >= 2) an excess over the exact value costs
+    ``over_penalty`` times a deficit, so the fast value errs below the exact one there."""
     y_max = y[shell == 0].max()
     w = 1.0 / (1.0 + (y_max - y).clamp(min=0) / 10.0) ** 2
-    far = (shell == 2).to(z.dtype)
+    far = (shell >= 2).to(z.dtype)
     opt = torch.optim.Adam(fnet.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=n_iters, pct_start=0.1)
     total = progress_total or n_iters

@@ -69,6 +69,12 @@ class FlowDensityCfg:
     fast_lr: float = 3e-3
     fast_far_radius: float = 25.0  #: outer radius of the far distillation shell [chart units]
     fast_over_penalty: float = 4.0
+    #: outer radius of the near distillation shell [chart units]: the support moved 0.5 to this far,
+    #: where the exact density falls off within a few kernel widths of the demonstrations
+    fast_near_radius: float = 6.0
+    #: share of the distillation points in the near shell (taken from the middle shell); the
+    #: fast net is penalised ``fast_over_penalty`` times for exceeding the exact value there as far out
+    fast_near_frac: float = 0.25
     fast_grad_weight: float = 0.2
     fast_guard_margin: float = 2.5  #: far-field guard starts this far [chart units] beyond the farthest demonstration
 
@@ -278,7 +284,8 @@ class FlowDensity:
 
     def _distil(self, z_sup, s_sup, bw_z, gen, progress, total) -> None:
         cfg = self.config
-        z, s, shell = distillation_points(z_sup, s_sup, bw_z, cfg.fast_points, cfg.fast_far_radius, gen)
+        z, s, shell = distillation_points(z_sup, s_sup, bw_z, cfg.fast_points, cfg.fast_far_radius, gen,
+                                          near_radius=cfg.fast_near_radius, near_frac=cfg.fast_near_frac)
         z, s = z.float(), s.float()
         feat = phase_features(s, cfg.n_freq)
         y, g = exact_targets(self.vnet, z, feat, cfg.fast_steps)
