@@ -261,3 +261,46 @@ def test_laws_at_default_settings(fitted):
     msg.append(f"fast > exact + 1 at 3 cm / 0.3 rad: {over:.4f}")
     print("\n" + "; ".join(msg))
     assert over <= 0.005, msg
+
+
+# ---------------------------------------------------------------- the fast net's quadratic term
+def test_fast_net_full_precision_numpy_matches_torch():
+    """A correlated precision P = 0.1 I + L L^T: the numpy twin's value and gradient equal
+    torch's (autograd) to float64 rounding."""
+    from jfto_drake.density.networks import ScalarNet, phase_features, phase_features_np, scalar_net_np
+
+    torch.manual_seed(0)
+    net = ScalarNet(16, 2, 2).double()
+    with torch.no_grad():
+        net.curv.copy_(torch.tril(torch.randn(6, 6, dtype=torch.float64)))
+        net.guard.copy_(torch.tensor([0.3, 2.0], dtype=torch.float64))
+    rng = np.random.default_rng(0)
+    z, s = rng.normal(size=(50, 6)) * 1.5, rng.random(50)
+    zt = torch.as_tensor(z).requires_grad_(True)
+    f = net(zt, phase_features(torch.as_tensor(s), 2).double())
+    (g,) = torch.autograd.grad(f.sum(), zt)
+    fn, gn = scalar_net_np(net.numpy_weights(), z, phase_features_np(s, 2))
+    np.testing.assert_allclose(fn, f.detach().numpy(), rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(gn, g.numpy(), rtol=1e-9, atol=1e-9)
+    P = net.curvature().detach().numpy()
+    assert np.abs(P - np.diag(np.diag(P))).max() > 0.1  # the test exercises off-diagonal terms
+
+
+def test_checkpoint_with_diagonal_curvature_loads_as_the_same_precision(tmp_path):
+    """A fast net saved with the former diagonal curvature 0.1 + softplus(c) (fnet.curv of
+    shape (6,)) loads as the precision P = diag(0.1 + softplus(c)) it stood for."""
+    from safetensors.torch import load_file, save_file
+
+    X, ph = DL.demos(DL.LAWS["a"], np.random.default_rng(0), n_demos=6, T=8)
+    m = FlowDensity.fit_arrays(X, ph, seed=0, **TINY)
+    m.save(tmp_path)
+    tensors = load_file(str(tmp_path / "density.safetensors"))
+    c = torch.linspace(-1.0, 2.0, 6)
+    tensors["fnet.curv"] = c
+    save_file(tensors, str(tmp_path / "density.safetensors"))
+    meta = json.loads((tmp_path / "density.json").read_text())
+    meta["shapes"]["fnet.curv"] = [6]
+    (tmp_path / "density.json").write_text(json.dumps(meta))
+    m2 = FlowDensity.load(tmp_path)
+    np.testing.assert_allclose(m2.fnet.curvature().detach().numpy(),
+                               np.diag(0.1 + torch.nn.functional.softplus(c).numpy()), rtol=1e-6, atol=1e-7)

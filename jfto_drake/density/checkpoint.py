@@ -95,6 +95,10 @@ def load_density(cls, directory):
         shapes_only = build("meta")
     except (RuntimeError, ValueError, TypeError, OverflowError) as err:
         raise fileio.fail(CheckpointError, jpath, f"network sizes rejected ({err})", field="config", todo=todo) from None
+    curv = tensors.get("fnet.curv")
+    if curv is not None and tuple(curv.shape) == (6,) and curv.dtype.is_floating_point:
+        # a fast net saved with a diagonal curvature 0.1 + softplus(c): the same precision
+        tensors["fnet.curv"] = torch.diag(torch.sqrt(torch.nn.functional.softplus(curv.double()))).float()
     for net, prefix in zip(shapes_only, ("vnet.", "fnet.")):
         if net is not None:
             _check_shapes(net, tensors, prefix, tpath)

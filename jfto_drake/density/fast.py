@@ -96,6 +96,15 @@ def exact_targets(
     return torch.cat(vals), torch.cat(grads)
 
 
+def initial_curvature(z_support: Tensor) -> Tensor:
+    """Start of :class:`.networks.ScalarNet`'s ``curv`` (6, 6): ``P = 0.1 I + L L^T`` is the
+    precision of the demonstrations' chart coordinates (M, 6) (eigenvalues 0.2 to 100), so the
+    quadratic term already falls off along the directions the data are narrow in."""
+    w, V = torch.linalg.eigh(torch.cov(z_support.double().T))
+    prec = 1.0 / w.clamp(min=1e-2, max=5.0)
+    return torch.linalg.cholesky((V * (prec - 0.1)) @ V.T).float()
+
+
 def fit_scalar_net(
     fnet: ScalarNet,
     z: Tensor,

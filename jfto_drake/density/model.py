@@ -26,7 +26,7 @@ from jfto_drake.errors import JftoError
 
 from . import chart as C
 from . import smoothing as SM
-from .fast import calibrate_guard, distillation_points, exact_targets, fit_scalar_net
+from .fast import calibrate_guard, distillation_points, exact_targets, fit_scalar_net, initial_curvature
 from .flow import exact_log_prob_z, integrate_forward, train_flow_matching
 from .networks import ScalarNet, VelocityNet, phase_features, phase_features_np, scalar_net_np
 
@@ -290,6 +290,8 @@ class FlowDensity:
         feat = phase_features(s, cfg.n_freq)
         y, g = exact_targets(self.vnet, z, feat, cfg.fast_steps)
         fnet = ScalarNet(cfg.fast_hidden, cfg.fast_layers, cfg.n_freq)
+        with torch.no_grad():
+            fnet.curv.copy_(initial_curvature(z_sup))
         loss = fit_scalar_net(
             fnet, z, feat, shell, y, g, n_iters=cfg.fast_iters, lr=cfg.fast_lr,
             over_penalty=cfg.fast_over_penalty, grad_weight=cfg.fast_grad_weight,

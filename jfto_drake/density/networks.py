@@ -86,26 +86,30 @@ class VelocityNet(nn.Module):
 
 
 class ScalarNet(nn.Module):
-    """Distilled chart log-density f(z, s) = -sum_i a_i z_i^2 / 2 + MLP(z, features(s)).
+    """Distilled chart log-density f(z, s) = -z^T P z / 2 + MLP(z, features(s)).
 
-    (N,6), (N,F) -> (N,). ``a_i = 0.1 + softplus(c_i)`` (initially 1) keeps a quadratic
-    decay in every direction whatever the MLP (SiLU, at most linear growth) does far
-    from the data.
+    (N,6), (N,F) -> (N,). ``P = 0.1 I + L L^T``, ``L`` lower triangular (``curv``, initially
+    ``sqrt(0.9) I``; :meth:`FlowDensity._distil` starts it at the data's precision), keeps a
+    quadratic decay in every direction whatever the MLP (SiLU, at most linear growth) does
+    far from the data, also along correlated directions (a rotation tied to the translation)
+    that a diagonal curvature leaves to the MLP.
     """
 
     def __init__(self, hidden: int = 64, n_layers: int = 2, n_freq: int = 4):
         super().__init__()
         self.hidden, self.n_layers, self.n_freq = hidden, n_layers, n_freq
         self.mlp = _MLP(6 + 1 + 2 * n_freq, hidden, n_layers, 1)
-        self.curv = nn.Parameter(torch.full((6,), math.log(math.expm1(0.9))))
+        self.curv = nn.Parameter(torch.eye(6) * math.sqrt(0.9))
         # far-field guard -kappa * relu(|z| - rho0)^2, calibrated after fitting (buffers)
         self.register_buffer("guard", torch.tensor([0.0, 1e9]))
 
     def curvature(self) -> Tensor:
-        return 0.1 + nn.functional.softplus(self.curv)
+        """The precision P (6, 6) of the quadratic term."""
+        L = torch.tril(self.curv)
+        return 0.1 * torch.eye(6, dtype=L.dtype, device=L.device) + L @ L.T
 
     def forward(self, z: Tensor, s_feat: Tensor, guard: bool = True) -> Tensor:
-        f = self.mlp.forward_plain(torch.cat([z, s_feat], -1))[:, 0] - 0.5 * (self.curvature().to(z.dtype) * z * z).sum(-1)
+        f = self.mlp.forward_plain(torch.cat([z, s_feat], -1))[:, 0] - 0.5 * ((z @ self.curvature().to(z.dtype)) * z).sum(-1)
         if guard:
             kappa, rho0 = self.guard[0].to(z.dtype), self.guard[1].to(z.dtype)
             u = torch.sqrt((z * z).sum(-1) + 1e-12)
@@ -113,7 +117,7 @@ class ScalarNet(nn.Module):
         return f
 
     def numpy_weights(self) -> list:
-        """[(W, b) per layer] + [curvature (6,)] as float64 arrays."""
+        """[(W, b) per layer] + [precision P (6, 6), guard (2,)] as float64 arrays."""
         layers = [(l.weight.detach().double().numpy().copy(), l.bias.detach().double().numpy().copy()) for l in self.mlp.layers]
         return layers + [self.curvature().detach().double().numpy().copy(), self.guard.detach().double().numpy().copy()]
 
@@ -131,7 +135,8 @@ def scalar_net_np(weights, z: np.ndarray, s_feat: np.ndarray, need_grad: bool = 
         acts.append((h, sg))
         a = h * sg
     W, b = weights[-1]
-    f = (a @ W.T + b)[:, 0] - 0.5 * (curv * z * z).sum(-1)
+    zP = z @ curv
+    f = (a @ W.T + b)[:, 0] - 0.5 * (zP * z).sum(-1)
     u = np.sqrt((z * z).sum(-1) + 1e-12)
     ex = np.maximum(u - rho0, 0.0)
     f = f - kappa * ex * ex
@@ -140,4 +145,4 @@ def scalar_net_np(weights, z: np.ndarray, s_feat: np.ndarray, need_grad: bool = 
     g = np.broadcast_to(W, (len(z), W.shape[1]))
     for (h, sg), (Wl, _) in zip(reversed(acts), reversed(weights[:-1])):
         g = (g * (sg * (1 + h * (1 - sg)))) @ Wl
-    return f, g[:, :6] - curv * z - (2 * kappa * ex / u)[:, None] * z
+    return f, g[:, :6] - zP - (2 * kappa * ex / u)[:, None] * z
