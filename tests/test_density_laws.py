@@ -255,7 +255,7 @@ def test_laws_at_default_settings(fitted):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="the fast net exceeds the exact value by > 1 nat on 6-13% of poses "
+@pytest.mark.xfail(strict=False, reason="the fast net exceeds the exact value by > 1 nat on 6-16% of poses "
                    "3 cm / 0.3 rad from held-out ones (benchmarks/density_laws.py); the target is 0.5%")
 def test_laws_fast_path_below_exact_near_the_data(fitted):
     """At 3 cm / 0.3 rad from held-out poses the fast path exceeds the exact one by > 1 nat on
