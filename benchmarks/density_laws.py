@@ -3,7 +3,7 @@
     PYTHONPATH=. .venv/bin/python benchmarks/density_laws.py [--laws abcd] [--out FILE] [--seed 0]
         [--set KEY=VALUE ...]
 
-``--set`` passes a setting of ``FlowDensityConfig`` to the fit (a JSON value), e.g.
+``--set`` passes a setting of ``FlowDensityCfg`` to the fit (a JSON value), e.g.
 ``--set fast_near_frac=0.25``; without it the defaults are measured.
 
 For each law: fit ``FlowDensity.fit_arrays`` with defaults to 100 demonstrations x 16
@@ -108,7 +108,7 @@ def main() -> int:
     ap.add_argument("--out", default=None)
     ap.add_argument("--save", default=None, help="directory to save each law's checkpoint in (DIR/<law>)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="a FlowDensityConfig setting for the fit, VALUE in JSON (repeatable)")
+                    help="a FlowDensityCfg setting for the fit, VALUE in JSON (repeatable)")
     args = ap.parse_args()
     options = {}
     for item in args.set:

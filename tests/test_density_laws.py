@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import spearmanr
 
 from jfto_drake import geometry as G
-from jfto_drake.density import DensityInputError, FlowDensity, FlowDensityConfig
+from jfto_drake.density import DensityInputError, FlowDensity, FlowDensityCfg
 from jfto_drake.density import chart as C
 from jfto_drake.density import model as M
 from jfto_drake.density import smoothing as SM
@@ -67,7 +67,7 @@ def test_chosen_smoothing_beats_the_fixed_floor_held_out(key):
     1 cm / 0.05 rad kernel, and no common multiplier of the scan scores higher."""
     X, ph = DL.demos(DL.LAWS[key], np.random.default_rng(0), n_demos=60)
     ref, Z = _chart_coords(X, ph)
-    floor = M._smoothing_floor(FlowDensityConfig(), ref, Z)
+    floor = M._smoothing_floor(FlowDensityCfg(), ref, Z)
     sel = SM.choose_kernel(Z, floor, window=1, max_eval=300, max_pool=900)
     _, Y = SM.deviations(Z)
     score = SM._LooScore(Y, 1, 300, 900, 0)
@@ -86,7 +86,7 @@ def test_chosen_smoothing_resolves_two_modes():
     law = DL.LAWS["c"]
     X, ph = DL.demos(law, np.random.default_rng(0), n_demos=60)
     ref, Z = _chart_coords(X, ph)
-    sel = SM.choose_kernel(Z, M._smoothing_floor(FlowDensityConfig(), ref, Z), window=1, max_eval=300, max_pool=900)
+    sel = SM.choose_kernel(Z, M._smoothing_floor(FlowDensityCfg(), ref, Z), window=1, max_eval=300, max_pool=900)
     d = SM.describe(sel["K"], sel["A"], ref.sigma_t, ref.sigma_r)
     assert d["std_t_m"][0] < 0.0125, d["std_t_m"]
     assert sel["multipliers"][0] < min(sel["multipliers"][1:3]), sel["multipliers"]
@@ -97,7 +97,7 @@ def test_floor_from_declared_tracking_noise():
     above it (its kernel is the floor, uncorrected); the other translation axes stay >= 8 mm."""
     X, ph = DL.demos(DL.LAWS["a"], np.random.default_rng(0), n_demos=60)
     ref, Z = _chart_coords(X, ph)
-    floor = M._smoothing_floor(FlowDensityConfig(tracking_noise_t=0.008), ref, Z)
+    floor = M._smoothing_floor(FlowDensityCfg(tracking_noise_t=0.008), ref, Z)
     sel = SM.choose_kernel(Z, floor, window=1, max_eval=300, max_pool=900)
     d = SM.describe(sel["K"], sel["A"], ref.sigma_t, ref.sigma_r)
     assert sel["flat"].tolist() == [True, False, False, False, False, False]
@@ -113,15 +113,15 @@ def test_declared_tracking_noise_read_and_checked():
     class Demos:
         metadata = Meta()
 
-    cfg = FlowDensityConfig()
+    cfg = FlowDensityCfg()
     M._declared_tracking_noise(cfg, Demos())
     assert (cfg.tracking_noise_t, cfg.tracking_noise_r) == (0.002, 0.01)
     Meta.extra = {"tracking_noise": {"position_m": -1.0}}
     with pytest.raises(DensityInputError, match="position_m"):
-        M._declared_tracking_noise(FlowDensityConfig(), Demos())
+        M._declared_tracking_noise(FlowDensityCfg(), Demos())
     Meta.extra = {"tracking_noise": {"pos": 0.1}}
     with pytest.raises(DensityInputError, match="tracking_noise must be"):
-        M._declared_tracking_noise(FlowDensityConfig(), Demos())
+        M._declared_tracking_noise(FlowDensityCfg(), Demos())
     with pytest.raises(DensityInputError, match="both bandwidth_t and bandwidth_r"):
         FlowDensity.fit_arrays(*DL.demos(DL.LAWS["a"], np.random.default_rng(0), 3, 4), bandwidth_t=0.01, **TINY)
 
