@@ -255,21 +255,21 @@ def test_laws_at_default_settings(fitted):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="the fast net exceeds the exact value by > 1 nat on 6-16% of poses "
-                   "3 cm / 0.3 rad from held-out ones (benchmarks/density_laws.py); the target is 0.5%")
-def test_laws_fast_path_below_exact_near_the_data(fitted):
-    """At 3 cm / 0.3 rad from held-out poses the fast path exceeds the exact one by > 1 nat on
-    <= 0.5% of poses."""
+@pytest.mark.parametrize("d_t, d_r", [(0.01, 0.1), (0.03, 0.3), (0.05, 0.5), (0.1, 1.0)])
+def test_laws_fast_path_below_exact_near_the_data(fitted, d_t, d_r):
+    """At d_t [m] and d_r [rad] from held-out poses (random directions) the fast path exceeds
+    the exact one by > 1 nat on <= 0.5% of poses; 3 cm / 0.3 rad is where the fast net alone
+    overshoots most (6-16% of poses on laws a-c without the whitened guard)."""
     law, m = fitted
     rng, s, Xh, _ = _held_out(law)
     n = 1000
     a, b = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
-    a *= (0.03 / np.linalg.norm(a, axis=1))[:, None]
-    b *= (0.3 / np.linalg.norm(b, axis=1))[:, None]
+    a *= (d_t / np.linalg.norm(a, axis=1))[:, None]
+    b *= (d_r / np.linalg.norm(b, axis=1))[:, None]
     Xf = G.make_pose(Xh[:n, :3, :3] @ G.so3_exp(b), Xh[:n, :3, 3] + a)
     over = ((m.log_prob(Xf, s[:n]) - m.log_prob(Xf, s[:n], exact=True)) > 1.0).mean()
-    print(f"\n{law.name}: fast > exact + 1 nat at 3 cm / 0.3 rad on {over:.4f} of poses")
-    assert over <= 0.005, (law.name, over)
+    print(f"\n{law.name}: fast > exact + 1 nat at {d_t} m / {d_r} rad on {over:.4f} of poses")
+    assert over <= 0.005, (law.name, d_t, d_r, over)
 
 
 # ---------------------------------------------------------------- the fast net's quadratic term
@@ -283,6 +283,7 @@ def test_fast_net_full_precision_numpy_matches_torch():
     with torch.no_grad():
         net.curv.copy_(torch.tril(torch.randn(6, 6, dtype=torch.float64)))
         net.guard.copy_(torch.tensor([0.3, 2.0], dtype=torch.float64))
+        net.guard_w.copy_(torch.tril(torch.randn(6, 6, dtype=torch.float64)) + 2 * torch.eye(6, dtype=torch.float64))
     rng = np.random.default_rng(0)
     z, s = rng.normal(size=(50, 6)) * 1.5, rng.random(50)
     zt = torch.as_tensor(z).requires_grad_(True)
@@ -293,6 +294,7 @@ def test_fast_net_full_precision_numpy_matches_torch():
     np.testing.assert_allclose(gn, g.numpy(), rtol=1e-9, atol=1e-9)
     P = net.curvature().detach().numpy()
     assert np.abs(P - np.diag(np.diag(P))).max() > 0.1  # the test exercises off-diagonal terms
+    assert (net.guard_radius(torch.as_tensor(z)) > 2.0).float().mean() > 0.5  # and the guard
 
 
 def test_checkpoint_with_diagonal_curvature_loads_as_the_same_precision(tmp_path):
@@ -313,3 +315,32 @@ def test_checkpoint_with_diagonal_curvature_loads_as_the_same_precision(tmp_path
     m2 = FlowDensity.load(tmp_path)
     np.testing.assert_allclose(m2.fnet.curvature().detach().numpy(),
                                np.diag(0.1 + torch.nn.functional.softplus(c).numpy()), rtol=1e-6, atol=1e-7)
+
+
+def test_checkpoint_with_plain_radius_guard_loads_unchanged(tmp_path):
+    """A checkpoint saved before the guard was whitened (no fnet.guard_w, a config with
+    fast_guard_margin) loads with its guard in the plain radius |z| and the same values."""
+    from safetensors.torch import load_file, save_file
+
+    X, ph = DL.demos(DL.LAWS["a"], np.random.default_rng(0), n_demos=6, T=8)
+    m = FlowDensity.fit_arrays(X, ph, seed=0, **TINY)
+    assert not torch.equal(m.fnet.guard_w, torch.eye(6))
+    m.fnet.guard_w.copy_(torch.eye(6))
+    m.fnet.guard.copy_(torch.tensor([0.5, 1.5]))  # a guard active on most of the poses below
+    m._refresh()
+    m.save(tmp_path)
+    tensors = load_file(str(tmp_path / "density.safetensors"))
+    del tensors["fnet.guard_w"]
+    save_file(tensors, str(tmp_path / "density.safetensors"))
+    meta = json.loads((tmp_path / "density.json").read_text())
+    del meta["shapes"]["fnet.guard_w"]
+    meta["config"]["fast_guard_margin"] = 2.5
+    for k in ("fast_guard_quantile", "fast_guard_tol"):
+        del meta["config"][k]
+    (tmp_path / "density.json").write_text(json.dumps(meta))
+    m2 = FlowDensity.load(tmp_path)
+    np.testing.assert_array_equal(m2.fnet.guard_w.numpy(), np.eye(6))
+    Xs, s = X.reshape(-1, 4, 4), np.tile(ph, X.shape[0])
+    z, _ = C.chart_np(m.ref, Xs, s)
+    assert (np.linalg.norm(z, axis=1) > 1.5).mean() > 0.5
+    np.testing.assert_allclose(m2.log_prob(Xs, s), m.log_prob(Xs, s), atol=1e-10)

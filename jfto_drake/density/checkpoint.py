@@ -65,8 +65,11 @@ def load_density(cls, directory):
             f"{jpath}: format {meta.get('format')!r} version {meta.get('format_version')!r}; this jfto_drake reads "
             f"{FORMAT!r} version {FORMAT_VERSION}. Retrain with `jfto train density`."
         )
-    config = fileio.check_config(fileio.require(meta, "config", dict, jpath, CheckpointError, todo=todo),
-                                 FlowDensityCfg, jpath, CheckpointError)
+    config = dict(fileio.require(meta, "config", dict, jpath, CheckpointError, todo=todo))
+    # a setting of checkpoints saved before the guard was whitened: the start of the plain-radius
+    # guard, which the saved fnet.guard already holds
+    config.pop("fast_guard_margin", None)
+    config = fileio.check_config(config, FlowDensityCfg, jpath, CheckpointError)
     if not isinstance(meta.get("has_fast", False), bool):
         raise fileio.fail(CheckpointError, jpath, f"is {meta['has_fast']!r}, expected true or false",
                           field="has_fast", todo=todo)
@@ -99,6 +102,9 @@ def load_density(cls, directory):
     if curv is not None and tuple(curv.shape) == (6,) and curv.dtype.is_floating_point:
         # a fast net saved with a diagonal curvature 0.1 + softplus(c): the same precision
         tensors["fnet.curv"] = torch.diag(torch.sqrt(torch.nn.functional.softplus(curv.double()))).float()
+    if meta.get("has_fast") and "fnet.guard" in tensors and "fnet.guard_w" not in tensors:
+        # a fast net saved before the guard was whitened: its guard is in the plain radius |z|
+        tensors["fnet.guard_w"] = torch.eye(6)
     for net, prefix in zip(shapes_only, ("vnet.", "fnet.")):
         if net is not None:
             _check_shapes(net, tensors, prefix, tpath)

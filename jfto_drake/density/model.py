@@ -26,7 +26,7 @@ from jfto_drake.errors import JftoError
 
 from . import chart as C
 from . import smoothing as SM
-from .fast import calibrate_guard, distillation_points, exact_targets, fit_scalar_net, initial_curvature
+from .fast import calibrate_guard, distillation_points, exact_targets, fit_scalar_net, guard_whitening, initial_curvature
 from .flow import exact_log_prob_z, integrate_forward, train_flow_matching
 from .networks import ScalarNet, VelocityNet, phase_features, phase_features_np, scalar_net_np
 
@@ -76,7 +76,10 @@ class FlowDensityCfg:
     #: fast net is penalised ``fast_over_penalty`` times for exceeding the exact value there as far out
     fast_near_frac: float = 0.25
     fast_grad_weight: float = 0.2
-    fast_guard_margin: float = 2.5  #: far-field guard starts this far [chart units] beyond the farthest demonstration
+    #: the guard starts at this quantile of the demonstrations' whitened radius (:func:`.fast.calibrate_guard`)
+    fast_guard_quantile: float = 0.99
+    #: nats the fast value may exceed the exact one on distillation points beyond the guard's start
+    fast_guard_tol: float = 0.5
 
 
 _CHART_FLOOR_T = 1e-3  #: floor of the chart's translation scale [m] (normalisation only)
@@ -298,8 +301,9 @@ class FlowDensity:
             batch_size=cfg.fast_batch, generator=gen,
             progress=progress, progress_offset=cfg.n_iters, progress_total=total,
         )
-        rho0 = float(z_sup.norm(dim=-1).max()) + cfg.fast_guard_margin
-        kappa = calibrate_guard(fnet, z, feat, y, rho0)
+        Gw = guard_whitening(z_sup)
+        rho0 = float(torch.quantile((z_sup.double() @ Gw).norm(dim=-1), cfg.fast_guard_quantile))
+        kappa = calibrate_guard(fnet, z, feat, y, rho0, Gw, tol=cfg.fast_guard_tol)
         self.fnet = fnet.eval()
         self.info["distill_loss"] = loss
         self.info["guard_kappa"], self.info["guard_rho0"] = kappa, rho0

@@ -92,7 +92,8 @@ class ScalarNet(nn.Module):
     ``sqrt(0.9) I``; :meth:`FlowDensity._distil` starts it at the data's precision), keeps a
     quadratic decay in every direction whatever the MLP (SiLU, at most linear growth) does
     far from the data, also along correlated directions (a rotation tied to the translation)
-    that a diagonal curvature leaves to the MLP.
+    that a diagonal curvature leaves to the MLP. Minus the guard :meth:`guard_term`, which
+    holds the value below the exact density away from the data (:func:`.fast.calibrate_guard`).
     """
 
     def __init__(self, hidden: int = 64, n_layers: int = 2, n_freq: int = 4):
@@ -100,8 +101,10 @@ class ScalarNet(nn.Module):
         self.hidden, self.n_layers, self.n_freq = hidden, n_layers, n_freq
         self.mlp = _MLP(6 + 1 + 2 * n_freq, hidden, n_layers, 1)
         self.curv = nn.Parameter(torch.eye(6) * math.sqrt(0.9))
-        # far-field guard -kappa * relu(|z| - rho0)^2, calibrated after fitting (buffers)
+        # guard -kappa * relu(r - rho0)^2 in the whitened radius r = |z G|, calibrated after
+        # fitting (buffers; G = I, the plain radius, in checkpoints saved before G existed)
         self.register_buffer("guard", torch.tensor([0.0, 1e9]))
+        self.register_buffer("guard_w", torch.eye(6))
 
     def curvature(self) -> Tensor:
         """The precision P (6, 6) of the quadratic term."""
@@ -111,22 +114,31 @@ class ScalarNet(nn.Module):
     def forward(self, z: Tensor, s_feat: Tensor, guard: bool = True) -> Tensor:
         f = self.mlp.forward_plain(torch.cat([z, s_feat], -1))[:, 0] - 0.5 * ((z @ self.curvature().to(z.dtype)) * z).sum(-1)
         if guard:
-            kappa, rho0 = self.guard[0].to(z.dtype), self.guard[1].to(z.dtype)
-            u = torch.sqrt((z * z).sum(-1) + 1e-12)
-            f = f - kappa * torch.clamp(u - rho0, min=0.0) ** 2
+            f = f - self.guard_term(z)
         return f
 
+    def guard_radius(self, z: Tensor) -> Tensor:
+        """The guard's whitened radius ``|z G|`` (N,)."""
+        zw = z @ self.guard_w.to(z.dtype)
+        return torch.sqrt((zw * zw).sum(-1) + 1e-12)
+
+    def guard_term(self, z: Tensor) -> Tensor:
+        """``kappa * relu(|z G| - rho0)^2`` (N,), subtracted from the value."""
+        kappa, rho0 = self.guard[0].to(z.dtype), self.guard[1].to(z.dtype)
+        return kappa * torch.clamp(self.guard_radius(z) - rho0, min=0.0) ** 2
+
     def numpy_weights(self) -> list:
-        """[(W, b) per layer] + [precision P (6, 6), guard (2,)] as float64 arrays."""
+        """[(W, b) per layer] + [precision P (6, 6), guard (2,), whitening G (6, 6)] as float64 arrays."""
         layers = [(l.weight.detach().double().numpy().copy(), l.bias.detach().double().numpy().copy()) for l in self.mlp.layers]
-        return layers + [self.curvature().detach().double().numpy().copy(), self.guard.detach().double().numpy().copy()]
+        return layers + [self.curvature().detach().double().numpy().copy(), self.guard.detach().double().numpy().copy(),
+                         self.guard_w.detach().double().numpy().copy()]
 
 
 def scalar_net_np(weights, z: np.ndarray, s_feat: np.ndarray, need_grad: bool = True):
     """numpy twin of :class:`ScalarNet`: value (N,) and d/dz (N,6) by a hand-written backward."""
     x = np.concatenate([z, s_feat], -1)
-    curv, (kappa, rho0) = weights[-2], weights[-1]
-    weights = weights[:-2]
+    curv, (kappa, rho0), Gw = weights[-3], weights[-2], weights[-1]
+    weights = weights[:-3]
     acts = []
     a = x
     for W, b in weights[:-1]:
@@ -137,7 +149,8 @@ def scalar_net_np(weights, z: np.ndarray, s_feat: np.ndarray, need_grad: bool = 
     W, b = weights[-1]
     zP = z @ curv
     f = (a @ W.T + b)[:, 0] - 0.5 * (zP * z).sum(-1)
-    u = np.sqrt((z * z).sum(-1) + 1e-12)
+    zw = z @ Gw
+    u = np.sqrt((zw * zw).sum(-1) + 1e-12)
     ex = np.maximum(u - rho0, 0.0)
     f = f - kappa * ex * ex
     if not need_grad:
@@ -145,4 +158,4 @@ def scalar_net_np(weights, z: np.ndarray, s_feat: np.ndarray, need_grad: bool = 
     g = np.broadcast_to(W, (len(z), W.shape[1]))
     for (h, sg), (Wl, _) in zip(reversed(acts), reversed(weights[:-1])):
         g = (g * (sg * (1 + h * (1 - sg)))) @ Wl
-    return f, g[:, :6] - zP - (2 * kappa * ex / u)[:, None] * z
+    return f, g[:, :6] - zP - (2 * kappa * ex / u)[:, None] * (zw @ Gw.T)
