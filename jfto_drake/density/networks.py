@@ -85,6 +85,16 @@ class VelocityNet(nn.Module):
         return v, torch.diagonal(J, dim1=-2, dim2=-1).sum(-1)
 
 
+def _eye6(value: float = 1.0) -> Tensor:
+    """``value`` times the 6x6 identity on the current default device, by filling a zero matrix:
+    on the meta device (:func:`.checkpoint.load_density` builds the nets there first)
+    ``torch.eye`` and arithmetic import torch's reference implementations, about 2 s of a
+    checkpoint's first load."""
+    a = torch.zeros(6, 6)
+    a.diagonal().fill_(value)
+    return a
+
+
 class ScalarNet(nn.Module):
     """Distilled chart log-density f(z, s) = -z^T P z / 2 + MLP(z, features(s)).
 
@@ -100,11 +110,11 @@ class ScalarNet(nn.Module):
         super().__init__()
         self.hidden, self.n_layers, self.n_freq = hidden, n_layers, n_freq
         self.mlp = _MLP(6 + 1 + 2 * n_freq, hidden, n_layers, 1)
-        self.curv = nn.Parameter(torch.eye(6) * math.sqrt(0.9))
+        self.curv = nn.Parameter(_eye6(math.sqrt(0.9)))
         # guard -kappa * relu(r - rho0)^2 in the whitened radius r = |z G|, calibrated after
         # fitting (buffers; G = I, the plain radius, in checkpoints saved before G existed)
         self.register_buffer("guard", torch.tensor([0.0, 1e9]))
-        self.register_buffer("guard_w", torch.eye(6))
+        self.register_buffer("guard_w", _eye6())
 
     def curvature(self) -> Tensor:
         """The precision P (6, 6) of the quadratic term."""
