@@ -218,7 +218,7 @@ class Planner:
         """
         from jfto_drake.constraints import ConstraintError, find_conflicts
         from jfto_drake.planning.planner import PlannerConfigError, plan
-        from jfto_drake.planning.report import build_report
+        from jfto_drake.planning.report import build_report, density_smoothing
 
         cfg = replace(self.cfg, **cfg_overrides, user_constraints=tuple(self.constraints))
         if self.constraints and cfg.parameterization == "bspline":
@@ -243,6 +243,7 @@ class Planner:
         report = build_report(result, self.task.name, cfg.method, cfg.solver, cfg.seed,
                               extra_timing={"load_models_s": self.load_s, "models_trained": self._load_info["trained"]})
         report["model_cache"] = self._load_info["cache_dir"]
+        report["density_smoothing"] = density_smoothing(getattr(ctx, "density", None))
         report["task_dir"] = None if self.task.dir is None else str(Path(self.task.dir).resolve())
         windows = ctx.collision_windows() if hasattr(ctx, "collision_windows") else None
         if windows is not None:  # the lift-off window and the contact phases, and where each came from

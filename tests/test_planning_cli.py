@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -70,6 +71,10 @@ def test_jfto_plan_whole_job_and_independent_verification(drill_dir, tmp_path):
     for k in ("avg_dist_diff_m", "avg_rot_diff_rad", "avg_log_density", "min_clearance_m"):
         assert rep["metrics"][k] is not None and np.isfinite(rep["metrics"][k])
     assert (out / "scene.html").stat().st_size > 10_000
+    # the density's training kernel, chosen from the data, is the checkpoint's record
+    meta = json.loads((Path(rep["model_cache"]) / "density" / "density.json").read_text())
+    assert rep["density_smoothing"] == meta["smoothing"] and rep["density_smoothing"]["mode"] == "chosen"
+    assert all(0 < s < 0.05 for s in rep["density_smoothing"]["std_t_m"]), rep["density_smoothing"]
     # the second run loads the cached models instead of training them
     assert main(argv[:-1] + [str(tmp_path / "out2")]) == 0
     rep2 = json.loads((tmp_path / "out2" / "report.json").read_text())

@@ -37,6 +37,12 @@ def _clean(x: Any) -> Any:
     return x
 
 
+def density_smoothing(density) -> dict:
+    """The density's training kernel for report.json (``FlowDensity.smoothing``: how it was chosen,
+    per-axis standard deviations in m and rad); {} for a density that does not record one."""
+    return _clean(dict(getattr(density, "smoothing", None) or {}))
+
+
 def build_report(result, task: str, method: str, solver: str, seed: int, extra_timing: dict | None = None) -> dict:
     """The report dictionary of one plan (see the module docstring)."""
     best = result.best

@@ -17,7 +17,7 @@ from typing import Callable
 from jfto_drake.task_models import ContextFactory, ModelCfg, load_context
 from .planner import PlannerCfg, plan
 from .problem import ProblemCfg
-from .report import build_report, write_outputs
+from .report import build_report, density_smoothing, write_outputs
 
 
 @dataclass
@@ -64,6 +64,7 @@ def run_plan_job(job: PlanJob, progress: Callable | None = None, scene_writer: C
                           extra_timing={"load_models_s": t_load, "models_trained": info["trained"],
                                         "load_stages_s": info.get("stages_s")})
     report["model_cache"] = info["cache_dir"]
+    report["density_smoothing"] = density_smoothing(getattr(ctx, "density", None))
     report["task_dir"] = str(Path(task_dir).resolve())
     windows = ctx.collision_windows() if hasattr(ctx, "collision_windows") else None
     if windows is not None:  # the lift-off window and the contact phases, and where each came from
