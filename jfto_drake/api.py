@@ -241,7 +241,8 @@ class Planner:
             result = plan(ctx, cfg, ctx_factory=factory, progress=self.progress, path_checker=self._path_checker,
                           starts=self._starts)
         report = build_report(result, self.task.name, cfg.method, cfg.solver, cfg.seed,
-                              extra_timing={"load_models_s": self.load_s, "models_trained": self._load_info["trained"]})
+                              extra_timing={"load_models_s": self.load_s, "models_trained": self._load_info["trained"],
+                                            "load_stages_s": self._load_info.get("stages_s")})
         report["model_cache"] = self._load_info["cache_dir"]
         report["density_smoothing"] = density_smoothing(getattr(ctx, "density", None))
         report["task_dir"] = None if self.task.dir is None else str(Path(self.task.dir).resolve())

@@ -79,6 +79,9 @@ def test_jfto_plan_whole_job_and_independent_verification(drill_dir, tmp_path):
     assert main(argv[:-1] + [str(tmp_path / "out2")]) == 0
     rep2 = json.loads((tmp_path / "out2" / "report.json").read_text())
     assert rep["timing"]["models_trained"] is True and rep2["timing"]["models_trained"] is False
+    # the stages of loading: trained the first time, loaded the second
+    assert {"density", "field", "context"} <= set(rep["timing"]["load_stages_s"]), rep["timing"]
+    assert "density" not in rep2["timing"]["load_stages_s"] and "context" in rep2["timing"]["load_stages_s"]
 
 
 def test_jfto_plan_bad_task_is_a_clear_error(tmp_path, capsys):
