@@ -220,7 +220,7 @@ def test_checkpoint_json_list_or_not_utf8(checkpoints, kind, content, needle, tm
     (lambda m: m.pop("config"), "field 'config': missing"),
     (lambda m: m["config"].update(hidden="8"), "field 'config.hidden': is '8'"),
     (lambda m: m["config"].update(n_phase=4.5), "field 'config.n_phase'"),
-    (lambda m: m["config"].update(bandwidth_t=None), "field 'config.bandwidth_t'"),
+    (lambda m: m["config"].update(bandwidth_t="1cm"), "field 'config.bandwidth_t'"),   # None is valid: chosen from the data
     (lambda m: m["config"].update(layers_of_doom=3), "unknown settings ['layers_of_doom']"),
     (lambda m: m.update(has_fast="yes"), "field 'has_fast'"),
     (lambda m: m.update(config=[1, 2]), "field 'config'"),
