@@ -56,22 +56,6 @@ def default_ycb_dir() -> Path:
 
 
 # -- objects ------------------------------------------------------------------------------
-def read_obj(path: Path) -> M.Mesh:
-    """Vertices and triangles of a Wavefront OBJ file (polygons fanned into triangles)."""
-    V, F = [], []
-    with open(path, encoding="utf-8", errors="replace") as fh:
-        for line in fh:
-            if line.startswith("v "):
-                V.append([float(x) for x in line.split()[1:4]])
-            elif line.startswith("f "):
-                idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
-                idx = [i - 1 if i > 0 else len(V) + i for i in idx]
-                F += [[idx[0], idx[j], idx[j + 1]] for j in range(1, len(idx) - 1)]
-    if not V or not F:
-        raise ValueError(f"{path}: no vertices or faces (an OBJ mesh with 'v' and 'f' lines is expected)")
-    return np.asarray(V, float), np.asarray(F, np.int64)
-
-
 def _bottom_centred(V: np.ndarray) -> np.ndarray:
     lo, hi = V.min(0), V.max(0)
     return V - [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]
@@ -81,6 +65,8 @@ def _ycb(ycb_dir: Path | None, name: str, file: str = "mesh.obj") -> M.Mesh | No
     if ycb_dir is None:
         return None
     f = Path(ycb_dir) / name / file
+    from jfto_drake.perception.obj import read_obj
+
     return read_obj(f) if f.is_file() else None
 
 
