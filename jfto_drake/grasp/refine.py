@@ -64,16 +64,26 @@ def ascend_feasibility(
     X = np.array(X_OG, dtype=float).reshape(-1, 4, 4)
     D = np.array([l_t * l_t] * 3 + [l_r * l_r] * 3)
     s = np.full(len(X), float(step))
-    for k in range(steps):
-        z_now, g = model.logit_grad(X)
-        norm = np.sqrt(np.einsum("ni,i,ni->n", g, D, g))[:, None]
-        if not line_search:
+    if not line_search:
+        for k in range(steps):
+            _, g = model.logit_grad(X)
+            norm = np.sqrt(np.einsum("ni,i,ni->n", g, D, g))[:, None]
             s_k = step * (1.0 - 0.9 * k / max(1, steps - 1))
             X = G.perturb(X, s_k * D * g / np.maximum(norm, 1e-12))
-            continue
+        return X
+    if steps == 0:
+        return X
+    # one model evaluation per step: the value and gradient at the trial point, kept for the
+    # poses that move there (the others keep theirs); the last trial needs only the value
+    z_now, g = (np.array(a) for a in model.logit_grad(X))
+    for k in range(steps):
+        norm = np.sqrt(np.einsum("ni,i,ni->n", g, D, g))[:, None]
         X_try = G.perturb(X, s[:, None] * D * g / np.maximum(norm, 1e-12))
-        z_try = model.logit(X_try)
+        last = k == steps - 1
+        z_try, g_try = (model.logit(X_try), None) if last else model.logit_grad(X_try)
         up = z_try >= z_now
         X[up] = X_try[up]
+        if not last:
+            z_now[up], g[up] = z_try[up], g_try[up]
         s = np.where(up, np.minimum(s * grow, step), np.maximum(s * 0.5, min_step))
     return X
