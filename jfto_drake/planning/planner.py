@@ -622,15 +622,24 @@ def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = N
     serve both passes. ``timing["passes"]`` lists each pass; ``timing`` totals both; the result is
     the second pass's unless only the first verified.
     """
+    def run_pass(c: PlannerCfg) -> PlanResult:
+        return _plan_pass(ctx, c, ctx_factory, path_checker, progress, starts, grasp_checker)
+
+    return plan_passes(run_pass, ctx, cfg)
+
+
+def plan_passes(run_pass: Callable[[PlannerCfg], PlanResult], ctx: PlanningContext, cfg: PlannerCfg) -> PlanResult:
+    """The passes of :func:`plan` around ``run_pass(cfg) -> PlanResult`` (one pass of the planner
+    with that configuration): one pass, or with ``cfg.grasp_geometry == "retry"`` a first pass
+    without the smooth grasp tests and a second with them when the first needs it."""
     t0 = time.perf_counter()
     if cfg.grasp_geometry != "retry" or ctx.grasp_geometry() is None:
-        r = _plan_pass(ctx, cfg, ctx_factory, path_checker, progress, starts, grasp_checker)
+        r = run_pass(cfg)
         r.timing["passes"] = [_pass_summary(r, _grasp_geometry(ctx, cfg) is not None)]
         return r
     from dataclasses import replace
 
-    r1 = _plan_pass(ctx, replace(cfg, grasp_geometry="never"), ctx_factory, path_checker, progress, starts,
-                    grasp_checker)
+    r1 = run_pass(replace(cfg, grasp_geometry="never"))
     passes = [_pass_summary(r1, False)]
     unflush = _unflush(r1, cfg) if r1.success else None
     if r1.success:
@@ -639,8 +648,7 @@ def plan(ctx: PlanningContext, cfg: PlannerCfg, ctx_factory: Callable | None = N
                                             not any(_rejected_grasp_geometrically(c) for c in r1.candidates)):
         r1.timing["passes"] = passes
         return r1
-    r2 = _plan_pass(ctx, replace(cfg, grasp_geometry="always"), ctx_factory, path_checker, progress, starts,
-                    grasp_checker)
+    r2 = run_pass(replace(cfg, grasp_geometry="always"))
     passes.append(_pass_summary(r2, True))
     # the second pass's plan unless only the first verified (then the first's, not flush)
     r = r1 if (r1.success and not r2.success) else r2
