@@ -11,6 +11,10 @@ from jfto_drake.bench import generalisation as GS
 from jfto_drake.data.demoset import DemoSet
 
 
+#: tasks whose object rests on blocks this high above the table (metres)
+RAISED = {"gen_stir_spatula": 0.04, "gen_obstacle_hammer": 0.04}
+
+
 @pytest.fixture(scope="module")
 def suite(tmp_path_factory):
     out = tmp_path_factory.mktemp("gen")
@@ -31,7 +35,7 @@ def test_suite_builds_seven_loadable_tasks_without_generator_fields(suite):
         P = ds.object_points_O
         for dm in ds:
             low0 = (P @ dm.X_WO[0, :3, :3].T + dm.X_WO[0, :3, 3])[:, 2].min()
-            assert abs(low0 - 0.04 * (d.name == "gen_stir_spatula")) < 2e-3, (d.name, low0)   # at rest on the scene
+            assert abs(low0 - RAISED.get(d.name, 0.0)) < 2e-3, (d.name, low0)   # at rest on the scene
             # the hand (H rigid on the object) stays in the demonstrator's reach shell, tracking noise aside
             X_OH = np.linalg.inv(dm.X_WO[0]) @ dm.X_WH
             r = np.linalg.norm((dm.X_WO @ X_OH)[:, :3, 3] - extra["suite"]["human_arm"]["shoulder_W"], axis=1)
@@ -87,3 +91,22 @@ def test_rows_carry_the_failure_reason(suite, tmp_path, monkeypatch):
     assert s["verified_share"] == pytest.approx(2 / 14) and s["held_share"] == 0.0   # no plan.npz: not simulated
     md = GS.generalisation_markdown(rows)
     assert "collision at phase 0.81" in md and "| gen_handover_can | 1 | yes | — | 0.0120 |" in md
+
+
+def test_the_human_grasp_at_rest_keeps_the_gripper_above_the_table(suite):
+    """The human's grasp, mapped to the Piper's gripper, leaves its finger and palm boxes 1 cm or more
+    above the table at the rest pose of every demonstration: where a grasp near the human's reaches
+    into the table (a tool lying flat, pinched from above) the task cannot be planned."""
+    from jfto_drake.robot import Piper
+    from jfto_drake.task_models import grasp_gripper, human_grasps_gripper_O
+
+    dims = grasp_gripper(Piper())
+    boxes = np.concatenate([dims.finger_boxes, dims.palm_box[None]])
+    corners = np.array([[b[i, 0], b[j, 1], b[k, 2]] for b in boxes for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    out, dirs = suite
+    for d in dirs:
+        ds = DemoSet.load(d)
+        for dm, X_OG in zip(ds, human_grasps_gripper_O(ds)):
+            X_WG = dm.X_WO[0] @ X_OG
+            low = (corners @ X_WG[:3, :3].T + X_WG[:3, 3])[:, 2].min()
+            assert low > 0.01, (d.name, dm.name, low)

@@ -42,7 +42,7 @@ from jfto_drake import geometry as G
 from jfto_drake.data import mesh as M
 from jfto_drake.data.tasks import human_motion as H
 
-SUITE_VERSION = 1
+SUITE_VERSION = 2
 N_DEMOS = 10
 N_OBJECT_POINTS = 3000
 TASKS = ("gen_handover_can", "gen_shelf_bottle", "gen_insert_peg", "gen_obstacle_hammer", "gen_turnover_box",
@@ -157,6 +157,20 @@ def _holder_points(c, rng, size=(0.08, 0.08, 0.06), hole_r: float = 0.018, hole_
     b = rng.uniform(0, 2 * np.pi, 300)
     bottom = np.c_[rr * np.cos(b), rr * np.sin(b), np.full(300, hole_bottom)]
     return np.concatenate([P, wall, bottom]) + np.asarray(c, float)
+
+
+def _rest_blocks(V: np.ndarray, x_at: tuple, lift: float, size=(0.04, 0.06)) -> list[M.Mesh]:
+    """Blocks under a lying object (vertices ``V`` in O, its origin ``-min z`` above its lowest
+    point), centred at ``x_at`` along x_O: each reaches up to the object's underside there when
+    the lowest point is ``lift`` above the table (the mesh in O; place it with the object's pose)."""
+    z_low = V[:, 2].min()
+    out = []
+    for x in x_at:
+        sel = np.abs(V[:, 0] - x) < size[0] / 2
+        under = V[sel, 2].min() if np.any(sel) else z_low
+        h = lift + under - z_low
+        out.append(M.box((size[0], size[1], h), (x, 0.0, z_low - lift + h / 2)))
+    return out
 
 
 # -- grasps -------------------------------------------------------------------------------
@@ -346,13 +360,21 @@ def suite_tasks(ycb_dir: Path | None = None, seed: int = 0) -> list[SuiteTask]:
         V, F, src = _hammer_O(ycb[0]), ycb[1], "ycb:YcbHammer (collision_vhacd)"
     else:
         (V, F), src = _mallet(), "procedural:mallet"
+    # it lies on two rest blocks, at the start and at the goal: on the table top a pinch from
+    # above puts the fingertips (2.3 cm past the pads' centre) below a 3 cm thick handle
     zh, th = -V[:, 2].min(), float(np.ptp(V[:, 2]))
+    lift_h, carry_W = 0.04, np.array([0.0, 0.40, 0.0])
+    hammer_start = np.array([0.30, -0.20, lift_h + zh])
+    hammer_blocks = _rest_blocks(V, (V[:, 0].min() + 0.03, V[:, 0].max() - 0.03), lift_h)
+    X_h = _yaw_pose(hammer_start, 0.0)
     wall = [M.box((0.30, 0.03, 0.16), (0.32, 0.0, 0.08))]
+    wall += [M.transform(b, X_h) for b in hammer_blocks]
+    wall += [M.transform(b, G.make_pose(np.eye(3), hammer_start + carry_W)) for b in hammer_blocks]
     out.append(SuiteTask("gen_obstacle_hammer", "carry a hammer from the right to the left over a wall between them",
                          "carry over an obstacle", (V, F), src, np.concatenate([tab, fixture_points(wall, rng)]),
-                         rest=lambda r: _yaw_pose(_jitter(r, (0.30, -0.20, zh)), r.uniform(-0.15, 0.15)),
+                         rest=lambda r: _yaw_pose(_jitter(r, hammer_start, 0.01), r.uniform(-0.1, 0.1)),
                          grasp=lambda X, r: top_grasp_W(X[:3, 3] + [0, 0, 0.6 * th - zh], X[:3, 1]),
-                         keyframes=lambda X: H.carry(X, X[:3, 3] + [0.0, 0.40, 0.0], height=0.10,
+                         keyframes=lambda X: H.carry(X, X[:3, 3] + carry_W, height=0.10,
                                                      via_W=[(0.30, -0.08, 0.27), (0.30, 0.08, 0.27)]),
                          duration_s=5.5, mass_kg=0.45))
 
