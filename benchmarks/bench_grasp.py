@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_grasp.py [--objects hammer cup ...] [--no-ycb]
                                                [--accuracy cup hammer ...] [--repeats 50] [--out PATH]
-                                               [--gpg-threads N] [--gpg-target N]
+                                               [--gpg-threads N] [--gpg-target N] [--set FIELD=JSON ...]
 
 * GPG (default config, mu = 0.5, seed 0) on every benchmark object of
   ``jfto_drake.data.objects`` (5000 surface points with the mesh's normals) and on the YCB
@@ -25,7 +25,9 @@
   check: held-out GPG grasps perturbed by eps ~ N(0, Sigma_small) that fail the
   independent check, 100 ascent steps on the logit (``refine.ascend_feasibility``),
   share ending valid (which test the failures fail), and the same with 3 restarts (the
-  best, by logit, of 4 ascents per start: itself and 3 jittered at 0.3 Sigma_small). Slow: minutes per object (fit_s is recorded per row).
+  best, by logit, of 4 ascents per start: itself and 3 jittered at 0.3 Sigma_small), and each mining
+  round's share of climbs that end valid. Slow: minutes per object (fit_s is recorded per row).
+  ``--set mining_rounds=4 ...`` fits with those ``GraspModelCfg`` fields changed (JSON values).
 
 One thread for torch and for BLAS (threadpoolctl; the model's row blocks and GPG's and
 the check's chunks run on their own threads, one BLAS thread each). Timings depend on the machine's load:
@@ -156,6 +158,8 @@ def main() -> int:
     ap.add_argument("--gpg-target", type=int, default=0,
                     help="GPGCfg.target_grasps: reference batches stop once this many distinct grasps exist "
                          "(0: its default, 300; 200 is the target count)")
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=JSON",
+                    help="GraspModelCfg fields for the --accuracy fits, e.g. mining_rounds=3 (JSON values)")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "bench_grasp.json"))
     args = ap.parse_args()
 
@@ -163,12 +167,19 @@ def main() -> int:
     from threadpoolctl import threadpool_limits
 
     from jfto_drake.data.objects import OBJECT_NAMES, make_object
-    from jfto_drake.grasp import GraspModel, gripper_dims
+    from jfto_drake.grasp import GraspModel, GraspModelCfg, gripper_dims
     from jfto_drake.grasp.cloud import mesh_points_normals
     from jfto_drake.robot import Piper
 
     torch.set_num_threads(1)
-    result = {"machine": machine_info(), "gpg": [], "accuracy": []}
+    overrides = {}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        if key not in GraspModelCfg.__dataclass_fields__ or not value:
+            ap.error(f"--set {item!r}: expected FIELD=JSON with FIELD one of {sorted(GraspModelCfg.__dataclass_fields__)}")
+        overrides[key] = json.loads(value)
+    fit_cfg = GraspModelCfg(**overrides)
+    result = {"machine": machine_info(), "gpg": [], "accuracy": [], "grasp_config_overrides": overrides}
     with threadpool_limits(1):
         dims = gripper_dims(Piper().gripper)
         clouds = {}
@@ -200,15 +211,19 @@ def main() -> int:
                 clouds[name] = mesh_points_normals(*make_object(name), 5000, seed=0)
             P, N = clouds[name]
             t, c = time.perf_counter(), time.process_time()
-            model = GraspModel.fit(P, seed=0, gripper=dims, holdout=0.2, normals_O=N)
+            model = GraspModel.fit(P, seed=0, gripper=dims, holdout=0.2, normals_O=N, config=fit_cfg)
             row = {"object": name, "fit_s": time.perf_counter() - t, "fit_cpu_s": time.process_time() - c,
                    "loadavg": os.getloadavg(), **model.report["test"],
-                   "n_gpg": model.report["n_gpg"], "n_train": model.report["n_train"], **ascent_check(model, dims)}
+                   "n_gpg": model.report["n_gpg"], "n_train": model.report["n_train"],
+                   "mining_valid_share": model.report["mining_valid_share"], "stages_s": model.report["stages_s"],
+                   **ascent_check(model, dims)}
             result["accuracy"].append(row)
             print(f"accuracy {name}: recall {row['pos_recall']:.3f}  soft bal.acc {row['soft_balanced_accuracy']:.3f} "
                   f"AUC {row['soft_auc']:.4f}  hard bal.acc {row['hard_balanced_accuracy']:.3f} AUC {row['hard_auc']:.4f}"
                   f"  ascent {row['ascent_valid_share']:.3f} of {row['ascent_starts']}  fit {row['fit_s']:.0f} s "
                   f"(CPU {row['fit_cpu_s']:.0f} s)  load {row['loadavg'][0]:.1f}", flush=True)
+            print("    mining rounds, share of climbs ending valid: "
+                  + " ".join(f"{v:.3f}" for v in row["mining_valid_share"]), flush=True)
             by_c = "; ".join(f"c = {k[6:-18]}: {row[k]:.3f} of {row['n_' + k[:-18]]}" for k in row
                              if k.startswith("hard_c") and k.endswith("_balanced_accuracy"))
             print(f"    hard balanced accuracy by scale (hard negatives at c^2 Sigma_small): {by_c}", flush=True)

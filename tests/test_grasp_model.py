@@ -153,6 +153,8 @@ def test_mining_starts_grow_without_fixed_starts(dims):
     grow = runs[False]["mining_starts"]
     assert grow[0] == first and all(b >= a for a, b in zip(grow, grow[1:])) and grow[-1] > first
     assert runs[False]["n_mined"] == sum(grow) and runs[True]["n_mined"] == 3 * first
+    for r in runs.values():   # each round's share of climbs the independent check accepts
+        assert len(r["mining_valid_share"]) == 3 and all(0.0 <= v <= 1.0 for v in r["mining_valid_share"])
 
 
 def test_ascent_restarts_keep_the_best_logit(fitted):

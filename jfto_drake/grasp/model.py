@@ -283,7 +283,7 @@ class GraspModel:
         n_mined = 0
         rng = np.random.default_rng(seed + 2)
         n_pos0 = int((y_tr > 0.5).sum())
-        starts = []
+        starts, valid_share = [], []
         for _ in range(cfg.mining_rounds):
             # hard-negative mining: climb the current classifier from training negatives,
             # label where it lands with the independent check, train on those too
@@ -301,6 +301,7 @@ class GraspModel:
             clock.lap("mining_ascent")
             y_m = check_grasp(X_m, gres.points_O, dims, criteria=cfg.gpg.criteria, normals_O=gres.normals_O,
                                  every_test=False).valid
+            valid_share.append(float(np.mean(y_m)) if len(y_m) else float("nan"))
             X_tr, y_tr = np.concatenate([X_tr, X_m]), np.concatenate([y_tr, y_m.astype(float)])
             kind_tr = np.concatenate([kind_tr, np.full(len(X_m), KIND_HARD)])
             n_mined += len(X_m)
@@ -316,6 +317,7 @@ class GraspModel:
             "n_mined": int(n_mined),
             "n_fit_positives_before_mining": n_pos0,
             "mining_starts": starts,        # climbs started in each round
+            "mining_valid_share": valid_share,  # share of each round's climbs that end at a valid grasp
             "n_relabelled_negatives": int(ds.n_relabelled),
             "sigma_small": {"sigma_t_m": cfg.sigma_t, "sigma_r_rad": cfg.sigma_r},
             "final_train_loss": tot,
