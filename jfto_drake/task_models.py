@@ -241,16 +241,31 @@ class _GraspFitProcess:
 
         from jfto_drake.grasp import GraspModel
 
+        pending = None
         try:
             while True:
-                try:
-                    kind, payload = self.queue.get(timeout=1.0)
-                except Q.Empty:
-                    if not self.proc.is_alive():
-                        raise JftoError(f"the grasp model's training process ended (exit code {self.proc.exitcode}) "
-                                        "without a model; run `jfto train grasp` to see its error") from None
-                    continue
+                if pending is not None:
+                    (kind, payload), pending = pending, None
+                else:
+                    try:
+                        kind, payload = self.queue.get(timeout=1.0)
+                    except Q.Empty:
+                        if not self.proc.is_alive():
+                            raise JftoError(f"the grasp model's training process ended (exit code {self.proc.exitcode}) "
+                                            "without a model; run `jfto train grasp` to see its error") from None
+                        continue
                 if kind == "progress":
+                    # a backlog (queued while the density trained) is passed on as its newest
+                    # report only: its rate and time left are the fit's now, not a replay's
+                    try:
+                        while pending is None:
+                            nxt = self.queue.get_nowait()
+                            if nxt[0] == "progress":
+                                payload = nxt[1]
+                            else:
+                                pending = nxt
+                    except Q.Empty:
+                        pass
                     if progress is not None:
                         progress(*payload)
                 elif kind == "error":

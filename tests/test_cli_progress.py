@@ -3,6 +3,7 @@ and one bar per stage counting that stage alone (a fake stage sequence, nothing 
 from __future__ import annotations
 
 import io
+import os
 
 
 class FakeClock:
@@ -108,15 +109,38 @@ def test_expected_steps_skip_the_models_the_cache_holds(tmp_path):
     cfg, task = ModelCfg.quick(), resolve_task("cup")
     assert models_to_train(task, cfg, tmp_path) == ["density", "grasp"]
     q = TYPICAL_STEP_S["quick"]
-    assert expected_step_s("cup", cfg, tmp_path, 4) == [q["density"], q["grasp"], 20.0]
+    # both to train: on two or more cores the grasp model trains beside the density
+    two = q["grasp"] - q["density"] if (os.cpu_count() or 1) >= 2 else q["grasp"]
+    assert expected_step_s("cup", cfg, tmp_path, 4) == [q["density"], two, 20.0]
     d = tmp_path / cache_key(task, cfg)
     (d / "density").mkdir(parents=True)
     (d / "key.json").write_text("{}")
     assert models_to_train(task, cfg, tmp_path) == ["grasp"]
+    assert expected_step_s("cup", cfg, tmp_path, 1) == [0.0, q["grasp"], 5.0]   # the grasp fit alone
     (d / grasp_cache_key(cfg)).mkdir()
     (d / grasp_cache_key(cfg) / "key.json").write_text("{}")
     assert models_to_train(task, cfg, tmp_path) == []
     assert expected_step_s("cup", cfg, tmp_path, 2) == [0.0, 0.0, 10.0]
-    assert expected_step_s("cup", ModelCfg(), tmp_path, 4)[:2] == [TYPICAL_STEP_S["default"]["density"],
-                                                                   TYPICAL_STEP_S["default"]["grasp"]]
+    dft = TYPICAL_STEP_S["default"]
+    assert expected_step_s("cup", ModelCfg(), tmp_path, 4)[0] == dft["density"]
     assert expected_step_s(str(tmp_path / "no_such_task"), cfg, tmp_path, 4) == [None, None, None]
+
+
+def test_a_stage_with_its_own_estimate_says_it_once_known():
+    """The grasp model's fit reports its own time left (``left_s``: None until a mining round has
+    been timed); the bars say it once it is known, never an epoch-rate estimate instead."""
+    from jfto_drake.cli._common import PLAN_STEPS, StageBars
+
+    clock, out = FakeClock(), io.StringIO()
+    bars = StageBars(PLAN_STEPS, [0.0, 60.0, 30.0], file=out, clock=clock)   # the density cached
+    bars(0, 0, {"stage": "grasp dataset"})
+    for e, left in ((1, None), (2, None), (3, 40.0), (4, 30.0)):
+        clock.t += 10.0
+        bars(e, 10, {"loss": 0.1, "left_s": left})
+    bars.close()
+    assert out.getvalue().splitlines() == [
+        "[  0.0 s] training the grasp model (2 of 3) ... (about 1.5 min left in all, an estimate)",
+        # 30 s run and 40 s to go: the step takes 70 s of its expected 60, planning 30 s x 7/6
+        "[ 30.0 s]   train: 3/10 after 30.0 s of training the grasp model, which needs about 40 s more "
+        "by its own estimate, the whole run about 75 s",
+        "[ 40.0 s] training the grasp model: done in 40.0 s"]

@@ -143,11 +143,15 @@ def test_mining_starts_grow_without_fixed_starts(dims):
     P, N = mesh_points_normals(*make_object("cup"), 2000, seed=0)
     small = dict(hidden=(16,), epochs=2, mining_rounds=3, mining_epochs=1, mining_steps=3, mining_ratio=0.5,
                  calibration=0.0, gpg=GPGCfg(n_samples=100, max_samples=100))
-    runs = {}
+    runs, infos = {}, []
     for fixed in (True, False):
-        m = GraspModel.fit(P, seed=0, gripper=dims, normals_O=N,
+        m = GraspModel.fit(P, seed=0, gripper=dims, normals_O=N, progress=lambda d, t, info: infos.append(info),
                            config=GraspModelCfg(**small, mining_fixed_starts=fixed))
         runs[fixed] = m.report
+    # the fit's own time left: unknown through the first training and the first round's epoch,
+    # then what the rounds left would take at the last round's length
+    left = [i["left_s"] for i in infos[:5]]
+    assert left[:3] == [None, None, None] and all(v is not None and v >= 0.0 for v in left[3:])
     first = int(0.5 * runs[True]["n_fit_positives_before_mining"])
     assert first > 0 and runs[True]["mining_starts"] == [first] * 3
     grow = runs[False]["mining_starts"]

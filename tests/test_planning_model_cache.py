@@ -127,7 +127,45 @@ def test_grasp_fit_in_a_second_process_equals_the_fit_here(tmp_path):
     for (Wa, ba), (Wb, bb) in zip(a.weights, b.weights):
         np.testing.assert_array_equal(Wa, Wb)
         np.testing.assert_array_equal(ba, bb)
-    assert [c[:2] for c in calls] == [(1, 3), (2, 3), (3, 3)]
+    # reports queued while nobody waited are passed on as the newest one only
+    assert calls and calls[-1][:2] == (3, 3) and [c[0] for c in calls] == sorted({c[0] for c in calls})
+    assert all("left_s" in c[2] for c in calls)
     bad = M.ModelCfg(grasp={"epochs": 2, "no_such_option": 1})
     with pytest.raises(M.JftoError, match="no_such_option"):
         M._GraspFitProcess(tmp_path / "bad", P, N, dims, bad, "cylinder").wait()
+
+
+class _DeadProcess:
+    exitcode = 0
+
+    def is_alive(self):
+        return False
+
+    def join(self, timeout=None):
+        pass
+
+
+def test_grasp_fit_backlog_is_passed_on_as_its_newest_report(tmp_path):
+    """``_GraspFitProcess.wait`` on a queue that already holds five progress reports and the end:
+    one call, with the fifth; an error queued behind reports is raised; an ended process without a
+    model says so."""
+    import queue
+
+    def waiting(items):
+        w = M._GraspFitProcess.__new__(M._GraspFitProcess)
+        w.g, w.queue, w.proc = tmp_path, queue.Queue(), _DeadProcess()
+        for it in items:
+            w.queue.put(it)
+        return w
+
+    calls = []
+    progress = [("progress", (k, 5, {"left_s": 5.0 - k})) for k in range(1, 6)]
+    from jfto_drake.errors import CheckpointError
+
+    with pytest.raises(CheckpointError):          # no model in tmp_path: the queue was read to its end
+        waiting(progress + [("done", None)]).wait(lambda *c: calls.append(c))
+    assert calls == [(5, 5, {"left_s": 0.0})]
+    with pytest.raises(M.JftoError, match="training the grasp model failed: boom"):
+        waiting(progress + [("error", "boom")]).wait()
+    with pytest.raises(M.JftoError, match="ended .exit code 0. without a model"):
+        waiting([]).wait()

@@ -55,7 +55,9 @@ class StageBars:
     With ``steps`` (e.g. :data:`PLAN_STEPS`) it also writes to ``file`` (stderr) a line with
     the elapsed time when a step starts ("[  12.3 s] training the grasp model (2 of 3) ...")
     and ends ("training the grasp model: done in 40.1 s"), and once per stage, after 10% of
-    its count and 2 s, the time its step needs at that stage's rate. ``expected_s`` (one
+    its count and 2 s, the time its step needs at that stage's rate, or, from a stage that
+    estimates its own time left (``info["left_s"]``, the grasp model's fit), once that
+    estimate is known. ``expected_s`` (one
     entry per step: seconds, 0 for a step this run skips, None when unknown) adds an
     estimate of the whole run: the steps not yet done at their expected time scaled by how
     fast the steps so far went against theirs (a machine twice as fast halves the rest).
@@ -169,6 +171,15 @@ class StageBars:
             self._stage_t0[stage] = (self._clock(), n)   # the rate counts from the stage's first report
         bar.total, bar.n = N, n
         bar.refresh()
+        if "left_s" in info:   # the stage's own estimate of its time left (None: not known yet)
+            if k is not None and stage not in self._eta_said and info["left_s"] is not None:
+                self._eta_said.add(stage)
+                step_left = float(info["left_s"])
+                left = self.estimate_left_s(k, step_left, self._clock() - self._step_t0)
+                self._say(f"  {stage}: {n}/{N} after {self._clock() - self._step_t0:.1f} s of {self._steps[k][0]}, "
+                          f"which needs about {self._dur(step_left)} more by its own estimate"
+                          + ("" if left is None else f", the whole run about {self._dur(left)}"))
+            return
         t_first, n_first = self._stage_t0[stage]
         el = self._clock() - t_first
         if k is not None and stage not in self._eta_said and n >= 0.1 * N and el > 2.0 and n > n_first:

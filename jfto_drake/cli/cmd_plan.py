@@ -49,20 +49,22 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-#: typical seconds of the steps of ``jfto plan`` on this project's 2-core CPU machine, the
-#: estimate's starting point (StageBars scales the steps not yet run by how fast the run's
-#: first steps went against these): the default models' training at the middle of its
-#: documented range (density 4-12 min, grasp model 3-7 min: ``task_models.py``);
-#: ``--quick``'s and the planning as measured on cup (``jfto plan --task cup --quick`` with an
-#: empty cache, the two cores shared with other work: density 13 s, grasp model 365 s of
-#: which about 130 s build its training set, planning 19 s for the 4 initial guesses).
-TYPICAL_STEP_S = {"default": {"density": 480.0, "grasp": 300.0}, "quick": {"density": 13.0, "grasp": 365.0},
+#: typical seconds of ``jfto plan``'s work on this project's 2-core CPU machine, the estimate's
+#: starting point (StageBars scales the steps not yet run by how fast the run's first steps went
+#: against these). Default models: a first ``jfto plan --task cup`` on an empty cache, the
+#: machine otherwise idle (``benchmarks/bench_first_plan.py``; docs/decisions.md, the grasp
+#: ascent); ``--quick``'s as measured on cup with the two cores shared with other work.
+TYPICAL_STEP_S = {"default": {"density": 53.0, "grasp": 125.0}, "quick": {"density": 13.0, "grasp": 365.0},
                   "planning_per_start": 5.0}
 
 
 def expected_step_s(task: str, model_cfg, cache_dir, n_starts: int) -> list:
     """Expected seconds of each of PLAN_STEPS for this run: 0 for a model the cache holds
-    (loaded, not trained), the typical time otherwise; None where the task cannot be resolved."""
+    (loaded, not trained), the typical time otherwise; None where the task cannot be resolved.
+    When both models train on a machine of two or more cores the grasp model trains beside the
+    density (``task_models.load_or_train``): its step is the wait after the density."""
+    import os
+
     from jfto_drake.task_models import ModelCfg, models_to_train
     from jfto_drake.data.registry import resolve_task
 
@@ -73,8 +75,11 @@ def expected_step_s(task: str, model_cfg, cache_dir, n_starts: int) -> list:
     from dataclasses import replace
 
     typ = TYPICAL_STEP_S["quick" if replace(model_cfg, seed=0) == ModelCfg.quick() else "default"]
-    return [typ["density"] if "density" in todo else 0.0, typ["grasp"] if "grasp" in todo else 0.0,
-            TYPICAL_STEP_S["planning_per_start"] * max(int(n_starts), 1)]
+    density = typ["density"] if "density" in todo else 0.0
+    grasp = typ["grasp"] if "grasp" in todo else 0.0
+    if density and grasp and (os.cpu_count() or 1) >= 2:
+        grasp = max(grasp - density, 0.0)
+    return [density, grasp, TYPICAL_STEP_S["planning_per_start"] * max(int(n_starts), 1)]
 
 
 def _num(v, digits: int) -> str:

@@ -272,11 +272,25 @@ class GraspModel:
         X_tr, y_tr, kind_tr = ds.X_OG[fit_mask], ds.labels[fit_mask], ds.kind[fit_mask]
         total_epochs = cfg.epochs + cfg.mining_rounds * cfg.mining_epochs
         done = [0]
+        # time left, from this fit's own clock: a mining round (its climbs, their labels, its
+        # epochs) takes most of a fit and far longer than its epochs, so an epoch rate says
+        # little. Once a round has ended each round left is as long as the last one; before,
+        # the time is unknown (None), except without rounds (the epochs at their rate).
+        t_fit, t_round, round_s = clock._now(), [clock._now()], []
+
+        def left_s() -> float | None:
+            now = clock._now()
+            if cfg.mining_rounds == 0:
+                return (now - t_fit) / done[0] * (total_epochs - done[0])
+            if not round_s:
+                return None
+            # reported from a round's epochs: this round and those after it, less its time so far
+            return max((cfg.mining_rounds - len(round_s)) * round_s[-1] - (now - t_round[0]), 0.0)
 
         def report_epoch(loss: float) -> None:
             done[0] += 1
             if progress is not None:
-                progress(done[0], total_epochs, {"loss": loss})
+                progress(done[0], total_epochs, {"loss": loss, "left_s": left_s()})
 
         loss = _train(net, encode(X_tr, enc), y_tr, cfg.epochs, cfg, gen, report_epoch)
         clock.lap("epochs")
@@ -285,6 +299,7 @@ class GraspModel:
         n_pos0 = int((y_tr > 0.5).sum())
         starts, valid_share = [], []
         for _ in range(cfg.mining_rounds):
+            t_round[0] = clock._now()
             # hard-negative mining: climb the current classifier from training negatives,
             # label where it lands with the independent check, train on those too
             model = cls(enc, cfg.hidden, torch_mlp_weights(net))
@@ -308,6 +323,7 @@ class GraspModel:
             clock.lap("mining_labels")
             loss = _train(net, encode(X_tr, enc), y_tr, cfg.mining_epochs, cfg, gen, report_epoch)
             clock.lap("mining_epochs")
+            round_s.append(clock._now() - t_round[0])
         tot = loss
         report = {
             "seed": seed,
