@@ -54,7 +54,7 @@ def register(sub) -> None:
 #: against these). Default models: a first ``jfto plan --task cup`` on an empty cache, the
 #: machine otherwise idle (``benchmarks/bench_first_plan.py``; docs/decisions.md, the grasp
 #: ascent); ``--quick``'s as measured on cup with the two cores shared with other work.
-TYPICAL_STEP_S = {"default": {"density": 53.0, "grasp": 125.0}, "quick": {"density": 13.0, "grasp": 365.0},
+TYPICAL_STEP_S = {"default": {"density": 52.0, "grasp": 107.0}, "quick": {"density": 13.0, "grasp": 365.0},
                   "planning_per_start": 5.0}
 
 
