@@ -173,23 +173,21 @@ class StageBars:
         bar.refresh()
         if "left_s" in info:   # the stage's own estimate of its time left (None: not known yet)
             if k is not None and stage not in self._eta_said and info["left_s"] is not None:
-                self._eta_said.add(stage)
-                step_left = float(info["left_s"])
-                left = self.estimate_left_s(k, step_left, self._clock() - self._step_t0)
-                self._say(f"  {stage}: {n}/{N} after {self._clock() - self._step_t0:.1f} s of {self._steps[k][0]}, "
-                          f"which needs about {self._dur(step_left)} more by its own estimate"
-                          + ("" if left is None else f", the whole run about {self._dur(left)}"))
+                self._say_eta(stage, n, N, k, float(info["left_s"]), "by its own estimate")
             return
         t_first, n_first = self._stage_t0[stage]
         el = self._clock() - t_first
         if k is not None and stage not in self._eta_said and n >= 0.1 * N and el > 2.0 and n > n_first:
-            self._eta_said.add(stage)
             rate = (n - n_first) / el                       # this stage's own count per second
-            step_left = (total - done) / rate               # the rest of the step at that rate
-            left = self.estimate_left_s(k, step_left, self._clock() - self._step_t0)
-            self._say(f"  {stage}: {n}/{N} after {self._clock() - self._step_t0:.1f} s of {self._steps[k][0]}, "
-                      f"which needs about {self._dur(step_left)} "
-                      f"more at this rate" + ("" if left is None else f", the whole run about {self._dur(left)}"))
+            self._say_eta(stage, n, N, k, (total - done) / rate, "at this rate")   # the rest of the step
+
+    def _say_eta(self, stage: str, n: int, N: int, k: int, step_left: float, how: str) -> None:
+        """Say, once per stage, the time step ``k`` still needs and the whole run's estimate."""
+        self._eta_said.add(stage)
+        el = self._clock() - self._step_t0
+        left = self.estimate_left_s(k, step_left, el)
+        self._say(f"  {stage}: {n}/{N} after {el:.1f} s of {self._steps[k][0]}, which needs about "
+                  f"{self._dur(step_left)} more {how}" + ("" if left is None else f", the whole run about {self._dur(left)}"))
 
     def close(self) -> None:
         for bar in self._bars.values():
