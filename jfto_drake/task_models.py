@@ -26,9 +26,10 @@ from jfto_drake.errors import JftoError
 from jfto_drake.planning.cache_dir import default_cache_dir  # noqa: F401 - part of this module's API
 from jfto_drake.planning.problem import PlanningContext, ProblemCfg
 
-MODEL_CACHE_VERSION = 5  # 2: grasp model trained on mesh points and normals; 3: grasp defaults with three mining
+MODEL_CACHE_VERSION = 6  # 2: grasp model trained on mesh points and normals; 3: grasp defaults with three mining
                          # rounds and a calibrated threshold; 4: density and grasp models under separate keys;
-                         # 5: density smoothing chosen from the data, fast path with a whitened guard
+                         # 5: density smoothing chosen from the data, fast path with a whitened guard;
+                         # 6: the guard measured from the nearest demonstration
 GRASP_CACHE_VERSION = 2  # bump when GraspModelCfg's defaults or GraspModel.fit change what is trained
                          # (2: six mining rounds of 10 epochs from fixed starts, calibration recall 0.96)
 #: the grasp model's mining schedule in ``ModelCfg.quick()``: version 1's defaults

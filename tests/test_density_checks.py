@@ -124,11 +124,11 @@ def test_check3_gradient_ascent_reaches_demonstrations(task_model):
 
 # ---------------------------------------------------------------- check 4
 @pytest.mark.slow  # shares the ~40 s task_model fixture
-@pytest.mark.xfail(strict=True, reason="12 demonstrations: one bandwidth from the frames lies past the data's 99% "
-                   "whitened radius (median 4.4 against 3.7), where the fast net alone overshoots the exact value; "
-                   "the guard that removes the overshoot pulls these poses 0.89 nats (mean) below it (the check "
-                   "allows 0.25; without the guard 0.18, but 310 nats over far away). docs/decisions.md, the fast "
-                   "path's guard and few demonstrations")
+@pytest.mark.xfail(strict=True, reason="12 demonstrations: a bandwidth from the frames the fast net alone "
+                   "overshoots the exact value on some distillation points, and the guard that removes the overshoot "
+                   "(from 3 of the data's standard deviations off the nearest demonstration) pulls these poses 0.71 "
+                   "nats (mean) below it (the check allows 0.25; without the guard 0.18, but 310 nats over far away). "
+                   "docs/decisions.md, the fast path's guard and few demonstrations")
 def test_check4_fast_path_faithful(task_model):
     m, X, ph = task_model
     rng = np.random.default_rng(4)

@@ -274,18 +274,20 @@ def test_laws_fast_path_below_exact_near_the_data(fitted, d_t, d_r):
 
 # ---------------------------------------------------------------- the fast net's quadratic term
 def test_fast_net_full_precision_numpy_matches_torch():
-    """A correlated precision P = 0.1 I + L L^T: the numpy twin's value and gradient equal
-    torch's (autograd) to float64 rounding."""
+    """A correlated precision P = 0.1 I + L L^T and a guard measured from three support paths:
+    the numpy twin's value and gradient equal torch's (autograd) to float64 rounding."""
     from jfto_drake.density.networks import ScalarNet, phase_features, phase_features_np, scalar_net_np
 
     torch.manual_seed(0)
-    net = ScalarNet(16, 2, 2).double()
+    net = ScalarNet(16, 2, 2, n_support=3, n_grid=5).double()
     with torch.no_grad():
         net.curv.copy_(torch.tril(torch.randn(6, 6, dtype=torch.float64)))
-        net.guard.copy_(torch.tensor([0.3, 2.0], dtype=torch.float64))
+        net.guard.copy_(torch.tensor([0.3, 1.0], dtype=torch.float64))
         net.guard_w.copy_(torch.tril(torch.randn(6, 6, dtype=torch.float64)) + 2 * torch.eye(6, dtype=torch.float64))
+        net.guard_support.copy_(torch.randn(3, 5, 6, dtype=torch.float64) * 0.5)
     rng = np.random.default_rng(0)
     z, s = rng.normal(size=(50, 6)) * 1.5, rng.random(50)
+    s[:3] = [0.0, 1.0, 0.5]  # the grid's ends and a grid point
     zt = torch.as_tensor(z).requires_grad_(True)
     f = net(zt, phase_features(torch.as_tensor(s), 2).double())
     (g,) = torch.autograd.grad(f.sum(), zt)
@@ -294,7 +296,7 @@ def test_fast_net_full_precision_numpy_matches_torch():
     np.testing.assert_allclose(gn, g.numpy(), rtol=1e-9, atol=1e-9)
     P = net.curvature().detach().numpy()
     assert np.abs(P - np.diag(np.diag(P))).max() > 0.1  # the test exercises off-diagonal terms
-    assert (net.guard_radius(torch.as_tensor(z)) > 2.0).float().mean() > 0.5  # and the guard
+    assert (net.guard_radius(torch.as_tensor(z), torch.as_tensor(s)) > 1.0).float().mean() > 0.5  # and the guard
 
 
 def test_checkpoint_with_diagonal_curvature_loads_as_the_same_precision(tmp_path):
@@ -326,16 +328,17 @@ def test_checkpoint_with_plain_radius_guard_loads_unchanged(tmp_path):
     m = FlowDensity.fit_arrays(X, ph, seed=0, **TINY)
     assert not torch.equal(m.fnet.guard_w, torch.eye(6))
     m.fnet.guard_w.copy_(torch.eye(6))
+    m.fnet.guard_support = torch.zeros(1, 2, 6)
     m.fnet.guard.copy_(torch.tensor([0.5, 1.5]))  # a guard active on most of the poses below
     m._refresh()
     m.save(tmp_path)
     tensors = load_file(str(tmp_path / "density.safetensors"))
-    del tensors["fnet.guard_w"]
+    del tensors["fnet.guard_w"], tensors["fnet.guard_support"]
     save_file(tensors, str(tmp_path / "density.safetensors"))
     meta = json.loads((tmp_path / "density.json").read_text())
-    del meta["shapes"]["fnet.guard_w"]
+    del meta["shapes"]["fnet.guard_w"], meta["shapes"]["fnet.guard_support"]
     meta["config"]["fast_guard_margin"] = 2.5
-    for k in ("fast_guard_quantile", "fast_guard_tol"):
+    for k in ("fast_guard_start", "fast_guard_tol"):
         del meta["config"][k]
     (tmp_path / "density.json").write_text(json.dumps(meta))
     m2 = FlowDensity.load(tmp_path)
@@ -344,3 +347,66 @@ def test_checkpoint_with_plain_radius_guard_loads_unchanged(tmp_path):
     z, _ = C.chart_np(m.ref, Xs, s)
     assert (np.linalg.norm(z, axis=1) > 1.5).mean() > 0.5
     np.testing.assert_allclose(m2.log_prob(Xs, s), m.log_prob(Xs, s), atol=1e-10)
+
+
+def test_checkpoint_with_origin_radius_guard_loads_unchanged(tmp_path):
+    """A checkpoint whose guard is a whitened radius from the chart origin (no
+    fnet.guard_support, a config with fast_guard_quantile) loads with the same values."""
+    from safetensors.torch import load_file, save_file
+
+    X, ph = DL.demos(DL.LAWS["a"], np.random.default_rng(0), n_demos=6, T=8)
+    m = FlowDensity.fit_arrays(X, ph, seed=0, **TINY)
+    m.fnet.guard_support = torch.zeros(1, 2, 6)
+    m.fnet.guard.copy_(torch.tensor([0.5, 1.5]))
+    m._refresh()
+    m.save(tmp_path)
+    tensors = load_file(str(tmp_path / "density.safetensors"))
+    del tensors["fnet.guard_support"]
+    save_file(tensors, str(tmp_path / "density.safetensors"))
+    meta = json.loads((tmp_path / "density.json").read_text())
+    del meta["shapes"]["fnet.guard_support"], meta["config"]["fast_guard_start"]
+    meta["config"]["fast_guard_quantile"] = 0.99
+    (tmp_path / "density.json").write_text(json.dumps(meta))
+    m2 = FlowDensity.load(tmp_path)
+    Xs, s = X.reshape(-1, 4, 4), np.tile(ph, X.shape[0])
+    z, _ = C.chart_np(m.ref, Xs, s)
+    assert (m.fnet.guard_radius(torch.as_tensor(z).float(), torch.as_tensor(s).float()) > 1.5).float().mean() > 0.3
+    np.testing.assert_allclose(m2.log_prob(Xs, s), m.log_prob(Xs, s), atol=1e-10)
+
+
+def test_checkpoint_support_of_wrong_shape_is_refused(tmp_path):
+    from safetensors.torch import load_file, save_file
+
+    X, ph = DL.demos(DL.LAWS["a"], np.random.default_rng(0), n_demos=6, T=8)
+    FlowDensity.fit_arrays(X, ph, seed=0, **TINY).save(tmp_path)
+    tensors = load_file(str(tmp_path / "density.safetensors"))
+    tensors["fnet.guard_support"] = torch.zeros(6, 8, 5)
+    save_file(tensors, str(tmp_path / "density.safetensors"))
+    with pytest.raises(CheckpointError, match=r"fnet\.guard_support.*\(n_demos, n_phase, 6\)"):
+        FlowDensity.load(tmp_path)
+
+
+def test_guard_spares_a_mode_far_from_the_others():
+    """Two modes 30 cm apart, one with a fifth of the demonstrations: the chart origin lies
+    near the larger mode, and a guard on the radius from it lands on the smaller mode. The
+    guard, measured from the nearest demonstration, is zero on every demonstration frame and
+    on most of the small mode's held-out poses (above 0.5 nats on at most a tenth of them;
+    four demonstrations leave some held-out poses 3 standard deviations from all of them)."""
+    rng = np.random.default_rng(0)
+    law = DL.LAWS["a"]
+    X, ph = DL.demos(law, rng, n_demos=20, T=16)
+    X[:4, :, 0, 3] += 0.30  # the small mode: four demonstrations moved 30 cm along x
+    m = FlowDensity.fit_arrays(X, ph, seed=0, **dict(TINY, n_iters=300, fast_iters=300, fast_points=2048))
+    Xs, s = X.reshape(-1, 4, 4), np.tile(ph, X.shape[0])
+    z, _ = C.chart_np(m.ref, Xs, s)
+    zt, st = torch.as_tensor(z).float(), torch.as_tensor(s).float()
+    assert float(m.fnet.guard_term(zt, st).abs().max()) == 0.0
+    assert m.info["guard_kappa"] > 0  # the guard is active away from the data
+    origin = (zt @ m.fnet.guard_w).norm(dim=-1)  # the whitened radius from the chart origin
+    # a guard starting at its 99% quantile (the rule this replaces) holds down small-mode frames
+    assert bool((origin[: 4 * 16] > torch.quantile(origin, 0.99)).any())
+    Xh = DL.sample(law, rng, np.linspace(0.05, 0.95, 50))
+    Xh[:, 0, 3] += 0.30
+    zh, _ = C.chart_np(m.ref, Xh, np.linspace(0.05, 0.95, 50))
+    held = m.fnet.guard_term(torch.as_tensor(zh).float(), torch.linspace(0.05, 0.95, 50)).detach().numpy()
+    assert np.median(held) == 0.0 and (held > 0.5).mean() <= 0.1, held

@@ -69,6 +69,8 @@ def load_density(cls, directory):
     # a setting of checkpoints saved before the guard was whitened: the start of the plain-radius
     # guard, which the saved fnet.guard already holds
     config.pop("fast_guard_margin", None)
+    # the same for checkpoints whose guard started at a quantile of the whitened radius
+    config.pop("fast_guard_quantile", None)
     config = fileio.check_config(config, FlowDensityCfg, jpath, CheckpointError)
     if not isinstance(meta.get("has_fast", False), bool):
         raise fileio.fail(CheckpointError, jpath, f"is {meta['has_fast']!r}, expected true or false",
@@ -86,10 +88,17 @@ def load_density(cls, directory):
     if stray:
         raise fileio.fail(CheckpointError, tpath, f"unknown tensors {stray[:3]} (a density checkpoint holds vnet.*, "
                           "ref.* and, when has_fast is true, fnet.*)", todo=todo)
+    support = tensors.get("fnet.guard_support")
+    support_shape = (1, 2) if support is None else tuple(support.shape[:2])
+    if support is not None and (support.ndim != 3 or support.shape[2] != 6 or support.shape[0] < 1
+                                or support.shape[1] < 2 or support.numel() > 10**7):
+        raise fileio.fail(CheckpointError, tpath, f"has shape {tuple(support.shape)}, expected (n_demos, n_phase, 6) "
+                          "with n_demos >= 1 and n_phase >= 2", field="fnet.guard_support", todo=todo)
+
     def build(device):
         with torch.device(device):
             vnet = VelocityNet(cfg.hidden, cfg.n_layers, cfg.n_freq)
-            fnet = ScalarNet(cfg.fast_hidden, cfg.fast_layers, cfg.n_freq) if meta.get("has_fast") else None
+            fnet = ScalarNet(cfg.fast_hidden, cfg.fast_layers, cfg.n_freq, *support_shape) if meta.get("has_fast") else None
         return vnet, fnet
 
     try:
@@ -105,6 +114,10 @@ def load_density(cls, directory):
     if meta.get("has_fast") and "fnet.guard" in tensors and "fnet.guard_w" not in tensors:
         # a fast net saved before the guard was whitened: its guard is in the plain radius |z|
         tensors["fnet.guard_w"] = torch.eye(6)
+    if meta.get("has_fast") and "fnet.guard" in tensors and support is None:
+        # a fast net saved before the guard measured distance to the demonstrations: its guard
+        # is a radius from the chart origin, a support of one path there
+        tensors["fnet.guard_support"] = torch.zeros(1, 2, 6)
     for net, prefix in zip(shapes_only, ("vnet.", "fnet.")):
         if net is not None:
             _check_shapes(net, tensors, prefix, tpath)

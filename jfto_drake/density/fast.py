@@ -18,9 +18,9 @@ chart log-density ``log q_1(z | s)`` and its gradient at a few thousand points a
 Errors are weighted by ``1 / (1 + |y - y_max| / 10)^2`` so the far field (values of
 -100 and below) does not swamp the support, and over-estimates on the far and near
 shells are penalised ``over_penalty`` times more than under-estimates, so the fast density errs
-low away from the data. A guard then caps what is left (:func:`calibrate_guard`): beyond the
-99% quantile of the demonstrations' whitened (Mahalanobis) radius the value falls by a
-quadratic in that radius, steep enough that the fast value stays within 0.5 nats of the
+low away from the data. A guard then caps what is left (:func:`calibrate_guard`): beyond a
+few kernel standard deviations from the nearest demonstration the value falls by a
+quadratic in that distance, steep enough that the fast value stays within 0.5 nats of the
 exact one, or below it, on every distillation point out there.
 """
 from __future__ import annotations
@@ -158,33 +158,35 @@ def fit_scalar_net(
 
 
 def guard_whitening(z_support: Tensor) -> Tensor:
-    """``G`` (6, 6) with ``|z G|^2 = z^T S^-1 z``, ``S`` the covariance of the demonstrations'
+    """``G`` (6, 6) with ``|d G|^2 = d^T S^-1 d``, ``S`` the covariance of the demonstrations'
     chart coordinates (M, 6), its eigenvalues floored at 1e-2 (a dimension without spread):
-    the whitened radius counts distance in the data's own standard deviations, per direction,
-    correlations included, so a pose 3 standard deviations off along a narrow axis is as far
-    out as one 3 standard deviations off along a wide one."""
+    the guard counts distance from the nearest demonstration in the data's own standard
+    deviations, per direction, correlations included, the scale on which the exact density
+    spreads around the demonstrations (a kernel's width, much narrower on some axes, puts the
+    guard on poses the exact density still rates well)."""
     w, V = torch.linalg.eigh(torch.cov(z_support.double().T))
     return V * w.clamp(min=1e-2).rsqrt()
 
 
 def calibrate_guard(
-    fnet: ScalarNet, z: Tensor, s_feat: Tensor, y: Tensor, rho0: float, whitening: Tensor,
+    fnet: ScalarNet, z: Tensor, s_feat: Tensor, y: Tensor, rho0: float, whitening: Tensor, support: Tensor,
     tol: float = 0.5, safety: float = 1.2,
 ) -> float:
     """Set the guard so that f <= y + ``tol`` on every distillation point beyond ``rho0``.
 
-    The guard is ``kappa * relu(r - rho0)^2`` in the whitened radius ``r = |z G|``
-    (``G = whitening``, :func:`guard_whitening`); ``kappa = safety * max_i relu(f_i - y_i - tol)
-    / (r_i - rho0)^2`` over points with ``r_i > rho0 + 0.5``; returns kappa. In the plain radius
-    |z| the guard cannot start before the farthest demonstration along the widest axis, which
-    along a narrow axis is many standard deviations out: the fast value then overshoots the
-    exact one a few centimetres from the data.
+    The guard is ``kappa * relu(r - rho0)^2`` in ``r``, the whitened (``G = whitening``,
+    :func:`guard_whitening`) distance to the nearest path of ``support`` (n_demos, T, 6),
+    the demonstrations' chart coordinates (:meth:`.networks.ScalarNet.guard_radius`);
+    ``kappa = safety * max_i relu(f_i - y_i - tol) / (r_i - rho0)^2`` over points with
+    ``r_i > rho0 + 0.5``; returns kappa. Measured from the demonstrations themselves, the guard
+    never holds down a demonstrated mode, however far it lies from the others (a radius from
+    the chart's origin does, for a mode off to one side).
     """
     with torch.no_grad():
-        Gw = whitening.to(z.dtype)
-        fnet.guard_w.copy_(Gw)
+        fnet.guard_w.copy_(whitening.to(fnet.guard_w.dtype))
+        fnet.guard_support = support.to(fnet.guard_w.dtype).clone()
         f = fnet(z, s_feat, guard=False)
-        u = fnet.guard_radius(z)
+        u = fnet.guard_radius(z, s_feat[:, 0])
         m = u > rho0 + 0.5
         ratio = torch.clamp(f - y - tol, min=0.0)[m] / (u[m] - rho0) ** 2
         kappa = safety * float(ratio.max()) if bool(m.any()) else 0.0

@@ -76,8 +76,9 @@ class FlowDensityCfg:
     #: fast net is penalised ``fast_over_penalty`` times for exceeding the exact value there as far out
     fast_near_frac: float = 0.25
     fast_grad_weight: float = 0.2
-    #: the guard starts at this quantile of the demonstrations' whitened radius (:func:`.fast.calibrate_guard`)
-    fast_guard_quantile: float = 0.99
+    #: the guard starts this many of the data's standard deviations from the nearest demonstration
+    #: (:func:`.fast.calibrate_guard`)
+    fast_guard_start: float = 3.0
     #: nats the fast value may exceed the exact one on distillation points beyond the guard's start
     fast_guard_tol: float = 0.5
 
@@ -282,11 +283,14 @@ class FlowDensity:
         model.smoothing = smoothing
         model.info["flow_losses"] = losses
         if cfg.fast:
-            model._distil(torch.as_tensor(Z.reshape(-1, 6)), torch.as_tensor(s_flat), draws.blob_std.double().repeat(n_demos, 1), gen, progress, total)
+            model._distil(torch.as_tensor(Z), torch.as_tensor(s_flat), draws, gen, progress, total)
         return model
 
-    def _distil(self, z_sup, s_sup, bw_z, gen, progress, total) -> None:
+    def _distil(self, Z, s_sup, draws, gen, progress, total) -> None:
+        """Fit the fast net to the exact density; ``Z`` (n_demos, T, 6) the demonstrations'
+        chart coordinates, ``s_sup`` their phases (n_demos T,), ``draws`` the training draws."""
         cfg = self.config
+        z_sup, bw_z = Z.reshape(-1, 6), draws.blob_std.double().repeat(Z.shape[0], 1)
         z, s, shell = distillation_points(z_sup, s_sup, bw_z, cfg.fast_points, cfg.fast_far_radius, gen,
                                           near_radius=cfg.fast_near_radius, near_frac=cfg.fast_near_frac)
         z, s = z.float(), s.float()
@@ -302,8 +306,8 @@ class FlowDensity:
             progress=progress, progress_offset=cfg.n_iters, progress_total=total,
         )
         Gw = guard_whitening(z_sup)
-        rho0 = float(torch.quantile((z_sup.double() @ Gw).norm(dim=-1), cfg.fast_guard_quantile))
-        kappa = calibrate_guard(fnet, z, feat, y, rho0, Gw, tol=cfg.fast_guard_tol)
+        rho0 = cfg.fast_guard_start
+        kappa = calibrate_guard(fnet, z, feat, y, rho0, Gw, Z, tol=cfg.fast_guard_tol)
         self.fnet = fnet.eval()
         self.info["distill_loss"] = loss
         self.info["guard_kappa"], self.info["guard_rho0"] = kappa, rho0

@@ -18,6 +18,9 @@ from torch import nn
 
 Tensor = torch.Tensor
 
+#: temperature of the guard's soft minimum over support paths [whitened units squared]
+SUPPORT_TEMPERATURE = 1.0
+
 
 def phase_features(s: Tensor, n_freq: int) -> Tensor:
     """(N,) phase in [0, 1] -> (N, 1 + 2 n_freq): s, sin(pi k s), cos(pi k s)."""
@@ -106,15 +109,19 @@ class ScalarNet(nn.Module):
     holds the value below the exact density away from the data (:func:`.fast.calibrate_guard`).
     """
 
-    def __init__(self, hidden: int = 64, n_layers: int = 2, n_freq: int = 4):
+    def __init__(self, hidden: int = 64, n_layers: int = 2, n_freq: int = 4, n_support: int = 1, n_grid: int = 2):
         super().__init__()
         self.hidden, self.n_layers, self.n_freq = hidden, n_layers, n_freq
         self.mlp = _MLP(6 + 1 + 2 * n_freq, hidden, n_layers, 1)
         self.curv = nn.Parameter(_eye6(math.sqrt(0.9)))
-        # guard -kappa * relu(r - rho0)^2 in the whitened radius r = |z G|, calibrated after
-        # fitting (buffers; G = I, the plain radius, in checkpoints saved before G existed)
+        # guard -kappa * relu(r - rho0)^2, r the whitened distance to the nearest support path
+        # (buffers, calibrated after fitting). The support (n_support, n_grid, 6) holds the
+        # demonstrations' chart coordinates on a uniform phase grid; a single path at the chart
+        # origin (the default, and checkpoints saved before the support existed) makes r the
+        # whitened radius |z G|.
         self.register_buffer("guard", torch.tensor([0.0, 1e9]))
         self.register_buffer("guard_w", _eye6())
+        self.register_buffer("guard_support", torch.zeros(n_support, n_grid, 6))
 
     def curvature(self) -> Tensor:
         """The precision P (6, 6) of the quadratic term."""
@@ -124,31 +131,61 @@ class ScalarNet(nn.Module):
     def forward(self, z: Tensor, s_feat: Tensor, guard: bool = True) -> Tensor:
         f = self.mlp.forward_plain(torch.cat([z, s_feat], -1))[:, 0] - 0.5 * ((z @ self.curvature().to(z.dtype)) * z).sum(-1)
         if guard:
-            f = f - self.guard_term(z)
+            f = f - self.guard_term(z, s_feat[:, 0])
         return f
 
-    def guard_radius(self, z: Tensor) -> Tensor:
-        """The guard's whitened radius ``|z G|`` (N,)."""
-        zw = z @ self.guard_w.to(z.dtype)
-        return torch.sqrt((zw * zw).sum(-1) + 1e-12)
+    def guard_radius(self, z: Tensor, s: Tensor) -> Tensor:
+        """The guard's distance r (N,) of chart points z (N, 6) at phases s (N,) from the
+        support: a soft minimum over the support paths of the whitened distance |(z - Z_k(s)) G|."""
+        S = self.guard_support.to(z.dtype)
+        n, T = S.shape[:2]
+        u = torch.clamp(s.to(z.dtype), 0.0, 1.0) * (T - 1)
+        i0 = torch.clamp(u.detach().floor().long(), max=T - 2)
+        a = (u - i0)[None, :, None]
+        d = (z[None] - ((1 - a) * S[:, i0] + a * S[:, i0 + 1])) @ self.guard_w.to(z.dtype)  # (n, N, 6)
+        d2 = (d * d).sum(-1)
+        r2 = -torch.logsumexp(-d2 / SUPPORT_TEMPERATURE, 0) * SUPPORT_TEMPERATURE if n > 1 else d2[0]
+        return torch.sqrt(torch.clamp(r2, min=0.0) + 1e-12)
 
-    def guard_term(self, z: Tensor) -> Tensor:
-        """``kappa * relu(|z G| - rho0)^2`` (N,), subtracted from the value."""
+    def guard_term(self, z: Tensor, s: Tensor) -> Tensor:
+        """``kappa * relu(r - rho0)^2`` (N,), subtracted from the value (:meth:`guard_radius`)."""
         kappa, rho0 = self.guard[0].to(z.dtype), self.guard[1].to(z.dtype)
-        return kappa * torch.clamp(self.guard_radius(z) - rho0, min=0.0) ** 2
+        return kappa * torch.clamp(self.guard_radius(z, s) - rho0, min=0.0) ** 2
 
     def numpy_weights(self) -> list:
-        """[(W, b) per layer] + [precision P (6, 6), guard (2,), whitening G (6, 6)] as float64 arrays."""
+        """[(W, b) per layer] + [precision P (6, 6), guard (2,), whitening G (6, 6), support
+        (n, T, 6)] as float64 arrays."""
         layers = [(l.weight.detach().double().numpy().copy(), l.bias.detach().double().numpy().copy()) for l in self.mlp.layers]
         return layers + [self.curvature().detach().double().numpy().copy(), self.guard.detach().double().numpy().copy(),
-                         self.guard_w.detach().double().numpy().copy()]
+                         self.guard_w.detach().double().numpy().copy(), self.guard_support.detach().double().numpy().copy()]
+
+
+def _guard_radius_np(Gw: np.ndarray, support: np.ndarray, z: np.ndarray, s: np.ndarray):
+    """numpy twin of :meth:`ScalarNet.guard_radius`: r (N,) and d r^2 / d z (N, 6)."""
+    n, T = support.shape[:2]
+    u = np.clip(s, 0.0, 1.0) * (T - 1)
+    i0 = np.minimum(np.floor(u).astype(int), T - 2)
+    a = (u - i0)[None, :, None]
+    d = (z[None] - ((1 - a) * support[:, i0] + a * support[:, i0 + 1])) @ Gw  # (n, N, 6)
+    d2 = (d * d).sum(-1)
+    if n > 1:
+        m = d2.min(0)
+        e = np.exp(-(d2 - m) / SUPPORT_TEMPERATURE)
+        tot = e.sum(0)
+        r2 = m - SUPPORT_TEMPERATURE * np.log(tot)
+        w = e / tot  # softmax weights of the support paths
+    else:
+        r2, w = d2[0], np.ones((1, len(z)))
+    dr2 = 2 * np.einsum("kn,kni->ni", w, d) @ Gw.T
+    dr2[r2 <= 0.0] = 0.0
+    return np.sqrt(np.maximum(r2, 0.0) + 1e-12), dr2
 
 
 def scalar_net_np(weights, z: np.ndarray, s_feat: np.ndarray, need_grad: bool = True):
     """numpy twin of :class:`ScalarNet`: value (N,) and d/dz (N,6) by a hand-written backward."""
     x = np.concatenate([z, s_feat], -1)
-    curv, (kappa, rho0), Gw = weights[-3], weights[-2], weights[-1]
-    weights = weights[:-3]
+    curv, (kappa, rho0), Gw, support = weights[-4], weights[-3], weights[-2], weights[-1]
+    weights = weights[:-4]
     acts = []
     a = x
     for W, b in weights[:-1]:
@@ -159,8 +196,7 @@ def scalar_net_np(weights, z: np.ndarray, s_feat: np.ndarray, need_grad: bool = 
     W, b = weights[-1]
     zP = z @ curv
     f = (a @ W.T + b)[:, 0] - 0.5 * (zP * z).sum(-1)
-    zw = z @ Gw
-    u = np.sqrt((zw * zw).sum(-1) + 1e-12)
+    u, du2 = _guard_radius_np(Gw, support, z, s_feat[:, 0])
     ex = np.maximum(u - rho0, 0.0)
     f = f - kappa * ex * ex
     if not need_grad:
@@ -168,4 +204,4 @@ def scalar_net_np(weights, z: np.ndarray, s_feat: np.ndarray, need_grad: bool = 
     g = np.broadcast_to(W, (len(z), W.shape[1]))
     for (h, sg), (Wl, _) in zip(reversed(acts), reversed(weights[:-1])):
         g = (g * (sg * (1 + h * (1 - sg)))) @ Wl
-    return f, g[:, :6] - zP - (2 * kappa * ex / u)[:, None] * (zw @ Gw.T)
+    return f, g[:, :6] - zP - (kappa * ex / u)[:, None] * du2
