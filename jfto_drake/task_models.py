@@ -304,11 +304,8 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
     g = d / grasp_cache_key(cfg)
     trained = []
     density = grasp_model = None
-    if not retrain and (d / "key.json").is_file():
-        try:
-            density = FlowDensity.load(d / "density")
-        except FileNotFoundError:
-            pass
+    if not retrain and (d / "key.json").is_file() and (d / "density").exists():
+        density = FlowDensity.load(d / "density")
     if not retrain and (g / "key.json").is_file():
         try:
             grasp_model = GraspModel.load(g)

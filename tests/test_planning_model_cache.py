@@ -32,9 +32,11 @@ class _StandInDensity:
 
     @classmethod
     def load(cls, d):
+        from jfto_drake.errors import CheckpointError
+
         f = Path(d) / "v.json"
-        if not f.is_file():
-            raise FileNotFoundError(f)
+        if not f.is_file():  # as FlowDensity.load says of a folder without a checkpoint
+            raise CheckpointError(f"{d} holds no density checkpoint")
         return cls(json.loads(f.read_text()))
 
 
@@ -90,6 +92,13 @@ def test_grasp_option_retrains_only_the_grasp_model(stand_ins, tmp_path):
     d = r1["cache_dir"]
     assert json.loads((d / "key.json").read_text())["density"] == {"n_iters": 5}
     assert json.loads((d / M.grasp_cache_key(a) / "key.json").read_text())["grasp"] == {"epochs": 3}
+    # a cache folder whose density was deleted: the density trains again, as models_to_train says
+    import shutil
+
+    shutil.rmtree(d / "density")
+    assert M.models_to_train(TASK, a, tmp_path) == ["density"]
+    r6 = M.load_or_train(TASK, demos, piper, a, tmp_path, parallel=False)
+    assert r6["trained_models"] == ["density"]
 
 
 def test_grasp_fit_in_a_second_process_equals_the_fit_here(tmp_path):
