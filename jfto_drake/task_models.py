@@ -304,7 +304,7 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
     g = d / grasp_cache_key(cfg)
     trained = []
     density = grasp_model = None
-    if not retrain and (d / "key.json").is_file() and (d / "density").exists():
+    if not retrain and _density_cached(d):
         density = FlowDensity.load(d / "density")
     if not retrain and (g / "key.json").is_file():
         try:
@@ -350,12 +350,17 @@ def load_or_train(task_dir: str | Path, demos, piper, cfg: ModelCfg, cache_dir: 
             "cache_dir": d, "trained": bool(trained), "trained_models": trained, "stages_s": stages}
 
 
+def _density_cached(d: Path) -> bool:
+    """Whether the task's cache folder ``d`` holds a density: its key.json and its density folder."""
+    return (d / "key.json").is_file() and (d / "density").exists()
+
+
 def models_to_train(task_dir: str | Path, cfg: ModelCfg, cache_dir: str | Path | None = None) -> list[str]:
     """Which of "density" and "grasp" :func:`load_or_train` would train (their cache entries
     are missing), read from the cache keys alone: nothing is loaded."""
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     d = root / cache_key(task_dir, cfg)
-    out = [] if (d / "key.json").is_file() and (d / "density").exists() else ["density"]
+    out = [] if _density_cached(d) else ["density"]
     if not (d / grasp_cache_key(cfg) / "key.json").is_file():
         out.append("grasp")
     return out

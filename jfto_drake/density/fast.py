@@ -19,7 +19,7 @@ Errors are weighted by ``1 / (1 + |y - y_max| / 10)^2`` so the far field (values
 -100 and below) does not swamp the support, and over-estimates on the far and near
 shells are penalised ``over_penalty`` times more than under-estimates, so the fast density errs
 low away from the data. A guard then caps what is left (:func:`calibrate_guard`): beyond a
-few kernel standard deviations from the nearest demonstration the value falls by a
+few of the data's standard deviations from the nearest demonstration the value falls by a
 quadratic in that distance, steep enough that the fast value stays within 0.5 nats of the
 exact one, or below it, on every distillation point out there.
 """
@@ -162,8 +162,7 @@ def guard_whitening(z_support: Tensor) -> Tensor:
     chart coordinates (M, 6), its eigenvalues floored at 1e-2 (a dimension without spread):
     the guard counts distance from the nearest demonstration in the data's own standard
     deviations, per direction, correlations included, the scale on which the exact density
-    spreads around the demonstrations (a kernel's width, much narrower on some axes, puts the
-    guard on poses the exact density still rates well)."""
+    spreads around the demonstrations."""
     w, V = torch.linalg.eigh(torch.cov(z_support.double().T))
     return V * w.clamp(min=1e-2).rsqrt()
 
