@@ -32,9 +32,8 @@ def register(sub) -> None:
                    help="decision variables: the waypoints (default) or B-spline control points")
     p.add_argument("--control-points", type=int, default=10, help="B-spline control points per joint")
     p.add_argument("--iterations", type=int, default=None, metavar="N",
-                   help="iteration limit of the solver: SNOPT major iterations per block (default 50; "
-                        "SNOPT goes on in up to 3 blocks while its cost still falls), IPOPT iterations "
-                        "(default 300)")
+                   help="iteration limit of the solver: SNOPT major iterations (default 50), IPOPT "
+                        "iterations (default 300)")
     p.add_argument("--grasp-geometry", choices=["retry", "always", "never"], default="retry",
                    help="the smooth grasp tests in the solves: retry (default: plan without them first, again "
                         "with them when the geometric grasp check rejected every plan or the verified grasp is "

@@ -22,7 +22,11 @@ class SnoptCfg:
     optimality measure stays near 0.2 while the objective creeps on; at 50 majors cup's and
     hammer's objectives came within 0.1% of 100 majors' at a third of the time and every task's
     plan verified (``docs/decisions.md``); ``jfto plan --iterations`` climbs longer. ``major_step_limit``:
-    SNOPT's "Major step limit" (None: its default, 2). ``verify_level`` -1 skips SNOPT's own
+    SNOPT's "Major step limit" (None: SNOPT's own default, 2): a line search first tries a step that
+    changes the variables by at most ``major_step_limit * (1 + |x|)``. At 0.1 a first step stays near
+    the start's demonstration; at 2 it left the data on tasks whose starts break the velocity rows or
+    the clearance at the grasp, and the solve ended far from every demonstration
+    (``docs/decisions.md``). ``verify_level`` -1 skips SNOPT's own
     gradient check (an extra evaluation per solve whose result only its print file shows); the
     gradients are checked against finite differences and the torch forms in the tests."""
 
@@ -31,7 +35,7 @@ class SnoptCfg:
     major_iterations_limit: int = 50
     iterations_limit: int = 100000
     time_limit_s: float | None = None
-    major_step_limit: float | None = None
+    major_step_limit: float | None = 0.1
     verify_level: int = -1
 
     name = "snopt"
