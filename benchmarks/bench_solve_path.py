@@ -102,16 +102,17 @@ def main() -> int:
             done.add((r["variant"], r["task"], r["seed"]))
     contexts: dict = {}
     for task in args.tasks:
+        name_t = Path(task).name  # a task folder's plans go under OUT, never into the folder itself
         # one untimed job first: loading the models and the first solve's one-time costs (torch
         # kernels, Drake's first program) would otherwise fall on whichever variant runs first
-        run_plan_job(PlanJob(task=task, out_dir=str(out / "plans" / "warmup" / task), seed=args.seeds[0],
+        run_plan_job(PlanJob(task=task, out_dir=str(out / "plans" / "warmup" / name_t), seed=args.seeds[0],
                              cache_dir=args.cache, planner=PlannerCfg()), context_cache=contexts)
         for seed in args.seeds:
             k = (args.tasks.index(task) * len(args.seeds) + seed) % len(variants)
             for name, fields in variants[k:] + variants[:k]:
                 if (name, task, seed) in done:
                     continue
-                pdir = out / "plans" / name / f"{task}_s{seed}"
+                pdir = out / "plans" / name / f"{name_t}_s{seed}"
                 job = PlanJob(task=task, out_dir=str(pdir), seed=seed, cache_dir=args.cache,
                               planner=apply_fields(PlannerCfg(), fields))
                 t0 = time.perf_counter()

@@ -62,12 +62,15 @@ class ModelCfg:
 
 
 def task_content_hash(task_dir: str | Path) -> str:
-    """sha256 over the names and bytes of every file in the task directory (sorted)."""
+    """sha256 over the names and bytes of the demonstration set's own files in the task directory
+    (sorted; :func:`jfto_drake.data.demoset_io.is_set_file`). A plan or any other file written into
+    the folder leaves the key, and so the cached models, as they are."""
+    from jfto_drake.data.demoset_io import is_set_file
+
     h = hashlib.sha256()
-    root = Path(task_dir)
-    for p in sorted(root.rglob("*")):
-        if p.is_file():
-            h.update(str(p.relative_to(root)).encode())
+    for p in sorted(Path(task_dir).iterdir()):
+        if p.is_file() and is_set_file(p.name):
+            h.update(p.name.encode())
             h.update(p.read_bytes())
     return h.hexdigest()[:16]
 

@@ -3,6 +3,7 @@ resumable runs, the CLI's files — with a stand-in for the planning job (no sol
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,6 +76,19 @@ def test_table1_summary_in_closed_form():
     md = B.tables_markdown(t, None, None, {"cpu_count": 2})
     assert "| cup | joint | 0.0200 ± 0.0100 [0.015] |" in md
     assert "[-2.7326]" in md and "on rotation error on 1/1 tasks" in md and "(1 failed to run)" in md
+
+
+def test_a_task_folder_runs_under_the_bench_output(tmp_path):
+    """A task given as a folder (absolute path) has its runs under OUT/runs/table1 by the folder's
+    name; joined as it is, the absolute path replaced OUT and the plans landed beside the task."""
+    task = tmp_path / "tasks" / "mytask"
+    task.mkdir(parents=True)
+    out = tmp_path / "out"
+    fake = FakeRunner()
+    B.run_table1(B.BenchCfg(tasks=(str(task),), methods=("joint",), seeds=1, quick=True), out, runner=fake)
+    assert Path(fake.jobs[0].out_dir) == out / "runs" / "table1" / "mytask-joint-snopt-0"
+    assert (out / "runs" / "table1" / "mytask-joint-snopt-0" / "report.json").is_file()
+    assert sorted(p.name for p in (tmp_path / "tasks").iterdir()) == ["mytask"] and not any(task.iterdir())
 
 
 def test_runs_survive_failures_and_resume(tmp_path, monkeypatch):

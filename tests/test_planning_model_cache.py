@@ -178,3 +178,28 @@ def test_grasp_fit_backlog_is_passed_on_as_its_newest_report(tmp_path):
         waiting(progress + [("error", "boom")]).wait()
     with pytest.raises(M.JftoError, match="ended .exit code 0. without a model"):
         waiting([]).wait()
+
+
+def test_task_hash_covers_the_set_files_only(tmp_path):
+    """A plan written into the task folder keeps the cache key (a repeated plan loads its models);
+    a changed demonstration changes it. The key of a folder holding only the set's files is the one
+    the former hash over every file gave, so existing caches stay valid."""
+    import hashlib
+    import shutil
+
+    task = tmp_path / "drill"
+    shutil.copytree(TASK, task)
+    key = M.task_content_hash(task)
+    h = hashlib.sha256()
+    for p in sorted(task.rglob("*")):
+        h.update(str(p.relative_to(task)).encode())
+        h.update(p.read_bytes())
+    assert key == h.hexdigest()[:16]
+    (task / "report.json").write_text("{}")
+    (task / "plan1").mkdir()
+    (task / "plan1" / "plan.npz").write_bytes(b"x")
+    (task / "demo_000.npz.bak").write_bytes(b"x")
+    assert M.task_content_hash(task) == key
+    d = task / "demo_000.npz"
+    d.write_bytes(d.read_bytes() + b"\0")
+    assert M.task_content_hash(task) != key

@@ -210,10 +210,11 @@ def run_first_plan(tasks, out, baselines=(), simulate_plans: bool = False, extra
             tag = name.replace("/", "_")
             say(f"first plan: {task} with {name} ({src}), load {os.getloadavg()[0]:.2f}")
             load0 = os.getloadavg()
-            row = run_one(src, task, out / "plans" / tag / task, out / "cache" / tag / task, extra_args, nice)
+            sub = Path(task).name  # a task folder's runs go under OUT, never beside the folder
+            row = run_one(src, task, out / "plans" / tag / sub, out / "cache" / tag / sub, extra_args, nice)
             row.update(code=name, load_avg_start=load0, load_avg_end=os.getloadavg())
             if simulate_plans and row.get("verified"):
-                row.update(simulate(out / "plans" / tag / task))
+                row.update(simulate(out / "plans" / tag / sub))
             say(f"  {task} [{name}]: {row['wall_s']:.1f} s, verified {row.get('verified')}, "
                 f"peak {row.get('peak_rss_mb') or 0:.0f} MB" + (f", {row['error']}" if "error" in row else ""))
             doc["runs"].append(row)

@@ -153,6 +153,13 @@ def _task_hash(task: str, memo: dict) -> str:
     return memo[task]
 
 
+def run_name(task: str) -> str:
+    """The name a task's runs take under the bench's output folder: a registry name as it is, a task
+    folder by its last component (an absolute path joined to the folder would replace it, and the
+    runs would land beside the task)."""
+    return Path(task).name
+
+
 def _job(task, out_dir, method, solver, seed, cfg: BenchCfg, n_starts=None, grasp_geometry: str = "retry"):
     from jfto_drake.planning.bspline import BsplineCfg
     from jfto_drake.task_models import ModelCfg
@@ -249,7 +256,7 @@ def run_table1(cfg: BenchCfg, out_dir, progress: Callable | None = None, context
     for task in cfg.tasks:
         for method in cfg.methods:
             for seed in range(cfg.seeds):
-                d = Path(out_dir) / "runs" / "table1" / f"{task}-{method}-snopt-{seed}"
+                d = Path(out_dir) / "runs" / "table1" / f"{run_name(task)}-{method}-snopt-{seed}"
                 job = _job(task, d, method, "snopt", seed, cfg)
                 runs.append(run_job(job, contexts, runner, cfg.resume, hashes))
                 k += 1
@@ -332,7 +339,7 @@ def run_solver_comparison(cfg: BenchCfg, out_dir, progress=None, contexts: dict 
     for task in tasks:
         for seed in range(cfg.seeds):
             desc = solver_problem_description(task, seed, cfg, _task_hash(task, hashes))
-            f = d / f"{task}-{seed}.json"
+            f = d / f"{run_name(task)}-{seed}.json"
             rec = SC.load_problem(f, desc) if cfg.resume else None
             if rec is not None:
                 rec = dict(rec, resumed=True)

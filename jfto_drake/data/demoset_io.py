@@ -49,6 +49,13 @@ def demo_file_name(i: int) -> str:
     return f"demo_{i:03d}.npz"
 
 
+def is_set_file(name: str) -> bool:
+    """Whether a file name in a set directory is one of the format's own files (task.json, a
+    demonstration, the object's cloud or mesh, the scene cloud), not something written beside them."""
+    return name in (TASK_FILE, OBJECT_POINTS_FILE, OBJECT_MESH_FILE, SCENE_POINTS_FILE) or \
+        _DEMO_FILE_RE.fullmatch(name) is not None
+
+
 @contextlib.contextmanager
 def _in_file(file: Path):
     """Prefix DemoFormatErrors that do not yet name a file with ``file``."""
