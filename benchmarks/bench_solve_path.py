@@ -88,6 +88,7 @@ def main() -> int:
 
     torch.set_num_threads(1)
     from jfto_drake.planning.planner import PlannerCfg
+    from jfto_drake.bench.harness import run_name
     from jfto_drake.planning.run import PlanJob, run_plan_job
 
     out = Path(args.out)
@@ -102,7 +103,7 @@ def main() -> int:
             done.add((r["variant"], r["task"], r["seed"]))
     contexts: dict = {}
     for task in args.tasks:
-        name_t = Path(task).name  # a task folder's plans go under OUT, never into the folder itself
+        name_t = run_name(task)
         # one untimed job first: loading the models and the first solve's one-time costs (torch
         # kernels, Drake's first program) would otherwise fall on whichever variant runs first
         run_plan_job(PlanJob(task=task, out_dir=str(out / "plans" / "warmup" / name_t), seed=args.seeds[0],

@@ -196,6 +196,7 @@ def machine() -> dict:
 def run_first_plan(tasks, out, baselines=(), simulate_plans: bool = False, extra_args=(), nice: int = 0,
                    say=print) -> dict:
     """Every task with this checkout's code and each of ``baselines``; writes and returns ``OUT/report.json``."""
+    from jfto_drake.bench.harness import run_name
     from jfto_drake.provenance import git_commit
 
     out = Path(out)
@@ -210,7 +211,7 @@ def run_first_plan(tasks, out, baselines=(), simulate_plans: bool = False, extra
             tag = name.replace("/", "_")
             say(f"first plan: {task} with {name} ({src}), load {os.getloadavg()[0]:.2f}")
             load0 = os.getloadavg()
-            sub = Path(task).name  # a task folder's runs go under OUT, never beside the folder
+            sub = run_name(task)
             row = run_one(src, task, out / "plans" / tag / sub, out / "cache" / tag / sub, extra_args, nice)
             row.update(code=name, load_avg_start=load0, load_avg_end=os.getloadavg())
             if simulate_plans and row.get("verified"):
