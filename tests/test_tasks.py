@@ -172,7 +172,7 @@ def test_phase_metadata_contract(shipped):
     for name, ds in shipped.items():
         e = ds.metadata.extra
         assert 0.0 < e["liftoff_phase"] < 0.5, name
-        assert e["liftoff_rise_m"] == pytest.approx(0.015), name  # the clearance every demo keeps after it
+        assert e["liftoff_rise_m"] == pytest.approx(0.018), name  # the 1.5 cm clearance + 3 mm of noise
         assert e["liftoff_phase"] == pytest.approx(liftoff_phase(ds, rise_m=e["liftoff_rise_m"]), abs=1e-6), name
         cp = contact_phases(ds)
         assert cp == e["contact_phases"]

@@ -1,55 +1,65 @@
 """Build a benchmark task's :class:`DemoSet` from its spec, deterministically from a seed.
 
-Per demonstration: the spec's gripper keyframes are solved by IK on the Piper
-(warm-started keyframe to keyframe, so one continuous arm configuration branch), the
-joint keyframes are joined by monotone (PCHIP) splines -- no overshoot past a keyframe,
-so the joint limits hold between keyframes too -- and forward kinematics gives the
-gripper path X_WG(t); the object follows the reference grasp, X_WO = X_WG inv(X_OG_ref),
-and rests exactly at the spec's stable rest pose until the pick-up. Tracking noise is
-added last. Fixtures are placed where the nominal motion of demonstration 0 uses them
-(the nail under the hammer's face, the bowl under the cup's rim, the tool rest under the
-tool, ...), and recorded as ``scene_anchors`` in the metadata.
-
-Then per demonstration the human grasp is drawn from the spec's family until one is
-reachable at rest (``_human_grasp``), its conflict with the later motion is measured
-(``reach.follow_demo``: ``extra.grasp_conflicts.measured``), and the phase metadata is
-written (``extra.liftoff_phase`` from :func:`jfto_drake.data.phases.liftoff_phase`,
-``extra.contact_phases`` from the noise-free motion against the task's contact fixtures).
+Per demonstration: the spec's keyframes become object poses in task space (``object_keyframes``:
+the rest pose, the lift off a tool rest, then ``X_WG_key X_GG inv(X_OG_ref)`` per keyframe), the
+human grasp is drawn from the spec's family (``_human_grasp``: the first draw with which a
+person's wrist can perform the motion and that the Piper reaches at rest), and a person's
+motion through the keyframes is generated with that grasp by
+:func:`jfto_drake.data.tasks.human_motion.human_demo`: the hand carries the object, with a
+smooth time warp, a path perturbation scaled by each keyframe's freedom, and the reach and
+wrist limits of a person standing across the table (``ARM``). The object rests exactly at the
+spec's stable rest pose for ``HOLD_S`` before the pick-up. Tracking noise is added last. The
+Piper is not used for the motion: whether some robot grasp can follow it is measured
+afterwards (``extra.grasp_conflicts.measured`` for the human grasps, ``jfto data check`` for
+any grasp). Fixtures are placed where the nominal keyframe path of demonstration 0 uses them
+(the nail under the hammer's face, the bowl under the cup's rim, ...), recorded as
+``scene_anchors``, and ``extra.liftoff_phase`` and ``extra.contact_phases`` are measured from
+the noise-free motion.
 
 Every random draw comes from ``numpy.random.default_rng([seed, task_index, stream, i])``,
-so a task's content does not depend on which other tasks are generated. IK runs from
-fixed initial guesses, so results are reproducible on one platform (the shipped-copy
-test compares at 1e-6).
+so a task's content does not depend on which other tasks are generated. IK (the rest-pose
+check of the human grasps) runs from fixed initial guesses, so results are reproducible on
+one platform (the shipped-copy test compares at 1e-6).
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import CubicSpline
 
 from jfto_drake.data.clearance import MIN_CLEARANCE_M
 from jfto_drake.data.demoset import DemoSet, Demonstration, TaskMetadata
 from jfto_drake.data.objects import GRASP_WIDTHS, make_object, object_points
 from jfto_drake.data.registry import TASK_NAMES, TASKS
 from jfto_drake.data.scenes import INFERENCE_OBSTACLES, make_scene, scene_cloud, stereo_cameras
+from jfto_drake.data.tasks import human_motion as H
 from jfto_drake.data.tasks.conflicts import GRASP_CONFLICTS
 from jfto_drake.data.phases import liftoff_phase
 from jfto_drake.data.tasks.hand_model import hand_keypoints_W
 from jfto_drake.data.tasks.reach import SceneClearance, follow_demo
+from jfto_drake import geometry as G
 from jfto_drake.data.tasks.specs import SPECS, DemoSpec
 from jfto_drake.data.tasks.trajectory import add_tracking_noise
 from jfto_drake.errors import JftoError
 
-GENERATOR_VERSION = 4
+GENERATOR_VERSION = 5
 N_DEMOS = 12
 N_OBJECT_POINTS = 4000
 HOLD_S = 0.3  # the object rests this long before the pick-up (frames at t <= HOLD_S are static)
 HUMAN_TRIES = 80  # human grasp candidates tried by IK per demonstration before giving up (a spec bug)
 HUMAN_MARGIN_RAD = 0.10  # joint-limit margin a human grasp needs at rest (tests check 0.05: noise headroom)
-HUMAN_DRAWS = 2000  # draws from the spec's family (most are dropped by a cheap approach-direction test)
+HUMAN_DRAWS = 2000  # draws from the spec's family (most are dropped by the cheap approach and wrist tests)
+LIFT_S = 0.5  # seconds the straight lift off a tool rest takes
+# The demonstrator stands across the table, shoulder 0.75 m in front of the robot's base. The hand's
+# rotation range is the whole arm's (elbow and shoulder turn the hand too), wider in deviation and
+# roll than ``HumanArm``'s wrist-only default, which admits no solder or saw grasp of the families.
+ARM = H.HumanArm(wrist_lo=(-0.8, -1.3, -1.8), wrist_hi=(0.8, 1.3, 1.8))
+VARIABILITY = H.Variability(time_warp=0.04, duration_std=0.0, path_std_m=0.010, rot_std_rad=0.04)
+# (the spec's keyframe durations are already drawn per person: no second duration spread)
 CONFLICT_STRIDE = 2  # frames between IK checks of the human grasp along the motion
 CONTACT_DIST_M = MIN_CLEARANCE_M + 0.01  # within this of a contact fixture mesh = in a contact window (+1 cm: the
 # scene field is of the 1 cm heightmap solid, up to a cell wider than the mesh)
-LIFTOFF_RISE_M = MIN_CLEARANCE_M  # the lift-off window ends when the object has risen this far
+LIFTOFF_RISE_M = MIN_CLEARANCE_M + 0.003  # the lift-off window ends when the object has risen this far (+3 mm:
+# the scene cloud's depth noise and the tracking noise, so the window's last frame keeps the clearance too)
 # fixtures the demonstrations mean the tool to touch or enter (not the supports it rests on)
 CONTACT_FIXTURES: dict[str, tuple[str, ...]] = {
     "hammer": ("nail", "nail_block"), "saw": ("wood_block",), "drill": ("foam_block",),
@@ -79,31 +89,50 @@ def _frames(duration: float, rng: np.random.Generator) -> int:
     return int(np.clip(round(duration * rng.uniform(12.0, 18.0)), 30, 100))
 
 
-def joint_path(spec: DemoSpec, n_frames: int, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """IK at the keyframes, PCHIP in joint space, sampled at ``n_frames`` -> (t (T,), q (T, 6))."""
-    piper = _piper()
-    X_WG0 = spec.X_WO0 @ spec.X_OG_ref
-    q0, ok = piper.ik(X_WG0, pos_tol=5e-4, rot_tol=5e-3, restarts=16)
-    if not ok:
-        raise GenerationError(f"{name}: the reference grasp at rest is out of the Piper's reach")
-    qs, ts, q = [q0, q0], [0.0, HOLD_S], q0
-    targets = [(k.duration, k.X_WG() @ spec.X_GG, k) for k in spec.keys]
+def object_keyframes(spec: DemoSpec) -> tuple[list[H.Keyframe], float]:
+    """The spec's motion as object keyframes in task space and its duration (s) after the rest:
+    the rest pose (phase 0), the lift off a tool rest (``spec.lift_m``), then each gripper
+    keyframe's object pose ``X_WG_key X_GG inv(X_OG_ref)`` with its freedom."""
+    inv_ref = np.linalg.inv(spec.X_OG_ref)
+    items = [(0.0, spec.X_WO0, 0.0)]
     if spec.lift_m > 0:
-        X_up = X_WG0.copy()
+        X_up = spec.X_WO0.copy()
         X_up[2, 3] += spec.lift_m
-        targets.insert(0, (0.5, X_up, spec.keys[0]))
-    for j, (dur, X_target, k) in enumerate(targets):
-        qk, ok = piper.ik(X_target, q_init=q, pos_tol=5e-4, rot_tol=5e-3, restarts=0)
-        if not ok or np.max(np.abs(qk - q)) > 2.0:
-            qk, ok = piper.ik(X_target, q_init=q, pos_tol=5e-4, rot_tol=5e-3, restarts=16)
-        if not ok:
-            raise GenerationError(f"{name}: keyframe {j} (p={np.round(k.p, 3).tolist()}, el={k.el:.0f}, "
-                                  f"roll={k.roll:.0f}) is out of the Piper's reach")
-        qs.append(qk)
-        ts.append(ts[-1] + dur)
-        q = qk
-    t = np.linspace(0.0, ts[-1], n_frames)
-    return t, PchipInterpolator(np.asarray(ts), np.asarray(qs), axis=0)(t)
+        items.append((LIFT_S, X_up, 0.1))
+    items += [(k.duration, k.X_WG() @ spec.X_GG @ inv_ref, k.free) for k in spec.keys]
+    t = np.cumsum([d for d, _, _ in items])
+    return [H.Keyframe(float(tk / t[-1]), X[:3, 3].copy(), X[:3, :3].copy(), float(f))
+            for tk, (_, X, f) in zip(t, items)], float(t[-1])
+
+
+def nominal_path(keyframes: list[H.Keyframe], n: int = 200) -> np.ndarray:
+    """(n, 4, 4) the object through ``keyframes`` without a person's variability: cubic splines of
+    the position and of the rotation's log about the first keyframe (clamped at the ends). Used to
+    place the fixtures, which sit at keyframes every demonstration passes through."""
+    s_k = np.array([k.s for k in keyframes])
+    R0 = keyframes[0].R_W
+    w_k = G.so3_log(np.einsum("ji,tjk->tik", R0, np.array([k.R_W for k in keyframes])))
+    clamp = ((1, np.zeros(3)), (1, np.zeros(3)))
+    s = np.linspace(0.0, 1.0, n)
+    p = CubicSpline(s_k, np.array([k.p_W for k in keyframes]), bc_type=clamp)(s)
+    w = CubicSpline(s_k, w_k, bc_type=clamp)(s)
+    return G.make_pose(R0 @ G.so3_exp(w), p)
+
+
+def person_motion(spec: DemoSpec, keyframes, duration: float, X_OH: np.ndarray, R_n: np.ndarray,
+                  P_O: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, dict]:
+    """One person's noise-free motion: (t (T,), X_WO (T, 4, 4), frames the arm's limits moved).
+    The object rests at ``spec.X_WO0`` for ``HOLD_S``, then ``human_demo`` carries it through
+    ``keyframes`` in ``duration`` s, recorded at the rate ``_frames`` draws."""
+    n = _frames(HOLD_S + duration, rng)
+    dt = (HOLD_S + duration) / (n - 1)
+    n_hold = int(round(HOLD_S / dt))
+    d = H.human_demo(keyframes, X_OH, ARM, rng, (n - 1 - n_hold) * dt, VARIABILITY, object_points_O=P_O,
+                     floor_z=0.0, R_WH_neutral=R_n, tracking_noise=False, fps=1.0 / dt)
+    t = np.concatenate([dt * np.arange(n_hold), n_hold * dt + d.t])
+    X_WO = np.concatenate([np.repeat(spec.X_WO0[None], n_hold, 0), d.X_WO])
+    X_WO[: n_hold + 1] = spec.X_WO0  # at rest exactly where it was put down
+    return t, X_WO, d.clipped
 
 
 def _anchors(name: str, X_WO: np.ndarray) -> dict:
@@ -147,33 +176,31 @@ def generate_task(name: str, seed: int = 0, n_demos: int = N_DEMOS) -> DemoSet:
     piper = _piper()
     ti = TASK_NAMES.index(name)
     obj, build = SPECS[name]
-    motions, refs, anchors = [], [], {}
+    drawn, refs = [], []
     for i in range(n_demos):
         rng = np.random.default_rng([seed, ti, 1, i])
         spec = build(rng, i, n_demos)
         for k in spec.keys:  # people take their own time over each part of the motion
             k.duration *= float(rng.uniform(0.85, 1.15))
-        duration = HOLD_S + sum(k.duration for k in spec.keys) + (0.5 if spec.lift_m > 0 else 0.0)
-        t, q = joint_path(spec, _frames(duration, rng), f"{name} demo {i}")
-        X_WO = piper.X_WG_batch(q) @ np.linalg.inv(spec.X_OG_ref)
-        X_WO[t <= HOLD_S + 1e-9] = spec.X_WO0  # at rest exactly where it was put down (not IK-rounded)
-        if i == 0:
-            anchors = _anchors(name, X_WO)
-            if spec.support is not None:
-                anchors["support"] = spec.support
-        X_WO_obs = add_tracking_noise(X_WO, rng)
-        X_WO_obs[0] = X_WO[0]  # the first frame is the grasp anchor: the object at rest, observed longest
-        motions.append((spec, t, X_WO, X_WO_obs))
+        kf, duration = object_keyframes(spec)
+        drawn.append((spec, kf, duration, rng))
         refs.append(np.round(spec.X_OG_ref, 12).tolist())
+    anchors = _anchors(name, nominal_path(drawn[0][1]))
+    if drawn[0][0].support is not None:
+        anchors["support"] = drawn[0][0].support
     scene = make_scene(name, anchors)
     P_W = scene_cloud(scene, np.random.default_rng([seed, ti, 2]))
     mesh = make_object(obj)
     P_O = object_points(obj, N_OBJECT_POINTS, seed=int(np.random.default_rng([seed, ti, 3]).integers(2**31)))
     clearance = SceneClearance(piper, P_W)
-    demos, infos, conflicts = [], [], []
-    for i, (spec, t, X_WO, X_WO_obs) in enumerate(motions):
-        X_OH, q_h, tries, clr0 = _human_grasp(piper, clearance, spec, X_WO[0], np.random.default_rng([seed, ti, 4, i]),
-                                        f"{name} demo {i}")
+    demos, infos, conflicts, motions = [], [], [], []
+    for i, (spec, kf, duration, rng) in enumerate(drawn):
+        X_OH, q_h, tries, clr0, R_n = _human_grasp(piper, clearance, spec, kf, np.random.default_rng([seed, ti, 4, i]),
+                                                   f"{name} demo {i}")
+        t, X_WO, clipped = person_motion(spec, kf, duration, X_OH, R_n, P_O, np.random.default_rng([seed, ti, 5, i]))
+        motions.append(X_WO)
+        X_WO_obs = add_tracking_noise(X_WO, rng)
+        X_WO_obs[0] = X_WO[0]  # the first frame is the grasp anchor: the object at rest, observed longest
         X_WH = X_WO[0] @ X_OH
         kp = hand_keypoints_W(X_WH, spec.opening + 0.004)
         demos.append(Demonstration(t, X_WO_obs, X_WH, kp, name=f"{name}_{i:03d}"))
@@ -184,7 +211,8 @@ def generate_task(name: str, seed: int = 0, n_demos: int = N_DEMOS) -> DemoSet:
                           "first_fail_phase": None if r.ok else round(float(phase[r.first_fail]), 3),
                           "reason": r.reason})
         infos.append({"name": f"{name}_{i:03d}", "frames": len(t), "duration_s": round(float(t[-1]), 4),
-                      "human_grasp_tries": tries, "human_grasp_clearance_m": clr0, **spec.info})
+                      "human_grasp_tries": tries, "human_grasp_clearance_m": clr0,
+                      "arm_limits_active_frames": clipped, **spec.info})
     ds = DemoSet(demos, P_O, P_W, object_mesh=mesh)
     extra = {
         "generator": "jfto_drake.data.tasks", "generator_version": GENERATOR_VERSION, "seed": int(seed),
@@ -204,7 +232,7 @@ def generate_task(name: str, seed: int = 0, n_demos: int = N_DEMOS) -> DemoSet:
                                       "gripper's spheres touching the scene cloud"},
         "liftoff_phase": round(liftoff_phase(ds, rise_m=LIFTOFF_RISE_M), 6),
         "liftoff_rise_m": LIFTOFF_RISE_M,
-        "contact_phases": contact_phases_from_motion(scene, [m[2] for m in motions], [d.phase for d in demos],
+        "contact_phases": contact_phases_from_motion(scene, motions, [d.phase for d in demos],
                                                      P_O, CONTACT_FIXTURES.get(name, ())),
         "inference_obstacles": INFERENCE_OBSTACLES.get(name, []),
     }
@@ -212,19 +240,26 @@ def generate_task(name: str, seed: int = 0, n_demos: int = N_DEMOS) -> DemoSet:
     return DemoSet(demos, P_O, P_W, object_mesh=mesh, metadata=meta)
 
 
-def _human_grasp(piper, clearance, spec: DemoSpec, X_WO0: np.ndarray, rng: np.random.Generator, name: str):
-    """The first human grasp X_OH from the spec's family that the Piper reaches at rest: IK within
-    joint limits (margin ``HUMAN_MARGIN_RAD``) and the gripper (fingers at the human's opening) >= 3 mm from
-    the scene cloud. Returns (X_OH, q at rest, candidates tried, gripper clearance m). When no reachable
-    candidate is clear of the scene, the reachable one with the largest clearance (negative) is returned."""
+def _human_grasp(piper, clearance, spec: DemoSpec, keyframes, rng: np.random.Generator, name: str):
+    """The first human grasp X_OH from the spec's family with which the person's wrist can carry the
+    object through ``keyframes`` (``human_motion.wrist_neutral``) and that the Piper reaches at rest:
+    IK within joint limits (margin ``HUMAN_MARGIN_RAD``) and the gripper (fingers at the human's opening)
+    >= 3 mm from the scene cloud. Returns (X_OH, q at rest, candidates tried, gripper clearance m, the
+    wrist's neutral rotation). When no reachable candidate is clear of the scene, the reachable one with
+    the largest clearance (negative) is returned."""
+    X_WO0 = spec.X_WO0
     opening = min(spec.opening + 0.004, piper.max_opening)
     radial = X_WO0[:2, 3] / np.linalg.norm(X_WO0[:2, 3])
-    best, tries, why = None, 0, {"no IK": 0, "joint-limit margin": 0, "gripper collision": 0}
+    best, tries, why = None, 0, {"wrist": 0, "no IK": 0, "joint-limit margin": 0, "gripper collision": 0}
     for k in range(HUMAN_DRAWS):
         X_OH = spec.human(rng)
         z_W = X_WO0[:3, :3] @ X_OH[:3, 2]
         if z_W[:2] @ radial < 0.0 or -z_W[2] < np.sin(np.deg2rad(10)):
             continue  # the hand reaches from beyond the object or from below: the Piper cannot
+        R_n = H.wrist_neutral(keyframes, X_OH, ARM)
+        if R_n is None:
+            why["wrist"] += 1
+            continue  # a person's wrist cannot turn this grasp through the motion
         tries += 1
         if tries > HUMAN_TRIES:
             break
@@ -237,14 +272,15 @@ def _human_grasp(piper, clearance, spec: DemoSpec, X_WO0: np.ndarray, rng: np.ra
         q = r.q[0]
         c = clearance(q, opening)[0]
         if c >= 0.003:
-            return X_OH, q, tries, round(c, 4)
+            return X_OH, q, tries, round(c, 4), R_n
         why["gripper collision"] += 1
         if best is None or c > best[3]:
-            best = (X_OH, q, tries, round(c, 4))
+            best = (X_OH, q, tries, round(c, 4), R_n)
     if best is not None:  # reachable, but the gripper touches the scene (the tilted rests: see README_tasks)
         return best
-    raise GenerationError(f"{name}: no human grasp of the spec's family is reachable at rest in {min(tries, HUMAN_TRIES)} "
-                          f"IK tries ({why}); widen the spec's human family")
+    raise GenerationError(f"{name}: no human grasp of the spec's family can be carried through the motion and is "
+                          f"reachable at rest in {min(tries, HUMAN_TRIES)} IK tries ({why}); widen the spec's human "
+                          "family")
 
 
 def contact_phases_from_motion(scene, X_WOs, phases, P_O: np.ndarray, fixtures, dist_m: float = CONTACT_DIST_M) -> list:

@@ -144,12 +144,12 @@ def _lowest_z(X_WO: np.ndarray, P_O: np.ndarray) -> np.ndarray:
 def human_demo(keyframes: list[Keyframe], X_OH: np.ndarray, arm: HumanArm, rng: np.random.Generator,
                duration_s: float, var: Variability | None = None, object_points_O: np.ndarray | None = None,
                floor_z: float | None = 0.0, R_WH_neutral: np.ndarray | None = None,
-               tracking_noise: bool = True) -> HumanDemo:
+               tracking_noise: bool = True, fps: float = FPS) -> HumanDemo:
     """One demonstration of the motion ``keyframes`` (first at s = 0: the object's rest pose,
     last at s = 1), held with the grasp ``X_OH`` by ``arm``; ``rng`` draws its variability
     ``var``. ``R_WH_neutral`` (default the hand at the first keyframe) is where the wrist box
     is centred. With ``object_points_O`` and ``floor_z``, the object's lowest point stays above
-    the floor."""
+    the floor. ``fps``: frames per second of the recording."""
     var = var or Variability()
     kf = sorted(keyframes, key=lambda k: k.s)
     if len(kf) < 2 or abs(kf[0].s) > 1e-9 or abs(kf[-1].s - 1.0) > 1e-9:
@@ -176,7 +176,7 @@ def human_demo(keyframes: list[Keyframe], X_OH: np.ndarray, arm: HumanArm, rng: 
     free = np.array([k.freedom for k in kf], float)
 
     dur = float(duration_s) * float(np.clip(1.0 + var.duration_std * rng.normal(), 0.6, 1.4))
-    T = max(int(round(dur * FPS)) + 1, 8)
+    T = max(int(round(dur * fps)) + 1, 8)
     s = np.linspace(0.0, 1.0, T)
     u = time_warp(s, var.time_warp, rng, var.modes)
     env = np.interp(u, s_k, free) * np.sin(np.pi * s) ** 0.5   # freedom at the warped phase, 0 at the ends
@@ -205,6 +205,22 @@ def human_demo(keyframes: list[Keyframe], X_OH: np.ndarray, arm: HumanArm, rng: 
         X_WO = add_tracking_noise(X_WO, rng)
     return HumanDemo(t=np.linspace(0.0, dur, T), X_WO=X_WO, X_WH=X_WH, phase_warp=u, dp_W=dp, dw=dw,
                      clipped=clipped)
+
+
+def wrist_neutral(keyframes: list[Keyframe], X_OH: np.ndarray, arm: HumanArm,
+                  margin_rad: float = 0.05) -> np.ndarray | None:
+    """The hand's neutral orientation for carrying ``keyframes`` with the grasp ``X_OH``: the
+    chordal mean of the keyframes' hand rotations, when every keyframe's rotation from it lies in
+    the wrist box shrunk by ``margin_rad`` per side (room for the path variability); else None,
+    a grasp with which this arm cannot perform the motion."""
+    R_prev, Rs = None, []
+    for k in sorted(keyframes, key=lambda k: k.s):
+        R_prev = R_prev if k.R_W is None else np.asarray(k.R_W, float)
+        Rs.append(R_prev @ np.asarray(X_OH, float)[:3, :3])
+    R_n = G.project_to_so3(np.sum(Rs, axis=0))
+    w = G.so3_log(np.einsum("ji,tjk->tik", R_n, np.asarray(Rs)))
+    lo, hi = np.asarray(arm.wrist_lo) + margin_rad, np.asarray(arm.wrist_hi) - margin_rad
+    return R_n if np.all(w >= lo) and np.all(w <= hi) else None
 
 
 # -- the intents: keyframes from a few task-space numbers ----------------------------

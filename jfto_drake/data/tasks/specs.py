@@ -1,12 +1,14 @@
-"""The eight benchmark tasks: rest poses, reference grasps, gripper keyframes, human grasps.
+"""The eight benchmark tasks: rest poses, reference grasps, keyframes, human grasps.
 
-Each task is designed around a *reference grasp* X_OG_ref that the Piper can hold
-through the whole motion, so the benchmark is reachable by construction: the
-demonstrated object motion is the motion of that grasp's gripper frame G, keyframed
-in G's approach parameters and interpolated in the Piper's joint space (see
-``generate``). The human grasps are separate: each spec has a family ``human(rng) ->
-X_OH`` of places a person holds the object; the generator keeps the first draw the Piper
-reaches at rest, and the later motion breaks most of them (``conflicts``).
+Each task's intent (strike the nail, pour over the bowl, ...) is written as keyframes of a
+*reference grasp*'s gripper frame G, in G's approach parameters: the object poses at the
+keyframes are ``X_WG_key X_GG inv(X_OG_ref)``, poses the Piper can hold the object in. The
+motion between and around them is a person's (``generate``: the hand carries the object in
+task space, with a person's timing and path variability and arm limits), so whether a
+robot grasp can follow a whole demonstration is only measured afterwards. The human
+grasps have a family ``human(rng) -> X_OH`` per spec; the generator keeps the first
+draw with which the person's wrist can perform the motion and the Piper reaches at rest,
+and the later motion breaks most of them (``conflicts``).
 
 Rest poses are physical (``jfto_drake.data.rest``): objects stand on a stable face of
 their convex hull, on the table or, for the long tools, on a tool rest (``Stand``,
@@ -43,13 +45,15 @@ def grip_rotation(az: float, el: float, roll: float) -> np.ndarray:
 
 @dataclass
 class GripKey:
-    """Gripper keyframe: duration (s) to reach it, pinch point p_WG (m), el, roll (deg), az offset (deg)."""
+    """Gripper keyframe: duration (s) to reach it, pinch point p_WG (m), el, roll (deg), az offset (deg),
+    and how free a person's path is there (``free``: 0 at a contact, 1 in free carrying)."""
 
     duration: float
     p: np.ndarray
     el: float
     roll: float
     daz: float = 0.0
+    free: float = 1.0
 
     def X_WG(self) -> np.ndarray:
         X = np.eye(4)
@@ -199,10 +203,12 @@ def _hammer(rng, i, n) -> DemoSpec:
     X_OG = _axial_X_OG(STANDS["hammer"].p_OG)
     beta = rng.uniform(15, 22)                       # swing amplitude (deg of wrist pitch)
     s_p = np.array([0.26, 0.04, 0.33])               # pinch point at impact
-    keys = [GripKey(0.9, _p(rng, [0.26, -0.10, 0.36]), 10, 45), GripKey(0.7, _p(rng, s_p + [0, 0, 0.02]), 45 - beta, 0)]
+    keys = [GripKey(0.9, _p(rng, [0.26, -0.10, 0.36]), 10, 45), GripKey(0.7, _p(rng, s_p + [0, 0, 0.02]), 45 - beta, 0,
+                                                                          free=0.5)]
     for _ in range(3):
-        keys += [GripKey(0.35, _p(rng, s_p + [0, 0, 0.01], 0.003), 45 - beta * rng.uniform(0.9, 1.1), _j(rng, 3)),
-                 GripKey(0.25, _p(rng, s_p, 0.002), 45 + _j(rng, 1), _j(rng, 1.5))]
+        keys += [GripKey(0.35, _p(rng, s_p + [0, 0, 0.01], 0.003), 45 - beta * rng.uniform(0.9, 1.1), _j(rng, 3),
+                         free=0.2),
+                 GripKey(0.25, _p(rng, s_p, 0.002), 45 + _j(rng, 1), _j(rng, 1.5), free=0.0)]
     def human(r):  # humans hold the handle near its end: the hand across it, or wrapped round the end
         if r.uniform() < 0.5:
             return _across(r, [1.0, 0, 0], [r.uniform(-0.11, -0.05), 0, 0], tilt_deg=60)
@@ -219,10 +225,10 @@ def _cup(rng, i, n) -> DemoSpec:
     pp = np.array([0.28, 0.08, 0.20])
     keys = [GripKey(0.8, _p(rng, [0.30, -0.08, 0.16]), 35, 0),
             GripKey(0.8, _p(rng, pp), 35, 0),
-            GripKey(0.6, _p(rng, pp, 0.004), 35, -0.5 * pour),
-            GripKey(0.6, _p(rng, pp, 0.004), 35, -pour),
-            GripKey(0.9, _p(rng, pp + [0, 0, -0.01], 0.004), 35, -pour * rng.uniform(0.97, 1.03)),
-            GripKey(0.8, _p(rng, pp + [0, -0.03, 0.01]), 35, 0)]
+            GripKey(0.6, _p(rng, pp, 0.004), 35, -0.5 * pour, free=0.3),
+            GripKey(0.6, _p(rng, pp, 0.004), 35, -pour, free=0.2),
+            GripKey(0.9, _p(rng, pp + [0, 0, -0.01], 0.004), 35, -pour * rng.uniform(0.97, 1.03), free=0.2),
+            GripKey(0.8, _p(rng, pp + [0, -0.03, 0.01]), 35, 0, free=0.0)]
     def human(r):  # humans: the body from the side, fingers across it, hand at any roll and a little tilt
         a = r.uniform(0, 2 * np.pi)
         c = np.array([np.cos(a), np.sin(a), 0.0])       # closing direction, through the axis
@@ -240,14 +246,15 @@ def _saw(rng, i, n) -> DemoSpec:
     X_OG = _axial_X_OG(STANDS["saw"].p_OG)
     A = rng.uniform(0.035, 0.06)                     # stroke amplitude along the blade (m)
     c = np.array([0.20, 0.10, 0.20])
-    keys = [GripKey(0.8, _p(rng, [0.26, -0.06, 0.32]), 15, 60), GripKey(0.8, _p(rng, c + [0, 0, 0.03]), 20, 0)]
+    keys = [GripKey(0.8, _p(rng, [0.26, -0.06, 0.32]), 15, 60), GripKey(0.8, _p(rng, c + [0, 0, 0.03]), 20, 0, free=0.5)]
     az = np.arctan2(c[1], c[0])
     u = np.array([np.cos(D(20)) * np.cos(az), np.cos(D(20)) * np.sin(az), -np.sin(D(20))])
     depth = 0.0
     for _ in range(4):
         depth += rng.uniform(0.0005, 0.0015)
-        keys += [GripKey(0.45, c + A * u + [0, 0, -depth], 20, _j(rng, 2)),
-                 GripKey(0.45, c - A * u + [0, 0, -depth], 20, _j(rng, 2))]
+        keys += [GripKey(0.45, c + A * u + [0, 0, -depth], 20, _j(rng, 2), free=0.1),
+                 GripKey(0.45, c - A * u + [0, 0, -depth], 20, _j(rng, 2), free=0.1)]
+    keys[-1].free = 0.0
     def human(r):  # humans: on the grip, across its thickness, the hand from behind or above it
         a = D(r.uniform(-180, 180))
         z = np.cos(a) * np.array([1.0, 0, 0]) + np.sin(a) * np.array([0, 0, 1.0])
@@ -265,7 +272,9 @@ def _figure8(rng, i, n) -> DemoSpec:
     m = 16
     for k in range(1, m + 1):
         ph = 2 * np.pi * k / m
-        keys.append(GripKey(0.27, c + [2 * B * np.sin(ph) * np.cos(ph), A * np.sin(ph), 0.0], 60 + 4 * np.cos(ph), 90))
+        keys.append(GripKey(0.27, c + [2 * B * np.sin(ph) * np.cos(ph), A * np.sin(ph), 0.0], 60 + 4 * np.cos(ph), 90,
+                            free=0.5))
+    keys[-1].free = 0.0
     def human(r):  # humans: a rim pinch anywhere on the rim, from above or tilted outward
         az, t = r.uniform(0, 2 * np.pi), D(r.uniform(0, 45))
         rr = np.array([np.cos(az), np.sin(az), 0.0])
@@ -290,11 +299,12 @@ def _drill(rng, i, n) -> DemoSpec:
     X_WO0, support = stand_rest("toy_drill", STANDS["toy_drill"])
     X_OG = _axial_X_OG(STANDS["toy_drill"].p_OG)
     c = _p(rng, [0.24, 0.0, 0.30], 0.01)             # people drill at slightly different spots
-    keys = [GripKey(0.9, _p(rng, [0.20, -0.10, 0.35]), 18, 0), GripKey(0.9, c, 18, 0)]
+    keys = [GripKey(0.9, _p(rng, [0.20, -0.10, 0.35]), 18, 0), GripKey(0.9, c, 18, 0, free=0.3)]
     u = np.array([np.cos(D(18)), 0.0, -np.sin(D(18))])
     for _ in range(3):
         d = rng.uniform(0.04, 0.06)
-        keys += [GripKey(0.6, c + d * u, 18, _j(rng, 2)), GripKey(0.5, c + 0.005 * u, 18, 0)]
+        keys += [GripKey(0.6, c + d * u, 18, _j(rng, 2), free=0.0), GripKey(0.5, c + 0.005 * u, 18, 0, free=0.1)]
+    keys[-1].free = 0.0
     Rg = Ry(-0.25)
 
     def human(r):  # humans: the pistol grip, across it, the hand around it at any angle
@@ -314,11 +324,11 @@ def _solder(rng, i, n) -> DemoSpec:
     r0 = SOLDER_ROLL_DEG  # the iron's switch ridge turned toward the cameras (an axial landmark for tracking)
     keys = [GripKey(0.9, _p(rng, [0.20, -0.04, 0.30]), 15, 45 + 0.5 * r0),
             GripKey(0.9, _p(rng, [0.18, 0.12, 0.24]), 50, r0),
-            GripKey(0.7, [0.18, 0.12, 0.24], 50, r0)]
+            GripKey(0.7, [0.18, 0.12, 0.24], 50, r0, free=0.2)]
     az = np.arctan2(0.12, 0.18)
     u = np.array([np.cos(D(50)) * np.cos(az), np.cos(D(50)) * np.sin(az), -np.sin(D(50))])
-    keys += [GripKey(0.7, np.array([0.18, 0.12, 0.24]) + 0.05 * u, 50, r0),
-             GripKey(0.5, np.array([0.18, 0.12, 0.24]) + 0.07 * u, 50, r0)]
+    keys += [GripKey(0.7, np.array([0.18, 0.12, 0.24]) + 0.05 * u, 50, r0, free=0.0),
+             GripKey(0.5, np.array([0.18, 0.12, 0.24]) + 0.07 * u, 50, r0, free=0.0)]
     def human(r):  # humans: a pencil grip on the handle, across it, at any angle around it
         return _across(r, [1.0, 0, 0], [r.uniform(-0.05, -0.035), 0, 0], tilt_deg=50)
     return DemoSpec(X_WO0, X_OG, keys, human, 0.022, {}, lift_m=LIFT_M, support=support)
@@ -343,7 +353,7 @@ def _metertape(rng, i, n) -> DemoSpec:
     keys = [GripKey(0.7, _p(rng, [0.30, -0.18, 0.034 + dz + 0.7 * h]), 55, 0),
             GripKey(0.8, _p(rng, [xm, 0.0, 0.034 + dz + h]), 55, _j(rng, 15)),
             GripKey(0.8, _p(rng, [0.30, 0.18, 0.034 + dz + 0.7 * h]), 55, _j(rng, 20)),
-            GripKey(0.7, np.array([0.30 + _j(rng, 0.015), 0.24 + _j(rng, 0.015), 0.034 + dz]), 60, 0)]
+            GripKey(0.7, np.array([0.30 + _j(rng, 0.015), 0.24 + _j(rng, 0.015), 0.034 + dz]), 60, 0, free=0.0)]
     return DemoSpec(X_WO0, X_OG, keys, _tape_human, 0.036, {"peak_height_m": round(float(h), 4)})
 
 
@@ -359,7 +369,7 @@ def _metertape_multimodal(rng, i, n) -> DemoSpec:
             GripKey(0.6, np.array([xm, 0.0, 0.034 + h]), 55, 0),
             GripKey(0.6, np.array([0.5 * (xm + 0.33), 0.11, 0.034 + h]), 55, 0),
             GripKey(0.7, _p(rng, [0.33, 0.20, 0.034 + h], 0.004), 55, 0),
-            GripKey(0.5, np.array([0.33 + _j(rng, 0.01), 0.24 + _j(rng, 0.01), 0.034 + dz]), 60, 0)]
+            GripKey(0.5, np.array([0.33 + _j(rng, 0.01), 0.24 + _j(rng, 0.01), 0.034 + dz]), 60, 0, free=0.0)]
     return DemoSpec(X_WO0, X_OG, keys, _tape_human, 0.036, {"mode": "front" if front else "behind"})
 
 
