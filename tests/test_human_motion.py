@@ -83,3 +83,25 @@ def test_bad_keyframes_and_arms_are_refused():
     with pytest.raises(JftoError, match="wrist box"):
         H.human_demo(H.lift(X_WO0) + [H.Keyframe(1.0, [0.3, 0, 0.2])], X_OH, H.HumanArm(),
                      np.random.default_rng(0), 2.0, R_WH_neutral=G.so3_exp(np.array([0, 0, 2.5])))
+
+
+def test_wrist_neutral_is_the_mean_and_refuses_a_turn_past_the_box():
+    """Keyframes turning the object by +-a about z_H: the neutral is the middle rotation (the chordal
+    mean), and the grasp is refused once a exceeds the box's roll half-width minus the margin."""
+    X_OH_z = np.eye(4)   # H = O: the object's z axis is the hand's roll axis
+    R0 = G.so3_exp(np.array([0.3, -0.2, 0.1]))
+    arm = H.HumanArm(wrist_lo=(-0.6, -1.2, -1.0), wrist_hi=(0.6, 1.2, 1.0))
+
+    def kfs(a):
+        return [H.Keyframe(0.0, [0.3, 0, 0.1], R0 @ G.so3_exp([0, 0, -a])),
+                H.Keyframe(0.5, [0.3, 0, 0.2], R0), H.Keyframe(1.0, [0.3, 0, 0.1], R0 @ G.so3_exp([0, 0, a]))]
+
+    R_n = H.wrist_neutral(kfs(0.9), X_OH_z, arm, margin_rad=0.05)
+    assert R_n is not None
+    assert G.rotation_angle(R_n, R0) < 1e-9
+    assert H.wrist_neutral(kfs(0.96), X_OH_z, arm, margin_rad=0.05) is None    # 0.96 > 1.0 - 0.05
+    assert H.wrist_neutral(kfs(0.9), X_OH_z, arm, margin_rad=0.15) is None     # 0.9 > 1.0 - 0.15
+    # a turn about the narrow deviation axis x_H is refused at a smaller angle than about z_H
+    tilt = [H.Keyframe(0.0, [0.3, 0, 0.1], R0 @ G.so3_exp([-0.6, 0, 0])), H.Keyframe(1.0, [0.3, 0, 0.1],
+                                                                                    R0 @ G.so3_exp([0.6, 0, 0]))]
+    assert H.wrist_neutral(tilt, X_OH_z, arm, margin_rad=0.05) is None

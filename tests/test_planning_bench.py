@@ -212,9 +212,10 @@ def test_mode_classification_on_the_demonstrations():
     for i in range(len(D)):
         c = B.classify_mode(P[i], P, labels, 0.05)
         assert c["mode"] == labels[i] and c["max_dev_m"] == 0.0
-        # without itself: still the own mode (the other demos of its strategy are within the tube)
+        # without itself: the nearest other demonstration is of its own strategy (a person's timing
+        # puts some 5-9 cm from every other one at some phase, so not always within the tube)
         others = np.delete(np.arange(len(D)), i)
-        assert B.classify_mode(P[i], P[others], [labels[j] for j in others], 0.05)["mode"] == labels[i]
+        assert B.classify_mode(P[i], P[others], [labels[j] for j in others], 0.05)["nearest_mode"] == labels[i]
     a, b = labels.index("front"), labels.index("behind")
     mid = 0.5 * (P[a] + P[b])
     assert B.classify_mode(mid, P, labels, 0.05)["mode"] is None

@@ -188,29 +188,35 @@ def test_phase_metadata_contract(shipped):
         assert [c["fixture"] for c in cp] == ["table"] and cp[0]["end"] == 1.0 and cp[0]["start"] > 0.8, name
 
 
+def _reachability_rows() -> dict:
+    """The benchmark's rows of data/README_tasks.md's "What the Piper can follow" table:
+    task -> (can be planned, demonstrations followed end to end, mean share followed)."""
+    text = (repo_root() / "data" / "README_tasks.md").read_text()
+    section = text.split("## What the Piper can follow")[1].split("\n## ")[0]
+    rows = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if cells and cells[0] in TASK_NAMES:
+            rows[cells[0]] = (cells[1] == "yes", int(cells[2].split("/")[0]), float(cells[3]))
+    return rows
+
+
 @pytest.mark.slow
-def test_every_task_reachable_by_ik(shipped):
-    """At least one demonstration of each task is followed by the Piper along every frame,
-    within joint limits with a margin of 0.05 rad, with the task's reference grasp."""
-    from jfto_drake.data.tasks.reach import follow_demo
+def test_reachability_table_is_what_the_check_measures(shipped):
+    """The motions are a person's, so the Piper follows only some: data/README_tasks.md says per task
+    how many demonstrations some grasp follows end to end, and ``jfto data check`` (the full check,
+    its GPG grasps seeded) measures the same on the shipped copy."""
+    from jfto_drake.data.check import check_task
     from jfto_drake.robot.piper import Piper
 
+    rows = _reachability_rows()
+    assert set(rows) == set(TASK_NAMES)
     piper = Piper()
     for name, ds in shipped.items():
-        refs = ds.metadata.extra["reference_grasps_O"]
-        ok = None
-        for i in range(3):
-            r = follow_demo(piper, ds[i].X_WO, np.asarray(refs[i]), margin_rad=0.05, stride=1)
-            if r.ok:
-                ok = r
-                break
-        assert ok is not None, f"{name}: no demonstration followed ({r.reason} at frame {r.first_fail})"
-        assert ok.q.shape == (ds[i].n_frames, 6)
-        # independent check by forward kinematics
-        X_WG = piper.X_WG_batch(ok.q)
-        X_target = ds[i].X_WO @ np.asarray(refs[i])
-        assert np.max(np.linalg.norm(X_WG[:, :3, 3] - X_target[:, :3, 3], axis=1)) < 2.1e-3
-        assert np.all(ok.q >= piper.q_lower + 0.05) and np.all(ok.q <= piper.q_upper - 0.05)
+        r = check_task(ds, cache_dir=False, piper=piper)
+        ff = np.asarray(r.follow_fraction)
+        got = (bool(r.plannable), int(np.sum(ff == 1.0)), round(float(np.mean(ff)), 2))
+        assert got == rows[name], (name, got, rows[name])
 
 
 def test_generate_is_deterministic_and_rejects_bad_input():

@@ -1,8 +1,10 @@
 """Reference plans made without the optimizer: IK along a demonstration with its reference grasp.
 
 Every benchmark task's ``task.json`` holds, per demonstration i, a grasp
-``extra.reference_grasps_O[i]`` (X_OG) with which the Piper follows that demonstration
-within its joint limits (``jfto_drake.data.tasks.reach``). Solving IK for
+``extra.reference_grasps_O[i]`` (X_OG): the grasp the task's keyframes were written for. The
+person's motion between the keyframes is not the Piper's, so it follows some demonstrations
+with it and not others (``data/README_tasks.md``); the plan takes the first it follows, then
+candidate grasps. Solving IK for
 ``X_WG(t) = X_WO_i(t) X_OG`` on the planner's phase grid, warm-started waypoint to
 waypoint, gives a joint plan of the same shape as ``jfto plan``'s (``plan.npz``): a
 kinematically good plan for checking that the simulator holds the object, independent

@@ -198,6 +198,7 @@ def task_reachability(demos, piper, stride: int = 2, demo_indices=None, collisio
 
 def main(argv=None) -> int:
     """``python -m jfto_drake.data.tasks.reach [TASK ...]``: print the reachability table (markdown)."""
+    import re
     import sys
 
     from jfto_drake.data.demoset import DemoSet
@@ -223,7 +224,7 @@ def main(argv=None) -> int:
         hum = [r["human"] for r in rep["demos"] if "human" in r]
         at0 = sum(1 for h in hum if h["first_fail_frame"] != 0)
         later = [h["first_fail_phase"] for h in hum if not h["ok"] and h["first_fail_frame"] != 0]
-        why = sorted({h["reason"].split(" within")[0].split(":")[0].split(" 0.")[0].split(" rad")[0].rstrip()
+        why = sorted({re.sub(r" -?[0-9].*$", "", h["reason"].split(" within")[0].split(":")[0]).rstrip()
                       for h in hum if not h["ok"]})
         margin = min((x["min_limit_margin_rad"] for x in ref if x["ok"]), default=float("nan"))
         rng = f"{len(later)}: {min(later):.2f}-{max(later):.2f}" if later else "0"
