@@ -194,6 +194,20 @@ def test_cli_writes_tables_and_keeps_going(tmp_path, monkeypatch, capsys):
     capsys.readouterr()
 
 
+def test_path_deviation_closed_forms():
+    """Two parallel segments 3 cm apart: 0.03 m; the same segment traced at another speed: at most
+    half the coarser densified step; a path that stops half-way: half the segment's length."""
+    t = np.linspace(0.0, 1.0, 17)[:, None]
+    line = t * [0.4, 0.0, 0.0]
+    assert B.path_deviation(line, (line + [0.0, 0.03, 0.0])[None])[0] == pytest.approx(0.03, abs=1e-12)
+    slow = (t ** 2) * [0.4, 0.0, 0.0]                       # same points in space, other timing
+    step = np.linalg.norm(np.diff(slow, axis=0), axis=1).max() / 8   # the coarser path's densified step
+    assert B.path_deviation(line, slow[None])[0] <= 0.5 * step + 1e-12
+    assert np.linalg.norm(line - slow, axis=1).max() > 0.09  # at equal phases they are 10 cm apart
+    half = t * [0.2, 0.0, 0.0]
+    assert B.path_deviation(line, half[None])[0] == pytest.approx(0.2, abs=1e-12)
+
+
 def test_mode_classification_on_the_demonstrations():
     """Each demonstration of metertape_multimodal (on the planner's phase grid) is classified into
     its own labelled mode; a blend half-way between the two strategies is in none; the
@@ -212,10 +226,10 @@ def test_mode_classification_on_the_demonstrations():
     for i in range(len(D)):
         c = B.classify_mode(P[i], P, labels, 0.05)
         assert c["mode"] == labels[i] and c["max_dev_m"] == 0.0
-        # without itself: the nearest other demonstration is of its own strategy (a person's timing
-        # puts some 5-9 cm from every other one at some phase, so not always within the tube)
+        # without itself: still the own mode (the other demos of its strategy trace paths within the
+        # tube; at equal phases a person's timing puts some 5-9 cm from every other one)
         others = np.delete(np.arange(len(D)), i)
-        assert B.classify_mode(P[i], P[others], [labels[j] for j in others], 0.05)["nearest_mode"] == labels[i]
+        assert B.classify_mode(P[i], P[others], [labels[j] for j in others], 0.05)["mode"] == labels[i]
     a, b = labels.index("front"), labels.index("behind")
     mid = 0.5 * (P[a] + P[b])
     assert B.classify_mode(mid, P, labels, 0.05)["mode"] is None

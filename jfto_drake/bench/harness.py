@@ -476,7 +476,7 @@ def multimodal_inits(ctx, n: int, seed: int = 0, noise_rad: float = MULTIMODAL_N
     damped-least-squares IK warm-started from that start's ``q_0`` along the path (t = 0 at
     the reference demo's start pose), plus N(0, ``noise_rad``) joint noise after t = 0 (q_0,
     so the grasp, kept). With the default range (0.3, 0.7) every blend starts outside the
-    5 cm tube of every demonstration of metertape_multimodal (5.0 to 10.5 cm from the nearest),
+    5 cm tube of every demonstration of metertape_multimodal (5.1 to 10.1 cm from the nearest path),
     so ending in a mode is the objective's doing. Returns ``[(w, Start)]`` and
     ``{"demo_pair", "X_OG", "ik_pos_err_m"}`` (max IK position error per init, m).
     """
@@ -540,22 +540,36 @@ def demo_mode_labels(ctx, pair) -> list[str]:
     return [str(int(m)) for m in _demo_mode(ctx, pair)]
 
 
+def path_deviation(p: np.ndarray, Q: np.ndarray, upsample: int = 8) -> np.ndarray:
+    """(n,) m: the symmetric Hausdorff distance between the path p (T, 3) and each path Q[i]
+    (T', 3), both as polylines densified ``upsample`` times. It ignores timing: two people who
+    trace the same path at different speeds are 0 apart."""
+    def dense(x):
+        s = np.linspace(0.0, 1.0, upsample, endpoint=False)[:, None]
+        seg = x[..., :-1, None, :] * (1 - s) + x[..., 1:, None, :] * s
+        return np.concatenate([seg.reshape(*x.shape[:-2], -1, 3), x[..., -1:, :]], axis=-2)
+
+    P, D = dense(np.asarray(p, float)), dense(np.asarray(Q, float))       # (M, 3), (n, M', 3)
+    d = np.linalg.norm(P[None, :, None] - D[:, None], axis=-1)            # (n, M, M')
+    return np.maximum(d.min(2).max(1), d.min(1).max(1))
+
+
 def classify_mode(p_WO: np.ndarray, p_WO_demos: np.ndarray, labels, tube_m: float) -> dict:
     """Which demonstrated mode an object path is in.
 
     p_WO (T+1, 3) m, p_WO_demos (n, T+1, 3) m on the same phase grid, labels (n,) the
-    demos' strategies. The path is *in mode m* when it stays within ``tube_m`` (max over t of
-    the position deviation) of at least one demonstration labelled m (the demo with the
-    smallest max deviation decides). Returns ``mode`` (label or None), ``nearest_demo``,
-    ``nearest_mode`` (the nearest demo's label, also when outside every tube) and
-    ``max_dev_m`` (the smallest max deviation, m).
+    demos' strategies. The path is *in mode m* when its path deviation (``path_deviation``,
+    timing ignored: people's timing differs by more than the tube) from at least one
+    demonstration labelled m is within ``tube_m`` (the nearest demo decides). Returns
+    ``mode`` (label or None), ``nearest_demo``, ``nearest_mode`` (the nearest demo's label,
+    also when outside every tube) and ``max_dev_m`` (the smallest deviation, m).
     """
     p = np.asarray(p_WO, float)
     Dp = np.asarray(p_WO_demos, float)
     if p.ndim != 2 or p.shape[1] != 3 or Dp.shape[1:] != p.shape:
         raise ValueError(f"classify_mode: p_WO (T+1, 3) and p_WO_demos (n, T+1, 3) on one grid, got {p.shape} "
                          f"and {Dp.shape}")
-    dev = np.linalg.norm(Dp - p[None], axis=-1).max(axis=1)  # (n,)
+    dev = path_deviation(p, Dp)
     k = int(np.argmin(dev))
     inside = bool(dev[k] <= tube_m)
     return {"mode": str(labels[k]) if inside else None, "nearest_demo": k, "nearest_mode": str(labels[k]),
