@@ -540,16 +540,19 @@ def demo_mode_labels(ctx, pair) -> list[str]:
     return [str(int(m)) for m in _demo_mode(ctx, pair)]
 
 
+def densify_path(x: np.ndarray, n_sub: int) -> np.ndarray:
+    """Paths (..., T, 3) with each segment linearly split ``n_sub`` times: (..., n_sub (T - 1) + 1, 3)."""
+    x = np.asarray(x, float)
+    s = np.linspace(0.0, 1.0, n_sub, endpoint=False)[:, None]
+    seg = x[..., :-1, None, :] * (1 - s) + x[..., 1:, None, :] * s
+    return np.concatenate([seg.reshape(*x.shape[:-2], -1, 3), x[..., -1:, :]], axis=-2)
+
+
 def path_deviation(p: np.ndarray, Q: np.ndarray, upsample: int = 8) -> np.ndarray:
     """(n,) m: the symmetric Hausdorff distance between the path p (T, 3) and each path Q[i]
     (T', 3), both as polylines densified ``upsample`` times. It ignores timing: two people who
     trace the same path at different speeds are 0 apart."""
-    def dense(x):
-        s = np.linspace(0.0, 1.0, upsample, endpoint=False)[:, None]
-        seg = x[..., :-1, None, :] * (1 - s) + x[..., 1:, None, :] * s
-        return np.concatenate([seg.reshape(*x.shape[:-2], -1, 3), x[..., -1:, :]], axis=-2)
-
-    P, D = dense(np.asarray(p, float)), dense(np.asarray(Q, float))       # (M, 3), (n, M', 3)
+    P, D = densify_path(p, upsample), densify_path(Q, upsample)        # (M, 3), (n, M', 3)
     d = np.linalg.norm(P[None, :, None] - D[:, None], axis=-1)            # (n, M, M')
     return np.maximum(d.min(2).max(1), d.min(1).max(1))
 
@@ -597,9 +600,7 @@ def path_through_box(p_WO: np.ndarray, box: np.ndarray | None, n_sub: int = 10) 
     segment, enters the box (2, 3) (a path that cuts through the obstacle)."""
     if box is None:
         return False
-    p = np.asarray(p_WO, float)
-    s = np.linspace(0.0, 1.0, n_sub, endpoint=False)
-    dense = np.concatenate([(p[:-1, None] * (1 - s)[:, None] + p[1:, None] * s[:, None]).reshape(-1, 3), p[-1:]])
+    dense = densify_path(p_WO, n_sub)
     return bool(np.any(np.all((dense >= box[0]) & (dense <= box[1]), axis=1)))
 
 

@@ -130,8 +130,8 @@ def person_motion(spec: DemoSpec, keyframes, duration: float, X_OH: np.ndarray, 
     d = H.human_demo(keyframes, X_OH, ARM, rng, (n - 1 - n_hold) * dt, VARIABILITY, object_points_O=P_O,
                      floor_z=0.0, R_WH_neutral=R_n, tracking_noise=False, fps=1.0 / dt)
     t = np.concatenate([dt * np.arange(n_hold), n_hold * dt + d.t])
-    X_WO = np.concatenate([np.repeat(spec.X_WO0[None], n_hold, 0), d.X_WO])
-    X_WO[: n_hold + 1] = spec.X_WO0  # at rest exactly where it was put down
+    # at rest exactly where it was put down, up to and including the motion's first frame
+    X_WO = np.concatenate([np.repeat(spec.X_WO0[None], n_hold + 1, 0), d.X_WO[1:]])
     return t, X_WO, d.clipped
 
 
